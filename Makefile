@@ -1,0 +1,53 @@
+# usdskin-wrinkles: the two commands are `make demo` and `make test`.
+PYTHON ?= python3.11
+VENV := .venv
+RENDER_VENV := .venv-render
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+RENDER_STAMP := $(RENDER_VENV)/.installed
+OUT ?= out/demo
+
+.PHONY: install render-env demo test lint render bench schema clean
+
+$(PY):
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+
+$(STAMP): $(PY) pyproject.toml
+	$(PY) -m pip install --quiet -e ".[test]"
+	@touch $@
+
+install: $(STAMP)
+
+# Headless Storm (real Hydra) lives in its own venv: the bpy wheel bundles a pxr
+# build with UsdImagingGL that must never share a process with usd-core.
+$(RENDER_STAMP):
+	$(PYTHON) -m venv $(RENDER_VENV)
+	$(RENDER_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(RENDER_VENV)/bin/python -m pip install --quiet "bpy==5.0.1" "numpy<2" "PyOpenGL>=3.1.7,<4"
+	@touch $@
+
+render-env: $(RENDER_STAMP)
+
+demo: $(STAMP) $(RENDER_STAMP)
+	$(PY) examples/demo.py --out $(OUT)
+
+test: $(STAMP) $(RENDER_STAMP)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check usdskin_wrinkles tests examples benchmarks
+
+render: $(STAMP) $(RENDER_STAMP)
+	$(VENV)/bin/usdskin-wrinkles render $(STAGE) -o $(OUT)/render
+
+bench: $(STAMP)
+	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
+
+# Regenerate plugins/skinWrinkles from schema/schema.usda with usd-core's usdGenSchema.
+schema: $(STAMP)
+	$(PY) -m usdskin_wrinkles.tools.genschema
+
+clean:
+	rm -rf $(VENV) $(RENDER_VENV) out .pytest_cache

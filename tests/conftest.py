@@ -1,0 +1,30 @@
+"""Shared fixtures. ``usdskin_wrinkles`` is imported first so the schema plugin
+is registered before anything builds USD's schema registry."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+import usdskin_wrinkles  # noqa: F401  (registers the plugin; must come first)
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def assets_dir() -> Path:
+    """The real third-party assets, or skip with a clear reason."""
+    value = os.environ.get("SKIN_WRINKLES_TEST_ASSETS")
+    if not value:
+        pytest.skip("SKIN_WRINKLES_TEST_ASSETS is not set: real-asset tests skipped")
+    path = Path(value)
+    if not path.is_dir():
+        pytest.skip(f"SKIN_WRINKLES_TEST_ASSETS={value} is not a folder")
+    return path
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    return REPO

@@ -1,0 +1,74 @@
+"""The ``usdskin-wrinkles`` command line.
+
+Each subcommand lives in its own module ``usdskin_wrinkles/cli/<name>_cmd.py``
+exposing ``register(subparsers)``; the parser's ``func`` default receives the
+parsed ``argparse.Namespace``. Every subcommand is a thin shell over a Python
+function with the same parameters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from .. import __version__
+from ..errors import WrinkleError
+
+SUBCOMMANDS = ("apply", "inspect", "validate", "micro", "process", "simulate", "render")
+
+log = logging.getLogger("usdskin_wrinkles")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="usdskin-wrinkles",
+        description="Static and dynamic skin wrinkles for OpenUSD meshes "
+        "(Wu, Kalra & Magnenat Thalmann 1996).",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    verbosity = parser.add_mutually_exclusive_group()
+    verbosity.add_argument("-q", "--quiet", action="store_true", help="only print errors")
+    verbosity.add_argument("-v", "--verbose", action="store_true", help="print debug detail")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(f"{__name__}.{name}_cmd")
+        except ModuleNotFoundError as exc:  # subcommand not built yet
+            if exc.name == f"{__name__}.{name}_cmd":
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def configure_logging(quiet: bool = False, verbose: bool = False) -> None:
+    level = logging.ERROR if quiet else (logging.DEBUG if verbose else logging.INFO)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    root = logging.getLogger("usdskin_wrinkles")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    configure_logging(getattr(args, "quiet", False), getattr(args, "verbose", False))
+    try:
+        result = args.func(args)
+    except WrinkleError as exc:
+        print(f"usdskin-wrinkles: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("usdskin-wrinkles: interrupted", file=sys.stderr)
+        return 130
+    return int(result or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""Error types shared by every subcommand.
+
+A :class:`WrinkleError` carries one clear line that names the prim, the
+attribute (or file) and what is wrong; the CLI prints it and exits non-zero.
+"""
+
+from __future__ import annotations
+
+
+class WrinkleError(Exception):
+    """A user-facing problem: bad input, unwritable output, invalid schema values."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, *, prim: str | None = None, attr: str | None = None,
+                 frame: float | None = None) -> None:
+        where = []
+        if prim:
+            where.append(str(prim))
+        if attr:
+            where.append(attr)
+        if frame is not None:
+            where.append(f"frame {frame:g}")
+        prefix = (".".join(where[:2]) if len(where) > 1 else (where[0] if where else ""))
+        if frame is not None and len(where) > 1:
+            prefix = ", ".join([prefix, where[-1]]) if prim or attr else where[-1]
+        self.prim = prim
+        self.attr = attr
+        self.frame = frame
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+class UsageError(WrinkleError):
+    """Bad command-line arguments (exit status 2, like argparse)."""
+
+    exit_code = 2

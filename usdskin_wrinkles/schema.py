@@ -1,0 +1,263 @@
+"""Python schema classes for the codeless skin-wrinkle API schemas.
+
+Codeless schemas have no generated Python, so these thin classes give the
+generated-schema feel (``SkinWrinklesAPI.Apply(prim)``, ``GetBandSizeAttr()``
+...). Attribute names are read from the schema registry's prim definitions
+(``plugins/skinWrinkles/generatedSchema.usda``), never from a second list.
+
+Example::
+
+    >>> import usdskin_wrinkles
+    >>> from pxr import Usd, UsdGeom
+    >>> from usdskin_wrinkles.schema import SkinWrinklesAPI, SkinWrinkleCurveAPI
+    >>> stage = Usd.Stage.CreateInMemory()
+    >>> mesh = UsdGeom.Mesh.Define(stage, "/Face").GetPrim()
+    >>> api = SkinWrinklesAPI.Apply(mesh)
+    >>> api.GetMicroLevelsAttr().Get()
+    2
+    >>> brow = SkinWrinkleCurveAPI.Apply(mesh, "browFurrow")
+    >>> brow.GetBandSizeAttr().GetName()
+    'skinWrinkles:curve:browFurrow:bandSize'
+"""
+
+from __future__ import annotations
+
+import re
+from functools import cache
+from typing import Any
+
+from pxr import Sdf, Tf, Usd
+
+from . import _register_plugin  # noqa: F401  (ensures registration order)
+
+__all__ = [
+    "SkinWrinklesAPI",
+    "SkinWrinkleCurveAPI",
+    "SkinMuscleAPI",
+    "SchemaError",
+    "NAMESPACE",
+]
+
+NAMESPACE = "skinWrinkles"
+_INSTANCE = "__INSTANCE_NAME__"
+
+
+class SchemaError(ValueError):
+    """Raised when a schema cannot be applied or an instance name is invalid."""
+
+
+def _camel(base: str) -> str:
+    """'micro:cellSize' -> 'MicroCellSize'; 'primvars:x:y' -> 'PrimvarsXY'."""
+    parts = re.split(r"[:_]", base)
+    return "".join(p[:1].upper() + p[1:] for p in parts if p)
+
+
+@cache
+def _definition(schema_name: str) -> Usd.PrimDefinition:
+    definition = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition(schema_name)
+    if definition is None:
+        raise RuntimeError(
+            f"schema {schema_name} is not registered: import usdskin_wrinkles before "
+            "anything touches the USD schema registry, or set PXR_PLUGINPATH_NAME"
+        )
+    return definition
+
+
+class _SchemaBase:
+    """Common behaviour of the three API classes."""
+
+    _schema_name: str = ""
+    _prefix: str = ""  # property name prefix for base names ("" or "skinWrinkles:")
+
+    @classmethod
+    def _definition(cls) -> Usd.PrimDefinition:
+        return _definition(cls._schema_name)
+
+    @classmethod
+    def GetSchemaAttributeNames(cls, includeInherited: bool = True) -> list[str]:  # noqa: N802
+        """Property names as the registry defines them (with ``__INSTANCE_NAME__``)."""
+        return list(cls._definition().GetPropertyNames())
+
+    @classmethod
+    def _base_names(cls) -> dict[str, str]:
+        """Map accessor stem ('BandSize') -> template property name."""
+        out: dict[str, str] = {}
+        for full in cls.GetSchemaAttributeNames():
+            out[_camel(cls._base_of(full))] = full
+        return out
+
+    @classmethod
+    def _base_of(cls, template: str) -> str:
+        raise NotImplementedError
+
+    def __getattr__(self, name: str) -> Any:
+        m = re.fullmatch(r"(Get|Create)(\w+?)(Attr|Rel)", name)
+        if not m:
+            raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+        verb, stem, kind = m.groups()
+        template = type(self)._base_names().get(stem)
+        if template is None:
+            raise AttributeError(f"{type(self).__name__} has no property for {name!r}")
+        prop_def = type(self)._definition().GetSchemaPropertySpec(template)
+        is_rel = isinstance(prop_def, Sdf.RelationshipSpec)
+        if (kind == "Rel") != is_rel:
+            raise AttributeError(f"{type(self).__name__} has no property for {name!r}")
+        full = self._resolve(template)
+        prim = self.GetPrim()
+        if verb == "Get":
+            if is_rel:
+                return lambda: prim.GetRelationship(full)
+            return lambda: prim.GetAttribute(full)
+        if is_rel:
+            return lambda: prim.CreateRelationship(full, custom=False)
+
+        def create(defaultValue: Any = None, writeSparsely: bool = False) -> Usd.Attribute:  # noqa: N803
+            attr = prim.CreateAttribute(
+                full,
+                prop_def.typeName,
+                custom=False,
+                variability=prop_def.variability,
+            )
+            if defaultValue is not None:
+                attr.Set(defaultValue)
+            return attr
+
+        return create
+
+    def _resolve(self, template: str) -> str:
+        return template
+
+    def GetPrim(self) -> Usd.Prim:  # noqa: N802
+        return self._prim
+
+    def __bool__(self) -> bool:
+        return bool(self._prim) and self._is_applied()
+
+    def _is_applied(self) -> bool:
+        raise NotImplementedError
+
+
+class SkinWrinklesAPI(_SchemaBase):
+    """Single-apply API that makes a Mesh a wrinkle-enabled skin surface."""
+
+    _schema_name = "SkinWrinklesAPI"
+
+    def __init__(self, prim: Usd.Prim | _SchemaBase | None = None) -> None:
+        if isinstance(prim, _SchemaBase):
+            prim = prim.GetPrim()
+        self._prim = prim if prim is not None else Usd.Prim()
+
+    @classmethod
+    def _base_of(cls, template: str) -> str:
+        return template[len(NAMESPACE) + 1 :] if template.startswith(NAMESPACE + ":") else template
+
+    def _is_applied(self) -> bool:
+        return self._prim.HasAPI(self._schema_name)
+
+    @classmethod
+    def CanApply(cls, prim: Usd.Prim) -> tuple[bool, str]:  # noqa: N802
+        """``(ok, whyNot)`` like ``UsdPrim.CanApplyAPI``."""
+        result = prim.CanApplyAPI(cls._schema_name)
+        return bool(result), getattr(result, "whyNot", "") or ("" if result else "cannot apply")
+
+    @classmethod
+    def Apply(cls, prim: Usd.Prim) -> SkinWrinklesAPI:  # noqa: N802
+        ok, why = cls.CanApply(prim)
+        if not ok:
+            raise SchemaError(f"{prim.GetPath()}: cannot apply {cls._schema_name}: {why}")
+        prim.ApplyAPI(cls._schema_name)
+        return cls(prim)
+
+    @classmethod
+    def Get(cls, stage: Usd.Stage, path: Any) -> SkinWrinklesAPI:  # noqa: N802
+        return cls(stage.GetPrimAtPath(str(path)))
+
+    def GetCurves(self) -> list[SkinWrinkleCurveAPI]:  # noqa: N802
+        return SkinWrinkleCurveAPI.GetAll(self._prim)
+
+    def GetMuscles(self) -> list[SkinMuscleAPI]:  # noqa: N802
+        return SkinMuscleAPI.GetAll(self._prim)
+
+
+class _MultipleApply(_SchemaBase):
+    _namespace_prefix = ""
+
+    def __init__(self, prim: Usd.Prim | None = None, name: str = "") -> None:
+        self._prim = prim if prim is not None else Usd.Prim()
+        self._name = name
+
+    def GetName(self) -> str:  # noqa: N802
+        return self._name
+
+    @classmethod
+    def _base_of(cls, template: str) -> str:
+        prefix = f"{cls._namespace_prefix}:{_INSTANCE}:"
+        return template[len(prefix) :]
+
+    def _resolve(self, template: str) -> str:
+        return template.replace(_INSTANCE, self._name)
+
+    def _is_applied(self) -> bool:
+        return bool(self._name) and self._prim.HasAPI(self._schema_name, self._name)
+
+    @classmethod
+    def IsValidInstanceName(cls, name: str) -> bool:  # noqa: N802
+        """A valid identifier that is not one of the schema's property base names."""
+        return cls.WhyInvalidInstanceName(name) == ""
+
+    @classmethod
+    def WhyInvalidInstanceName(cls, name: str) -> str:  # noqa: N802
+        if not name or not Tf.IsValidIdentifier(name):
+            return f"instance name {name!r} is not a valid identifier"
+        bases = {cls._base_of(t).split(":")[0] for t in cls.GetSchemaAttributeNames()}
+        if name in bases:
+            return f"instance name {name!r} collides with the property name {name!r}"
+        return ""
+
+    @classmethod
+    def CanApply(cls, prim: Usd.Prim, name: str) -> tuple[bool, str]:  # noqa: N802
+        why = cls.WhyInvalidInstanceName(name)
+        if why:
+            return False, why
+        result = prim.CanApplyAPI(cls._schema_name, name)
+        return bool(result), getattr(result, "whyNot", "") or ("" if result else "cannot apply")
+
+    @classmethod
+    def Apply(cls, prim: Usd.Prim, name: str):  # noqa: N802, ANN206
+        ok, why = cls.CanApply(prim, name)
+        if not ok:
+            raise SchemaError(f"{prim.GetPath()}: cannot apply {cls._schema_name}:{name}: {why}")
+        prim.ApplyAPI(cls._schema_name, name)
+        return cls(prim, name)
+
+    @classmethod
+    def Get(cls, stage: Usd.Stage, path: Any, name: str):  # noqa: N802, ANN206
+        return cls(stage.GetPrimAtPath(str(path)), name)
+
+    @classmethod
+    def GetAll(cls, prim: Usd.Prim) -> list:  # noqa: N802
+        """Every applied instance on ``prim``, in authored order."""
+        out = []
+        for applied in prim.GetAppliedSchemas():
+            schema, _, instance = applied.partition(":")
+            if schema == cls._schema_name and instance:
+                out.append(cls(prim, instance))
+        return out
+
+    @classmethod
+    def InstanceNames(cls, prim: Usd.Prim) -> list[str]:  # noqa: N802
+        return [c.GetName() for c in cls.GetAll(prim)]
+
+
+class SkinWrinkleCurveAPI(_MultipleApply):
+    """Multiple-apply API: one macro wrinkle/flexure line (paper 3.1.2)."""
+
+    _schema_name = "SkinWrinkleCurveAPI"
+    _namespace_prefix = "skinWrinkles:curve"
+
+
+class SkinMuscleAPI(_MultipleApply):
+    """Multiple-apply API: one muscle for the biomechanical simulator (paper 3.2.1)."""
+
+    _schema_name = "SkinMuscleAPI"
+    _namespace_prefix = "skinWrinkles:muscle"
