@@ -23,6 +23,7 @@ Example::
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
@@ -35,6 +36,7 @@ __all__ = [
     "SkinWrinkleCurveAPI",
     "SkinMuscleAPI",
     "SchemaError",
+    "PropertyInfo",
     "NAMESPACE",
 ]
 
@@ -63,6 +65,34 @@ def _definition(schema_name: str) -> Usd.PrimDefinition:
     return definition
 
 
+@dataclass(frozen=True)
+class PropertyInfo:
+    """One property of an API schema, as the schema registry defines it.
+
+    ``base`` is the name without namespace and instance (``"micro:levels"``,
+    ``"bandSize"``); ``template`` the registry name (``"skinWrinkles:micro:levels"``,
+    ``"skinWrinkles:curve:__INSTANCE_NAME__:bandSize"``).
+    """
+
+    schema: str
+    base: str
+    template: str
+    is_relationship: bool
+    type_name: Sdf.ValueTypeName | None
+    variability: Sdf.Variability
+    fallback: Any
+    allowed_tokens: tuple[str, ...]
+    doc: str
+
+    @property
+    def is_uniform(self) -> bool:
+        return self.variability == Sdf.VariabilityUniform
+
+    def name(self, instance: str = "") -> str:
+        """The property name on a prim (instance name substituted)."""
+        return self.template.replace(_INSTANCE, instance) if instance else self.template
+
+
 class _SchemaBase:
     """Common behaviour of the three API classes."""
 
@@ -77,6 +107,19 @@ class _SchemaBase:
     def GetSchemaAttributeNames(cls, includeInherited: bool = True) -> list[str]:  # noqa: N802
         """Property names as the registry defines them (with ``__INSTANCE_NAME__``)."""
         return list(cls._definition().GetPropertyNames())
+
+    @classmethod
+    def GetSchemaPropertyInfos(cls) -> list[PropertyInfo]:  # noqa: N802
+        """Every property of the schema with type, variability, fallback and doc."""
+        return list(_property_infos(cls))
+
+    @classmethod
+    def FindPropertyInfo(cls, base: str) -> PropertyInfo | None:  # noqa: N802
+        """The property whose base name (``"micro:levels"``, ``"bandSize"``) is ``base``."""
+        for info in _property_infos(cls):
+            if info.base == base:
+                return info
+        return None
 
     @classmethod
     def _base_names(cls) -> dict[str, str]:
@@ -130,11 +173,51 @@ class _SchemaBase:
     def GetPrim(self) -> Usd.Prim:  # noqa: N802
         return self._prim
 
+    def GetPath(self) -> Sdf.Path:  # noqa: N802
+        return self._prim.GetPath()
+
+    def GetPropertyName(self, base: str) -> str:  # noqa: N802
+        """Full property name on this prim for a base name, e.g. ``"bandSize"`` ->
+        ``"skinWrinkles:curve:browFurrow:bandSize"``."""
+        info = type(self).FindPropertyInfo(base)
+        if info is None:
+            raise AttributeError(f"{self._schema_name} has no property {base!r}")
+        return self._resolve(info.template)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._prim!r})"
+
     def __bool__(self) -> bool:
         return bool(self._prim) and self._is_applied()
 
     def _is_applied(self) -> bool:
         raise NotImplementedError
+
+
+@cache
+def _property_infos(cls: type[_SchemaBase]) -> tuple[PropertyInfo, ...]:
+    definition = cls._definition()
+    out = []
+    for template in definition.GetPropertyNames():
+        spec = definition.GetSchemaPropertySpec(template)
+        is_rel = isinstance(spec, Sdf.RelationshipSpec)
+        tokens: tuple[str, ...] = ()
+        if not is_rel and spec.allowedTokens:
+            tokens = tuple(str(t) for t in spec.allowedTokens)
+        out.append(
+            PropertyInfo(
+                schema=cls._schema_name,
+                base=cls._base_of(template),
+                template=template,
+                is_relationship=is_rel,
+                type_name=None if is_rel else spec.typeName,
+                variability=spec.variability,
+                fallback=None if is_rel else definition.GetAttributeFallbackValue(template),
+                allowed_tokens=tokens,
+                doc=str(spec.customData.get("userDocBrief", "") or spec.documentation or ""),
+            )
+        )
+    return tuple(out)
 
 
 class SkinWrinklesAPI(_SchemaBase):

@@ -1,0 +1,36 @@
+"""``usdskin-wrinkles inspect``: what the skin-wrinkle schemas say on a stage."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..authoring import open_stage
+from ..errors import WrinkleError
+from ..inspect import format_reports, inspect_stage
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "inspect", help="list wrinkle-enabled meshes, their parameters, curves and muscles",
+        description="Print every prim with a skin-wrinkle schema: its SkinWrinklesAPI "
+        "parameters, its SkinWrinkleCurveAPI and SkinMuscleAPI instances, each value "
+        "marked 'authored in <layer>' or 'fallback', with time-sample counts.")
+    parser.add_argument("stage", metavar="STAGE", help="stage to inspect")
+    parser.add_argument("--authored", action="store_true",
+                        help="show only authored properties")
+    parser.set_defaults(func=run)
+
+
+def inspect_file(stage: str, authored: bool = False) -> str:
+    """The text that ``inspect`` prints for the stage file ``stage``."""
+    import os
+
+    if not os.path.isfile(stage):
+        raise WrinkleError(f"{stage}: stage file does not exist")
+    return format_reports(inspect_stage(open_stage(stage)), authored_only=authored)
+
+
+def run(args: argparse.Namespace) -> int:
+    print(inspect_file(args.stage, authored=args.authored), file=sys.stdout)
+    return 0

@@ -1,0 +1,36 @@
+"""``usdskin-wrinkles validate``: our validators plus USD's standard ones."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..validation import validate_file
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "validate", help="check a stage with the skin-wrinkle and USD validators",
+        description="Run the skin-wrinkle validators and USD's standard validators "
+        "(UsdValidation) on STAGE. Prints one line per problem "
+        "('error|warning: PRIM.PROPERTY: message'); exits 1 if there is any error, "
+        "0 otherwise (warnings alone exit 0).")
+    parser.add_argument("stage", metavar="STAGE", help="stage to check")
+    parser.add_argument("--ours-only", action="store_true",
+                        help="run only the skin-wrinkle validators")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    issues = validate_file(args.stage, standard=not args.ours_only)
+    quiet = getattr(args, "quiet", False)
+    for issue in issues:
+        if quiet and not issue.is_error:
+            continue
+        print(issue, file=sys.stdout)
+    n_errors = sum(i.is_error for i in issues)
+    if not quiet:
+        n_warn = len(issues) - n_errors
+        status = "clean" if not issues else f"{n_errors} error(s), {n_warn} warning(s)"
+        print(f"{args.stage}: {status}", file=sys.stderr)
+    return 1 if n_errors else 0

@@ -1,0 +1,563 @@
+"""UsdValidation validators for the skin-wrinkle schemas, and :func:`validate_stage`.
+
+Importing this module registers four Python prim validators with USD's
+``UsdValidation.ValidationRegistry`` (keyword ``skinWrinkles``), so any tool that
+builds a ``ValidationContext`` from ``GetOrLoadAllValidators()`` after the import
+runs them next to USD's own:
+
+``skinWrinklesValidators:SkinWrinklesAPIChecker``
+    schema type ``SkinWrinklesSkinWrinklesAPI``: parameter ranges of paper 3.1.1
+    (levels r in 1..6 of eq. 3, exponent n > 0 of eq. 2, alpha in [0, 1] of
+    eq. 3, cellSize > 0, levelRatio in (0, 1)), the plane-stress constants of
+    3.2.1 (E > 0, poissonRatio in [0, 0.5)), allowed tokens, the texture-space
+    primvar and the rest pose size.
+``skinWrinklesValidators:WrinkleCurveChecker``
+    every ``SkinWrinkleCurveAPI:<name>`` instance (paper 3.1.2): at least two
+    control points, not both ``points`` and ``uvPoints``, bandSize > 0 (eq. 4),
+    degree 1..5, non-negative heights.
+``skinWrinklesValidators:MuscleChecker``
+    every ``SkinMuscleAPI:<name>``: radius > 0, a path of at least two points,
+    contraction in [0, 1] at the default and at every time sample.
+``skinWrinklesValidators:AppliedSchemaChecker``
+    our schemas only on Mesh prims; curves or muscles without SkinWrinklesAPI are
+    ignored by the processor (warning).
+
+UsdValidation matches a validator's ``schemaTypes`` against applied schema names
+exactly, which never matches a multiple-apply instance (``SkinWrinkleCurveAPI:brow``),
+so the curve, muscle and applied-schema checkers run on every prim and return
+at once for prims without our schemas.
+
+Every error's site is the offending property (or the prim), and its message
+starts with the property name, so one line names prim, property and problem.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdValidation
+
+from .errors import WrinkleError
+from .schema import SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
+
+__all__ = [
+    "Issue",
+    "VALIDATOR_NAMES",
+    "KEYWORD",
+    "register_validators",
+    "our_validators",
+    "validate_stage",
+    "validate_prim",
+    "validate_file",
+]
+
+log = logging.getLogger("usdskin_wrinkles.validation")
+
+KEYWORD = "skinWrinkles"
+_PREFIX = "skinWrinklesValidators"
+API_CHECKER = f"{_PREFIX}:SkinWrinklesAPIChecker"
+CURVE_CHECKER = f"{_PREFIX}:WrinkleCurveChecker"
+MUSCLE_CHECKER = f"{_PREFIX}:MuscleChecker"
+APPLIED_CHECKER = f"{_PREFIX}:AppliedSchemaChecker"
+VALIDATOR_NAMES = (API_CHECKER, CURVE_CHECKER, MUSCLE_CHECKER, APPLIED_CHECKER)
+
+_ERROR = UsdValidation.ValidationErrorType.Error
+_WARN = UsdValidation.ValidationErrorType.Warn
+_SEVERITY = {
+    UsdValidation.ValidationErrorType.Error: "error",
+    UsdValidation.ValidationErrorType.Warn: "warning",
+    UsdValidation.ValidationErrorType.Info: "info",
+}
+_OUR_SCHEMAS = ("SkinWrinklesAPI", "SkinWrinkleCurveAPI", "SkinMuscleAPI")
+
+
+@dataclass(frozen=True, order=True)
+class Issue:
+    """One validation problem.
+
+    ``severity`` is ``"error"``, ``"warning"`` or ``"info"``; ``prim`` the prim
+    path (or a layer identifier for layer-level problems); ``property`` the
+    property name or ``""``; ``name`` the error's identifier
+    (``"<validator>.<ErrorName>"``).
+    """
+
+    prim: str
+    property: str
+    severity: str
+    message: str
+    name: str = ""
+
+    @property
+    def is_error(self) -> bool:
+        return self.severity == "error"
+
+    @property
+    def error_name(self) -> str:
+        """The error name without the validator (``"LevelsOutOfRange"``)."""
+        return self.name.rsplit(".", 1)[-1]
+
+    def where(self) -> str:
+        return f"{self.prim}.{self.property}" if self.property else self.prim
+
+    def __str__(self) -> str:
+        return f"{self.severity}: {self.where()}: {self.message}"
+
+
+# --------------------------------------------------------------------------- #
+# checks                                                                        #
+# --------------------------------------------------------------------------- #
+
+
+@dataclass(frozen=True)
+class _Range:
+    """A closed/open numeric interval with a readable form, e.g. ``[0, 0.5)``."""
+
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def __contains__(self, x: float) -> bool:
+        if not math.isfinite(x):
+            return False
+        above = x > self.lo if self.lo_open else x >= self.lo
+        below = x < self.hi if self.hi_open else x <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        if self.hi == math.inf:
+            return f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        return (f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}"
+                f"{')' if self.hi_open else ']'}")
+
+
+def _positive() -> _Range:
+    return _Range(0.0, math.inf, lo_open=True)
+
+
+def _non_negative() -> _Range:
+    return _Range(0.0)
+
+
+# base name -> (error name, allowed range)
+_API_RANGES: dict[str, tuple[str, _Range]] = {
+    "resolution": ("ResolutionOutOfRange", _Range(1, 65536)),
+    "micro:levels": ("LevelsOutOfRange", _Range(1, 6)),
+    "micro:cellSize": ("CellSizeNotPositive", _positive()),
+    "micro:levelRatio": ("LevelRatioOutOfRange", _Range(0.0, 1.0, True, True)),
+    "micro:ridgeHeight": ("RidgeHeightNegative", _non_negative()),
+    "micro:exponent": ("ExponentNotPositive", _positive()),
+    "micro:alpha": ("AlphaOutOfRange", _Range(0.0, 1.0)),
+    "micro:minAngle": ("MinAngleOutOfRange", _Range(0.0, 60.0, hi_open=True)),
+    "micro:anisotropy": ("AnisotropyBelowOne", _Range(1.0)),
+    "youngsModulus": ("YoungsModulusNotPositive", _positive()),
+    "poissonRatio": ("PoissonRatioOutOfRange", _Range(0.0, 0.5, hi_open=True)),
+}
+_CURVE_RANGES: dict[str, tuple[str, _Range]] = {
+    "bandSize": ("BandSizeNotPositive", _positive()),
+    "degree": ("DegreeOutOfRange", _Range(1, 5)),
+    "depth": ("DepthNegative", _non_negative()),
+    "bulgeHeight": ("BulgeHeightNegative", _non_negative()),
+    "gain": ("GainNegative", _non_negative()),
+    "threshold": ("ThresholdNegative", _non_negative()),
+    "deviation": ("DeviationNegative", _non_negative()),
+}
+_MUSCLE_RANGES: dict[str, tuple[str, _Range]] = {
+    "radius": ("RadiusNotPositive", _positive()),
+    "falloff": ("FalloffNegative", _non_negative()),
+    "maxStrain": ("MaxStrainOutOfRange", _Range(0.0, 1.0, hi_open=True)),
+    "contraction": ("ContractionOutOfRange", _Range(0.0, 1.0)),
+}
+
+
+class _Collector:
+    """Builds ``UsdValidation.ValidationError`` objects for one prim."""
+
+    def __init__(self, prim: Usd.Prim) -> None:
+        self.prim = prim
+        self.stage = prim.GetStage()
+        self.errors: list[UsdValidation.ValidationError] = []
+
+    def add(self, name: str, prop: str | None, message: str, kind: Any = _ERROR) -> None:
+        path = self.prim.GetPath()
+        site_path = path.AppendProperty(prop) if prop else path
+        site = UsdValidation.ValidationErrorSite(self.stage, site_path)
+        text = f"{prop}: {message}" if prop else message
+        self.errors.append(UsdValidation.ValidationError(name, kind, [site], text))
+
+
+def _samples(attr: Usd.Attribute, time_range: UsdValidation.ValidationTimeRange | None
+             ) -> Iterator[tuple[Usd.TimeCode, Any]]:
+    """(time, value) at the default (or fallback) and at every time sample in range."""
+    include_default = time_range is None or time_range.IncludesTimeCodeDefault()
+    interval = time_range.GetInterval() if time_range is not None else Gf.Interval.GetFullInterval()
+    if include_default:
+        value = attr.Get(Usd.TimeCode.Default())
+        if value is not None:
+            yield Usd.TimeCode.Default(), value
+    for t in attr.GetTimeSamples():
+        if interval.Contains(t):
+            yield Usd.TimeCode(t), attr.Get(t)
+
+
+def _when(t: Usd.TimeCode) -> str:
+    return "" if t.IsDefault() else f" at time {t.GetValue():g}"
+
+
+def _check_ranges(out: _Collector, api: Any, ranges: dict[str, tuple[str, _Range]],
+                  time_range: Any) -> None:
+    for base, (err, allowed) in ranges.items():
+        attr = out.prim.GetAttribute(api.GetPropertyName(base))
+        if not attr:
+            continue
+        for t, value in _samples(attr, time_range):
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                out.add(err, attr.GetName(), f"expected a number, got {value!r}{_when(t)}")
+                continue
+            if number not in allowed:
+                out.add(err, attr.GetName(), f"must be {_in(allowed)}, got {value:g}{_when(t)}")
+
+
+def _in(allowed: _Range) -> str:
+    text = str(allowed)
+    return text if text[0] in "<>" else f"in {text}"
+
+
+def _check_tokens(out: _Collector, api: Any) -> None:
+    for info in type(api).GetSchemaPropertyInfos():
+        if not info.allowed_tokens:
+            continue
+        attr = out.prim.GetAttribute(api.GetPropertyName(info.base))
+        value = attr.Get() if attr else None
+        if value is not None and str(value) not in info.allowed_tokens:
+            out.add("InvalidToken", attr.GetName(),
+                    f"{str(value)!r} is not one of {', '.join(info.allowed_tokens)}")
+
+
+def _authored(attr: Usd.Attribute) -> bool:
+    return bool(attr) and attr.HasAuthoredValue()
+
+
+# --------------------------------------------------------------------------- #
+# SkinWrinklesAPI                                                               #
+# --------------------------------------------------------------------------- #
+
+_UV_WARN_TYPES = {
+    Sdf.ValueTypeNames.Float2Array: "float2[]",
+    Sdf.ValueTypeNames.Double2Array: "double2[]",
+    Sdf.ValueTypeNames.Half2Array: "half2[]",
+    Sdf.ValueTypeNames.TexCoord2dArray: "texCoord2d[]",
+    Sdf.ValueTypeNames.TexCoord2hArray: "texCoord2h[]",
+}
+
+
+def _check_uv_primvar(out: _Collector, api: SkinWrinklesAPI) -> None:
+    """The texture-space primvar of projection 'uv' (paper 3.1.2)."""
+    projection = str(api.GetProjectionAttr().Get() or "uv")
+    if projection in ("planar", "cylindrical"):
+        return
+    uv_attr = api.GetUvPrimvarAttr()
+    name = str(uv_attr.Get() or "")
+    if not name or not Sdf.Path.IsValidNamespacedIdentifier(name):
+        out.add("UvPrimvarMissing", uv_attr.GetName(),
+                f"{name!r} is not a valid primvar name")
+        return
+    primvar = UsdGeom.PrimvarsAPI(out.prim).GetPrimvar(name)
+    if not primvar or not primvar.HasValue():
+        out.add("UvPrimvarMissing", uv_attr.GetName(),
+                f"primvar 'primvars:{name}' does not exist on the mesh; author it or "
+                "set skinWrinkles:projection to planar or cylindrical")
+        return
+    prop = primvar.GetAttr().GetName()
+    type_name = primvar.GetTypeName()
+    if type_name == Sdf.ValueTypeNames.TexCoord2fArray:
+        pass
+    elif type_name in _UV_WARN_TYPES:
+        out.add("UvPrimvarRole", prop,
+                f"is {_UV_WARN_TYPES[type_name]}, expected texCoord2f[] (read as texture "
+                "coordinates anyway)", _WARN)
+    else:
+        out.add("UvPrimvarType", prop, f"is {type_name}, expected texCoord2f[]")
+        return
+    interpolation = primvar.GetInterpolation()
+    if interpolation not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying,
+                             UsdGeom.Tokens.faceVarying):
+        out.add("UvPrimvarInterpolation", prop,
+                f"has {interpolation} interpolation, expected vertex or faceVarying")
+        return
+    mesh = UsdGeom.Mesh(out.prim)
+    if interpolation == UsdGeom.Tokens.faceVarying:
+        counts = mesh.GetFaceVertexCountsAttr().Get()
+        expected = int(sum(counts)) if counts is not None else None
+    else:
+        points = mesh.GetPointsAttr().Get()
+        expected = len(points) if points is not None else None
+    values = primvar.Get()
+    n_values = len(values) if values is not None else 0
+    indices = primvar.GetIndices() if primvar.IsIndexed() else None
+    if indices is not None and len(indices):
+        lo, hi = min(indices), max(indices)
+        if lo < 0 or hi >= n_values:
+            out.add("UvPrimvarIndices", prop,
+                    f"indices reach {hi if hi >= n_values else lo}, outside 0..{n_values - 1}")
+        n_elements = len(indices)
+    else:
+        n_elements = n_values
+    if expected is not None and n_elements != expected:
+        out.add("UvPrimvarSize", prop,
+                f"has {n_elements} {interpolation} elements, the mesh needs {expected}")
+
+
+def _check_rest_points(out: _Collector, api: SkinWrinklesAPI) -> None:
+    attr = api.GetRestPointsAttr()
+    if not _authored(attr):
+        return
+    rest = attr.Get()
+    points = UsdGeom.Mesh(out.prim).GetPointsAttr().Get()
+    if rest is not None and points is not None and len(rest) != len(points):
+        out.add("RestPointsSize", attr.GetName(),
+                f"has {len(rest)} points, the mesh has {len(points)}")
+
+
+def _api_task(prim: Usd.Prim, time_range: Any) -> list:
+    out = _Collector(prim)
+    api = SkinWrinklesAPI(prim)
+    if not prim.IsA(UsdGeom.Mesh):
+        return []  # reported by the applied-schema checker
+    _check_ranges(out, api, _API_RANGES, time_range)
+    _check_tokens(out, api)
+    _check_uv_primvar(out, api)
+    _check_rest_points(out, api)
+    return out.errors
+
+
+# --------------------------------------------------------------------------- #
+# SkinWrinkleCurveAPI / SkinMuscleAPI                                           #
+# --------------------------------------------------------------------------- #
+
+
+def _instances(prim: Usd.Prim, schema: str) -> list[str]:
+    out = []
+    for applied in prim.GetAppliedSchemas():
+        name, _, instance = applied.partition(":")
+        if name == schema and instance:
+            out.append(instance)
+    return out
+
+
+def _check_curve(out: _Collector, curve: SkinWrinkleCurveAPI, time_range: Any) -> None:
+    _check_ranges(out, curve, _CURVE_RANGES, time_range)
+    _check_tokens(out, curve)
+    points = curve.GetPointsAttr()
+    uv_points = curve.GetUvPointsAttr()
+    has_points, has_uv = _authored(points), _authored(uv_points)
+    if has_points and has_uv:
+        out.add("PointsAndUvPoints", uv_points.GetName(),
+                f"both {points.GetName()} and uvPoints are authored; author only one")
+        return
+    if not has_points and not has_uv:
+        out.add("TooFewPoints", uv_points.GetName(),
+                "no control points: author uvPoints (texture space) or points "
+                "(rest surface), at least 2")
+        return
+    attr = points if has_points else uv_points
+    for t, value in _samples(attr, time_range):
+        if value is None or len(value) < 2:
+            n = 0 if value is None else len(value)
+            out.add("TooFewPoints", attr.GetName(),
+                    f"has {n} control point{'s' if n != 1 else ''}{_when(t)}, needs at least 2")
+        elif not all(math.isfinite(c) for p in value for c in p):
+            out.add("NonFinitePoints", attr.GetName(), f"has non-finite coordinates{_when(t)}")
+
+
+def _check_muscle(out: _Collector, muscle: SkinMuscleAPI, time_range: Any) -> None:
+    _check_ranges(out, muscle, _MUSCLE_RANGES, time_range)
+    path = muscle.GetPathAttr()
+    values = list(_samples(path, time_range)) if path else []
+    if not values:
+        out.add("PathTooShort", path.GetName(), "has no points, needs at least 2")
+    for t, value in values:
+        if value is None or len(value) < 2:
+            n = 0 if value is None else len(value)
+            out.add("PathTooShort", path.GetName(),
+                    f"has {n} point{'s' if n != 1 else ''}{_when(t)}, needs at least 2")
+
+
+def _curve_task(prim: Usd.Prim, time_range: Any) -> list:
+    names = _instances(prim, "SkinWrinkleCurveAPI")
+    if not names or not prim.IsA(UsdGeom.Mesh):
+        return []
+    out = _Collector(prim)
+    for name in names:
+        _check_curve(out, SkinWrinkleCurveAPI(prim, name), time_range)
+    return out.errors
+
+
+def _muscle_task(prim: Usd.Prim, time_range: Any) -> list:
+    names = _instances(prim, "SkinMuscleAPI")
+    if not names or not prim.IsA(UsdGeom.Mesh):
+        return []
+    out = _Collector(prim)
+    for name in names:
+        _check_muscle(out, SkinMuscleAPI(prim, name), time_range)
+    return out.errors
+
+
+def _applied_task(prim: Usd.Prim, time_range: Any) -> list:
+    ours = [a for a in prim.GetAppliedSchemas() if a.partition(":")[0] in _OUR_SCHEMAS]
+    if not ours:
+        return []
+    out = _Collector(prim)
+    if not prim.IsA(UsdGeom.Mesh):
+        out.add("NotAMesh", None,
+                f"{', '.join(ours)} applied to a {prim.GetTypeName() or 'typeless prim'}; "
+                "the skin-wrinkle schemas apply only to Mesh")
+    elif "SkinWrinklesAPI" not in ours:
+        out.add("MissingSkinWrinklesAPI", None,
+                f"{', '.join(ours)} without SkinWrinklesAPI: the processor ignores this mesh",
+                _WARN)
+    return out.errors
+
+
+# --------------------------------------------------------------------------- #
+# registration                                                                  #
+# --------------------------------------------------------------------------- #
+
+
+def _guarded(name: str, task: Callable[[Usd.Prim, Any], list]) -> Callable[[Usd.Prim, Any], list]:
+    """Turn a crash inside a validator into one error instead of a lost traceback."""
+
+    def run(prim: Usd.Prim, time_range: Any) -> list:
+        try:
+            return task(prim, time_range)
+        except Exception as exc:  # noqa: BLE001
+            log.debug("validator %s failed on %s", name, prim.GetPath(), exc_info=True)
+            out = _Collector(prim)
+            out.add("ValidatorFailed", None, f"{name} failed: {type(exc).__name__}: {exc}")
+            return out.errors
+
+    return run
+
+
+_SPECS = (
+    (API_CHECKER, ["SkinWrinklesSkinWrinklesAPI"], _api_task,
+     "SkinWrinklesAPI parameter ranges (paper 3.1.1 eqs. 1-3, 3.2.1), allowed tokens, "
+     "the texCoord2f uvPrimvar and the rest pose size."),
+    (CURVE_CHECKER, [], _curve_task,
+     "Every SkinWrinkleCurveAPI instance (paper 3.1.2): >= 2 control points, not both "
+     "points and uvPoints, bandSize > 0, degree 1..5, non-negative heights."),
+    (MUSCLE_CHECKER, [], _muscle_task,
+     "Every SkinMuscleAPI instance: radius > 0, path >= 2 points, contraction in [0, 1] "
+     "at every time sample."),
+    (APPLIED_CHECKER, [], _applied_task,
+     "Skin-wrinkle schemas only on Mesh prims; curves and muscles need SkinWrinklesAPI."),
+)
+
+
+def register_validators() -> None:
+    """Register our validators with ``UsdValidation.ValidationRegistry`` (idempotent)."""
+    registry = UsdValidation.ValidationRegistry()
+    for name, schema_types, task, doc in _SPECS:
+        if registry.HasValidator(name):
+            continue
+        metadata = UsdValidation.ValidatorMetadata(
+            name=name,
+            doc=doc,
+            keywords=[KEYWORD],
+            schemaTypes=schema_types,
+            isTimeDependent=name == MUSCLE_CHECKER,
+        )
+        registry.RegisterPrimValidator(metadata, _guarded(name, task))
+
+
+def our_validators() -> list:
+    """The four skin-wrinkle validators (``UsdValidation.Validator`` objects)."""
+    register_validators()
+    registry = UsdValidation.ValidationRegistry()
+    return [registry.GetOrLoadValidatorByName(name) for name in VALIDATOR_NAMES]
+
+
+def _to_issue(error: Any) -> Issue:
+    severity = _SEVERITY.get(error.GetType(), "error")
+    sites = error.GetSites()
+    prim, prop = "", ""
+    for site in sites:
+        if site.IsProperty():
+            prop = site.GetProperty().GetName()
+            prim = str(site.GetProperty().GetPrimPath())
+            break
+        if site.IsPrim():
+            prim = str(site.GetPrim().GetPath())
+            break
+        layer = site.GetLayer()
+        if layer:
+            prim = layer.identifier
+            break
+    message = error.GetMessage()
+    validator = error.GetValidator()
+    vname = validator.GetMetadata().name if validator else ""
+    if vname in VALIDATOR_NAMES and prop and message.startswith(prop + ": "):
+        message = message[len(prop) + 2:]
+    return Issue(prim=prim or "/", property=prop, severity=severity, message=message,
+                 name=f"{vname}.{error.GetName()}" if vname else str(error.GetName()))
+
+
+def _run(validators: Iterable[Any], target: Any, time_range: Any = None) -> list[Issue]:
+    context = UsdValidation.ValidationContext(list(validators))
+    if isinstance(target, list):
+        errors = context.Validate(target, time_range or UsdValidation.ValidationTimeRange())
+    elif time_range is not None:
+        errors = context.Validate(target, time_range)
+    else:
+        errors = context.Validate(target)
+    issues = {_to_issue(e) for e in errors if not e.HasNoError()}
+    order = {"error": 0, "warning": 1, "info": 2}
+    return sorted(issues, key=lambda i: (i.prim, i.property, order.get(i.severity, 3), i.message))
+
+
+def validate_stage(stage: Usd.Stage, *, standard: bool = True,
+                   time_range: UsdValidation.ValidationTimeRange | None = None) -> list[Issue]:
+    """Run our validators, plus USD's standard ones when ``standard``, on ``stage``.
+
+    Returns the problems sorted by prim path and property (an empty list when
+    clean). ``time_range`` limits which time samples are checked (default: all).
+    """
+    register_validators()
+    if standard:
+        validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    else:
+        validators = our_validators()
+    return _run(validators, stage, time_range)
+
+
+def validate_file(path: str | os.PathLike, *, standard: bool = True) -> list[Issue]:
+    """Open the stage at ``path`` and :func:`validate_stage` it.
+
+    Raises :class:`WrinkleError` when the file is missing or cannot be opened.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise WrinkleError(f"{path}: stage file does not exist")
+    try:
+        stage = Usd.Stage.Open(path)
+    except Tf.ErrorException as exc:
+        lines = str(exc).strip().splitlines()
+        raise WrinkleError(f"{path}: cannot open stage: {lines[-1] if lines else exc}") from None
+    if stage is None:
+        raise WrinkleError(f"{path}: cannot open stage")
+    return validate_stage(stage, standard=standard)
+
+
+def validate_prim(prim: Usd.Prim) -> list[Issue]:
+    """Run only our validators on one prim (used by ``apply`` before writing)."""
+    return _run(our_validators(), [prim])
+
+
+register_validators()
