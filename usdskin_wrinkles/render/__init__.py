@@ -1,0 +1,28 @@
+"""Headless Storm (real Hydra) previews of stages.
+
+:func:`render_stage` runs ``storm_worker.py`` under the render venv's Python
+(the pxr build bundled in the ``bpy`` wheel, DESIGN §6); usd-core and that pxr
+never share a process. See docs/render.md.
+"""
+
+from __future__ import annotations
+
+from .storm import (
+    camera_for,
+    frame_label,
+    project_points,
+    read_manifest,
+    render_available,
+    render_python,
+    render_stage,
+)
+
+__all__ = [
+    "camera_for",
+    "frame_label",
+    "project_points",
+    "read_manifest",
+    "render_available",
+    "render_python",
+    "render_stage",
+]
