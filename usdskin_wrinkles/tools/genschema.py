@@ -1,0 +1,99 @@
+"""Regenerate ``plugins/skinWrinkles`` from ``schema/schema.usda`` with usd-core's
+own ``pxr/Usd/usdGenSchema.py`` (run as a subprocess; it needs jinja2).
+
+    python -m usdskin_wrinkles.tools.genschema            # regenerate (make schema)
+    python -m usdskin_wrinkles.tools.genschema --check    # exit 1 if the plugin is stale
+
+``--check`` runs usdGenSchema with ``-v`` (validate): it writes nothing and
+exits non-zero when a regeneration would change ``plugInfo.json`` or
+``generatedSchema.usda``. The ``ResourcePath``/``Root`` edits of DESIGN §6
+survive regeneration, so a clean checkout passes the check.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["usdgenschema_script", "run_usdgenschema", "main", "REPO"]
+
+REPO = Path(__file__).resolve().parents[2]
+SCHEMA = REPO / "schema" / "schema.usda"
+PLUGIN = REPO / "plugins" / "skinWrinkles"
+
+
+def usdgenschema_script() -> Path:
+    """Path of usd-core's ``pxr/Usd/usdGenSchema.py``, found without importing pxr."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("pxr")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("usd-core (pxr) is not installed")
+    for location in spec.submodule_search_locations:
+        script = Path(location) / "Usd" / "usdGenSchema.py"
+        if script.is_file():
+            return script
+    raise RuntimeError("pxr/Usd/usdGenSchema.py not found in the installed usd-core")
+
+
+def run_usdgenschema(schema: str | os.PathLike = SCHEMA, plugin: str | os.PathLike = PLUGIN,
+                     check: bool = False, quiet: bool = False) -> subprocess.CompletedProcess:
+    """Run usdGenSchema on ``schema`` into ``plugin`` (``check``: validate only).
+
+    The child gets no ``PXR_PLUGINPATH_NAME`` entry for our plugin, so the
+    checked-in ``generatedSchema.usda`` cannot feed into its own regeneration.
+    """
+    env = dict(os.environ)
+    ours = {str(Path(plugin).resolve()), str(PLUGIN)}
+    paths = [p for p in env.get("PXR_PLUGINPATH_NAME", "").split(os.pathsep)
+             if p and str(Path(p).resolve()) not in ours]
+    if paths:
+        env["PXR_PLUGINPATH_NAME"] = os.pathsep.join(paths)
+    else:
+        env.pop("PXR_PLUGINPATH_NAME", None)
+    cmd = [sys.executable, str(usdgenschema_script())]
+    if check:
+        cmd.append("-v")
+    if quiet:
+        cmd.append("-q")
+    cmd += [str(schema), str(plugin)]
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m usdskin_wrinkles.tools.genschema",
+        description="Regenerate plugins/skinWrinkles from schema/schema.usda with usdGenSchema.")
+    parser.add_argument("--check", action="store_true",
+                        help="validate only (usdGenSchema -v): exit 1 if the plugin is stale")
+    parser.add_argument("--schema", default=str(SCHEMA), help="schema.usda to read")
+    parser.add_argument("--plugin", default=str(PLUGIN), help="plugin folder to (re)generate")
+    args = parser.parse_args(argv)
+    files = [Path(args.plugin) / name for name in ("plugInfo.json", "generatedSchema.usda")]
+    before = [f.read_bytes() if f.is_file() else None for f in files]
+    proc = run_usdgenschema(args.schema, args.plugin, check=args.check)
+    if proc.returncode != 0:
+        # usdGenSchema's build-file warnings and its env banner are noise here
+        noise = ("WARNING: File", "#")
+        for stream, text in ((sys.stdout, proc.stdout), (sys.stderr, proc.stderr)):
+            kept = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith(noise)]
+            if kept:
+                print("\n".join(kept), file=stream)
+        what = "is stale: run `make schema`" if args.check else "could not be generated"
+        print(f"genschema: {args.plugin} {what}", file=sys.stderr)
+        return 1
+    after = [f.read_bytes() if f.is_file() else None for f in files]
+    changed = [f.name for f, a, b in zip(files, before, after, strict=True) if a != b]
+    if changed:
+        print(f"genschema: regenerated {', '.join(changed)} in {args.plugin}")
+    else:
+        print(f"genschema: {args.plugin} is up to date")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
