@@ -1,0 +1,143 @@
+"""An animated forehead-like skin patch with two expressive wrinkle curves.
+
+The patch (10 × 6 cm, gently curved like a forehead, centimetres) is compressed
+vertically, across two horizontal wrinkle lines, over 24 frames: relaxed →
+compressed (frame 12) → relaxed. The compression is a smooth band around the
+lines (frontalis-like brow raise), so the skin outside it barely moves.
+
+Usage::
+
+    python examples/forehead.py OUT_DIR        # writes OUT_DIR/forehead.usda
+
+``build(out_dir) -> Path`` is used by ``examples/demo.py`` and the tests.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import usdskin_wrinkles  # noqa: F401  (registers the schema plugin first)
+
+WIDTH, HEIGHT = 10.0, 6.0  # cm
+NX, NY = 41, 31
+FRAMES = 24
+MAX_COMPRESSION = 0.35  # 1 − smallest vertical stretch at the band centre
+BAND_CENTRE, BAND_WIDTH = 3.0, 1.2  # cm
+CURVE_Y = (2.6, 3.4)  # cm, the two wrinkle lines
+
+
+def grid() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Rest points ``(V, 3)``, quad counts, indices and per-vertex UVs ``(V, 2)``."""
+    x = np.linspace(-WIDTH / 2, WIDTH / 2, NX)
+    y = np.linspace(0.0, HEIGHT, NY)
+    xx, yy = np.meshgrid(x, y)
+    zz = -(xx**2) / 40.0  # forehead-like curvature about the vertical axis
+    pts = np.stack([xx, yy, zz], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(NY - 1), np.arange(NX - 1), indexing="ij")
+    v0 = (i * NX + j).reshape(-1)
+    quads = np.stack([v0, v0 + 1, v0 + NX + 1, v0 + NX], axis=1)
+    counts = np.full(len(quads), 4)
+    uv = np.stack([(xx + WIDTH / 2) / WIDTH * 0.9 + 0.05,
+                   yy / WIDTH * 0.9 + 0.05 + (1 - HEIGHT / WIDTH * 0.9 - 0.1) / 2], -1)
+    return pts, counts, quads.reshape(-1), uv.reshape(-1, 2)
+
+
+def amount(frame: float) -> float:
+    """Compression amount in [0, 1]: 0 at frames 0 and 24, 1 at frame 12."""
+    return float(np.sin(np.pi * np.clip(frame, 0, FRAMES) / FRAMES) ** 2)
+
+
+def deform(rest: np.ndarray, a: float) -> np.ndarray:
+    """Compress vertically around the band: dy'/dy = 1 − a·c·exp(−((y−yc)/w)²)."""
+    from scipy.special import erf
+
+    y = rest[:, 1]
+    c = MAX_COMPRESSION * a
+    w = BAND_WIDTH
+    integral = w * np.sqrt(np.pi) / 2 * (erf((y - BAND_CENTRE) / w) - erf(-BAND_CENTRE / w))
+    out = rest.copy()
+    out[:, 1] = y - c * integral
+    return out
+
+
+def curve_uv(y_cm: float) -> np.ndarray:
+    """uvPoints of a horizontal wrinkle at height ``y_cm`` spanning most of the patch."""
+    _, _, _, uv = grid()
+    x = np.array([-3.5, -1.5, 0.5, 2.5, 3.5])
+    s = (x + WIDTH / 2) / WIDTH * 0.9 + 0.05
+    t0 = uv[:, 1].min()
+    t = t0 + y_cm / WIDTH * 0.9 + 0.01 * np.sin(x)  # a gentle natural wave
+    return np.stack([s, t], axis=1)
+
+
+def build(out_dir: str | Path, frames: int = FRAMES, resolution: int = 256) -> Path:
+    """Write ``out_dir/forehead.usda`` and return its path."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+
+    from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "forehead.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    stage.SetMetadata("upAxis", "Y")
+    stage.SetMetadata("metersPerUnit", 0.01)
+    stage.SetTimeCodesPerSecond(24)
+    stage.SetFramesPerSecond(24)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(frames)
+    root = UsdGeom.Xform.Define(stage, "/Forehead")
+    stage.SetDefaultPrim(root.GetPrim())
+    rest, counts, indices, uv = grid()
+    mesh = UsdGeom.Mesh.Define(stage, "/Forehead/Skin")
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    pts = mesh.CreatePointsAttr()
+    pts.Set(Vt.Vec3fArray.FromNumpy(rest.astype(np.float32)))
+    for f in range(frames + 1):
+        pts.Set(Vt.Vec3fArray.FromNumpy(deform(rest, amount(f)).astype(np.float32)), f)
+    mesh.CreateExtentAttr([(-WIDTH / 2, 0, -1.0), (WIDTH / 2, HEIGHT, 0.1)])
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                 UsdGeom.Tokens.vertex)
+    st.Set(Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
+    mesh.CreateDoubleSidedAttr(True)
+
+    # a PreviewSurface material whose other inputs the processor must keep
+    mat = UsdShade.Material.Define(stage, "/Forehead/Looks/SkinMat")
+    shader = UsdShade.Shader.Define(stage, "/Forehead/Looks/SkinMat/Surface")
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.85, 0.66, 0.56))
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.55)
+    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+
+    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
+    api.CreateResolutionAttr(resolution)
+    api.CreateMicroLevelsAttr(2)
+    api.CreateMicroCellSizeAttr(0.6)
+    api.CreateMicroRidgeHeightAttr(0.004)
+    for name, y in zip(("browLineLow", "browLineHigh"), CURVE_Y, strict=True):
+        c = SkinWrinkleCurveAPI.Apply(mesh.GetPrim(), name)
+        c.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(curve_uv(y).astype(np.float32)))
+        c.CreateTypeAttr("expressive")
+        c.CreateBandSizeAttr(0.35)
+        c.CreateDepthAttr(0.01)
+        c.CreateBulgeHeightAttr(0.12)
+        c.CreateGainAttr(0.6)
+
+    cam = UsdGeom.Camera.Define(stage, "/Forehead/Camera")
+    cam.CreateFocalLengthAttr(35.0)
+    cam.CreateHorizontalApertureAttr(36.0)
+    cam.CreateVerticalApertureAttr(24.0)
+    cam.AddTranslateOp().Set(Gf.Vec3d(0.0, HEIGHT / 2, 14.0))
+    stage.GetRootLayer().Save()
+    return path
+
+
+if __name__ == "__main__":  # pragma: no cover
+    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("out/forehead")
+    print(build(target))

@@ -1,0 +1,1044 @@
+"""The processor: bake static and dynamic wrinkles of a stage (DESIGN §5, paper §3).
+
+``process_stage(INPUT, OUTPUT, ...)`` reads every mesh with ``SkinWrinklesAPI``
+(or the prims given), and:
+
+1. once per mesh: texture space (UV raster per UDIM tile, per-texel world size,
+   padding), curve polylines (B-spline fit, projection to UV, deviation), the
+   static base height = micro structure (paper §3.1.1, macro polylines as
+   constraints) − macro furrows, and the band geometry of every curve (eq. 4);
+2. pass 1 over frames, in this process and streaming (flat memory): deformed
+   points → strain analysis (primvars) and, per expressive curve, the stretch
+   across the wrinkle at every polyline sample → bulge heights (l0² = l² + d²);
+   optional temporal smoothing of the heights over all frames;
+3. pass 2 over frames, in ``jobs`` worker processes: height = base + bulge bands
+   scaled by the frame's per-sample heights (only band windows are recomputed),
+   normals from the per-texel world size, padding, atomic texture writes. A
+   frame's textures depend only on the static plan and the frame's heights, so
+   the bytes are identical whatever ``jobs`` is;
+4. the output layer(s), written last and atomically, then UsdValidation.
+
+Farm splitting: run chunks with ``frames="A:B"`` and ``write_layer=False`` into a
+shared texture folder, then one final run over all frames with
+``reuse_textures=True``, which skips frames whose textures exist and writes the
+layer (see docs/processor.md).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import signal
+import sys
+import tempfile
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import WrinkleError
+
+log = logging.getLogger("usdskin_wrinkles.process")
+
+__all__ = ["process_stage", "ProcessSummary", "parse_frames", "texture_name"]
+
+# ----------------------------------------------------------------------------------
+# frames and names
+# ----------------------------------------------------------------------------------
+
+
+def parse_frames(spec: str | None) -> tuple[float, float, float] | None:
+    """Parse ``A:B[:STEP]`` (or ``A`` for one frame; ``None``/``"all"`` → default range)."""
+    if spec is None or str(spec).strip().lower() in ("", "all"):
+        return None
+    parts = str(spec).split(":")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise WrinkleError(f"--frames {spec!r}: expected A:B[:STEP] with numbers") from None
+    if len(vals) == 1:
+        vals = [vals[0], vals[0], 1.0]
+    elif len(vals) == 2:
+        vals.append(1.0)
+    elif len(vals) != 3:
+        raise WrinkleError(f"--frames {spec!r}: expected A:B[:STEP]")
+    a, b, step = vals
+    if not (math.isfinite(a) and math.isfinite(b) and step > 0 and b >= a):
+        raise WrinkleError(f"--frames {spec!r}: need A <= B and STEP > 0")
+    return a, b, step
+
+
+def frame_label(t: float | None) -> str:
+    """File label of a frame: ``0012`` for integers, ``0012.500`` otherwise, "" for static."""
+    if t is None:
+        return ""
+    if float(t).is_integer():
+        return f"{int(t):04d}"
+    return f"{t:08.3f}"
+
+
+def texture_name(kind: str, t: float | None, ext: str, udim: bool) -> str:
+    """``height.0012.exr``, ``height.0012.<UDIM>.exr``; static: ``height.exr``."""
+    parts = [kind]
+    lab = frame_label(t)
+    if lab:
+        parts.append(lab)
+    if udim:
+        parts.append("<UDIM>")
+    return ".".join(parts) + "." + ext
+
+
+# ----------------------------------------------------------------------------------
+# texture space (uses texspace.py when present; minimal versions here otherwise)
+# ----------------------------------------------------------------------------------
+
+
+def _tile_of(uv: np.ndarray) -> np.ndarray:
+    """UDIM tile number ``1001 + floor(s) + 10*floor(t)`` of ``(..., 2)`` uv."""
+    fl = np.floor(uv).astype(np.int64)
+    return 1001 + fl[..., 0] + 10 * fl[..., 1]
+
+
+def _raster_tile(tri_uv: np.ndarray, tile: int, res: int, valid: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Rasterise UV triangles into one tile: face id per texel and barycentrics.
+
+    Args:
+        tri_uv: ``(F, 3, 2)`` per-corner (s, t).
+        tile: UDIM tile number.
+        res: tile resolution (square).
+        valid: ``(F,)`` bool usable triangles.
+
+    Returns:
+        ``face (res, res)`` int32 (-1 outside) and ``bary (res, res, 3)`` float32.
+    """
+    u0, v0 = (tile - 1001) % 10, (tile - 1001) // 10
+    px = np.empty_like(tri_uv)
+    px[..., 0] = (tri_uv[..., 0] - u0) * res
+    px[..., 1] = (1.0 - (tri_uv[..., 1] - v0)) * res
+    face = np.full((res, res), -1, np.int32)
+    bary_img = np.zeros((res, res, 3), np.float32)
+    ids = np.flatnonzero(valid & (_tile_of(tri_uv.mean(axis=1)) == tile))
+    if len(ids) == 0:
+        return face, bary_img
+    p = px[ids]
+    x0 = np.clip(np.floor(p[..., 0].min(1) - 0.5).astype(np.int64), 0, res)
+    x1 = np.clip(np.ceil(p[..., 0].max(1) - 0.5).astype(np.int64) + 1, 0, res)
+    y0 = np.clip(np.floor(p[..., 1].min(1) - 0.5).astype(np.int64), 0, res)
+    y1 = np.clip(np.ceil(p[..., 1].max(1) - 0.5).astype(np.int64) + 1, 0, res)
+    nx, ny = np.maximum(x1 - x0, 0), np.maximum(y1 - y0, 0)
+    counts = nx * ny
+    chunk = 4_000_000
+    csum = np.cumsum(counts)
+    start = 0
+    best = np.full(res * res, -np.inf, np.float32)
+    while start < len(ids):
+        base = csum[start - 1] if start else 0
+        stop = max(int(np.searchsorted(csum, base + chunk, side="right")), start + 1)
+        sel = np.arange(start, stop)
+        start = stop
+        cnt = counts[sel]
+        total = int(cnt.sum())
+        if total == 0:
+            continue
+        qi = np.repeat(sel, cnt)
+        local = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        xs = x0[qi] + local % nx[qi]
+        ys = y0[qi] + local // nx[qi]
+        a, b, c = p[qi, 0], p[qi, 1], p[qi, 2]
+        pt = np.stack([xs + 0.5, ys + 0.5], axis=1)
+        v0v, v1v, v2v = b - a, c - a, pt - a
+        den = v0v[:, 0] * v1v[:, 1] - v1v[:, 0] * v0v[:, 1]
+        den = np.where(np.abs(den) > 1e-30, den, np.inf)
+        bv = (v2v[:, 0] * v1v[:, 1] - v1v[:, 0] * v2v[:, 1]) / den
+        bw = (v0v[:, 0] * v2v[:, 1] - v2v[:, 0] * v0v[:, 1]) / den
+        bu = 1.0 - bv - bw
+        score = np.minimum(np.minimum(bu, bv), bw).astype(np.float32)
+        ok = score >= -1e-6
+        flat = (ys * res + xs)[ok]
+        sc = score[ok]
+        # keep the triangle in which the texel lies deepest (deterministic)
+        order = np.lexsort((-sc, flat))
+        flat_o = flat[order]
+        first = np.ones(len(order), bool)
+        first[1:] = flat_o[1:] != flat_o[:-1]
+        pick = order[first]
+        fl = flat[pick]
+        better = sc[pick] > best[fl]
+        fl = fl[better]
+        pick = pick[better]
+        best[fl] = sc[pick]
+        sel_ok = np.flatnonzero(ok)[pick]
+        face.reshape(-1)[fl] = ids[qi[sel_ok]]
+        bary_img.reshape(-1, 3)[fl] = np.stack([bu[sel_ok], bv[sel_ok], bw[sel_ok]], 1)
+    return face, bary_img
+
+
+def _padding_source(mask: np.ndarray) -> np.ndarray:
+    """Flat index of the nearest covered texel for every texel (dilation padding)."""
+    from scipy.ndimage import distance_transform_edt
+
+    if mask.all() or not mask.any():
+        return np.arange(mask.size)
+    _, (ri, ci) = distance_transform_edt(~mask, return_indices=True)
+    return (ri * mask.shape[1] + ci).reshape(-1)
+
+
+def _height_to_normal(height: np.ndarray, texel_size: np.ndarray) -> np.ndarray:
+    """Tangent-space normals (architecture.md convention), ``(H, W, 3)`` float32.
+
+    Uses ``textures.height_to_normal`` when available; otherwise central
+    differences: ``n = normalize(-∂h/∂s_world, -∂h/∂t_world, 1)``, ∂/∂t = −∂/∂y.
+    """
+    try:
+        from .textures import height_to_normal
+
+        return np.asarray(height_to_normal(height, texel_size), dtype=np.float32)
+    except ImportError:
+        pass
+    h = np.asarray(height, dtype=np.float32)
+    dx = np.gradient(h, axis=1)
+    dy = np.gradient(h, axis=0)
+    ts = np.asarray(texel_size, dtype=np.float32)
+    ss = ts[..., 0] if ts.ndim == 3 else (ts[0] if ts.ndim == 1 else ts)
+    st = ts[..., 1] if ts.ndim == 3 else (ts[1] if ts.ndim == 1 else ts)
+    gx = dx / ss
+    gy = -dy / st
+    n = np.stack([-gx, -gy, np.ones_like(h)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return n.astype(np.float32)
+
+
+def _write_image(path: Path, img: np.ndarray, kind: str, fmt: str, png_range: float) -> None:
+    """Atomic write of a height ``(H, W)`` or normal ``(H, W, 3)`` image.
+
+    EXR: height float32, normal half in [-1, 1]. PNG: 16-bit; height stored as
+    ``(h + A) / 2A`` (A = ``png_range``), normal as ``n * 0.5 + 0.5``.
+    """
+    try:
+        from . import textures
+
+        writer = getattr(textures, f"write_{kind}", None)
+    except ImportError:
+        writer = None
+    if writer is not None and not (fmt == "png" and kind == "height"):
+        writer(str(path), img)
+        return
+    import OpenImageIO as oiio
+
+    arr = np.ascontiguousarray(img, dtype=np.float32)
+    if arr.ndim == 2:
+        arr = arr[..., None]
+    if fmt == "png":
+        if kind == "height":
+            arr = (arr + png_range) / (2.0 * png_range)
+        else:
+            arr = arr * 0.5 + 0.5
+        arr = np.clip(np.round(arr * 65535.0), 0, 65535).astype(np.uint16)
+        dtype = oiio.UINT16
+    else:
+        dtype = oiio.HALF if kind == "normal" else oiio.FLOAT
+    h, w, c = arr.shape
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None:
+            raise WrinkleError(f"cannot write image: {oiio.geterror()}", attr=str(path))
+        spec = oiio.ImageSpec(w, h, c, dtype)
+        if fmt == "exr":
+            spec.attribute("compression", "zip")
+        if not out.open(tmp, spec) or not out.write_image(arr):
+            msg = out.geterror()
+            out.close()
+            raise WrinkleError(f"cannot write image: {msg}", attr=str(path))
+        out.close()
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# ----------------------------------------------------------------------------------
+# the static plan of a mesh (pickled to workers; no USD objects inside)
+# ----------------------------------------------------------------------------------
+
+
+@dataclass
+class CurveInfo:
+    """One wrinkle curve after fitting (texture space)."""
+
+    name: str
+    kind: str  # static | expressive
+    uv: np.ndarray  # (M, 2) polyline in (s, t)
+    band_size: float
+    depth: float
+    bulge_height: float
+    gain: float
+    threshold: float
+    shape: str
+    static_heights: np.ndarray  # (M,)
+
+
+@dataclass
+class TilePlan:
+    """Everything needed to compose one tile's textures for any frame."""
+
+    tile: int
+    res: int
+    base: np.ndarray  # (H*W,) float32 static height (micro − furrows), unpadded
+    base_normal: np.ndarray  # (H, W, 3) float32 padded
+    texel_size: np.ndarray  # (H, W, 2) float32 scene units per texel (padded)
+    pad_src: np.ndarray  # (H*W,) nearest covered texel
+    bands: list  # per curve: (curve index, macro.BandGeometry)
+    window: tuple[int, int, int, int] | None  # y0, y1, x0, x1 of band texels + margin
+    win_pad_dst: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    win_pad_src: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+@dataclass
+class MeshPlan:
+    """Static data of one mesh for pass 2."""
+
+    path: str
+    name: str
+    tex_dir: str
+    fmt: str
+    tiles: list[TilePlan]
+    curves: list[CurveInfo]
+    png_range: float
+
+    @property
+    def udim(self) -> bool:
+        return len(self.tiles) > 1 or (len(self.tiles) == 1 and self.tiles[0].tile != 1001)
+
+
+def _compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Height ``(H, W)`` and normal ``(H, W, 3)`` of one tile for per-curve heights."""
+    res = tp.res
+    height = tp.base.copy()
+    if tp.bands:
+        acc: dict[int, np.ndarray] = {}
+        union = np.unique(np.concatenate([g.index for _, g in tp.bands]))
+        bulge = np.zeros(len(union), np.float32)
+        for ci, g in tp.bands:
+            pos = acc.get(id(g))
+            if pos is None:
+                pos = np.searchsorted(union, g.index)
+                acc[id(g)] = pos
+            bulge[pos] = np.maximum(bulge[pos], g.bulge(heights[ci]))
+        height[union] += bulge
+    height = height[tp.pad_src].reshape(res, res)
+    normal = tp.base_normal.copy()
+    if tp.window is not None:
+        y0, y1, x0, x1 = tp.window
+        m = 4
+        sy0, sy1, sx0, sx1 = max(y0 - m, 0), min(y1 + m, res), max(x0 - m, 0), min(x1 + m, res)
+        sub = _height_to_normal(height[sy0:sy1, sx0:sx1], tp.texel_size[sy0:sy1, sx0:sx1])
+        normal[y0:y1, x0:x1] = sub[y0 - sy0:y1 - sy0, x0 - sx0:x1 - sx0]
+        if len(tp.win_pad_dst):
+            nf = normal.reshape(-1, 3)
+            nf[tp.win_pad_dst] = nf[tp.win_pad_src]
+    return height, normal
+
+
+def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
+               skip_existing: bool = False) -> tuple[str, str]:
+    """Compose and write one frame's textures of a mesh; returns the authored names."""
+    ext = plan.fmt
+    hname = texture_name("height", t, ext, plan.udim)
+    nname = texture_name("normal", t, ext, plan.udim)
+    for tp in plan.tiles:
+        hp = Path(plan.tex_dir) / hname.replace("<UDIM>", str(tp.tile))
+        np_ = Path(plan.tex_dir) / nname.replace("<UDIM>", str(tp.tile))
+        if skip_existing and hp.exists() and np_.exists():
+            continue
+        height, normal = _compose_tile(tp, heights)
+        if not (np.all(np.isfinite(height)) and np.all(np.isfinite(normal))):
+            raise WrinkleError("non-finite texture values (refusing to write NaN)",
+                               prim=plan.path, frame=t if t is not None else 0.0)
+        _write_image(hp, height, "height", ext, plan.png_range)
+        _write_image(np_, normal, "normal", ext, plan.png_range)
+    return hname, nname
+
+
+# -- worker side -----------------------------------------------------------------------
+
+_WORKER_PLANS: list[MeshPlan] | None = None
+
+
+def _worker_init(plans: list[MeshPlan]) -> None:
+    global _WORKER_PLANS
+    _WORKER_PLANS = plans
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _worker_bake(args: tuple) -> int:
+    index, t, heights_per_mesh, skip = args
+    for plan, heights in zip(_WORKER_PLANS, heights_per_mesh, strict=True):
+        bake_frame(plan, t, heights, skip)
+    return index
+
+
+# ----------------------------------------------------------------------------------
+# building plans (parent, USD)
+# ----------------------------------------------------------------------------------
+
+
+def _attr(prim, name: str, default=None):
+    a = prim.GetAttribute(name)
+    if a:
+        v = a.Get()
+        if v is not None:
+            return v
+    return default
+
+
+def _read_curves(prim, md, rest: np.ndarray, valid: np.ndarray, px_per_uv: int) -> list:
+    """Fit every SkinWrinkleCurveAPI instance of ``prim`` into texture space."""
+    from . import macro
+    from .schema import SkinWrinkleCurveAPI
+
+    path = str(prim.GetPath())
+    curves = []
+    for api in SkinWrinkleCurveAPI.GetAll(prim):
+        name = api.GetName()
+        pre = f"skinWrinkles:curve:{name}:"
+
+        def get(base, default, pre=pre):
+            return _attr(prim, pre + base, default)
+
+        band = float(get("bandSize", 0.5))
+        if not (band > 0 and math.isfinite(band)):
+            raise WrinkleError(f"bandSize must be > 0, got {band:g}", prim=path,
+                               attr=pre + "bandSize")
+        pts3 = get("points", None)
+        uvp = get("uvPoints", None)
+        if pts3 is not None and len(pts3) and uvp is not None and len(uvp):
+            raise WrinkleError("both points and uvPoints are authored (use one)", prim=path,
+                               attr=pre + "points")
+        if pts3 is not None and len(pts3):
+            control = np.asarray(pts3, np.float64)
+            if len(control) < 2:
+                raise WrinkleError(f"a curve needs at least 2 points, got {len(control)}",
+                                   prim=path, attr=pre + "points")
+            try:
+                ctrl_uv, _, _ = macro.project_to_surface(control, rest, md.tris, md.uv)
+            except ValueError as exc:
+                raise WrinkleError(str(exc), prim=path, attr=pre + "points") from None
+        elif uvp is not None and len(uvp):
+            ctrl_uv = np.asarray(uvp, np.float64)
+            if len(ctrl_uv) < 2:
+                raise WrinkleError(f"a curve needs at least 2 points, got {len(ctrl_uv)}",
+                                   prim=path, attr=pre + "uvPoints")
+        else:
+            raise WrinkleError("a curve needs at least 2 points (neither points nor "
+                               "uvPoints is authored)", prim=path, attr=pre + "points")
+        from .dynamic import locate_samples
+
+        face, _ = locate_samples(ctrl_uv, md.uv, valid=valid)
+        if np.any(face < 0):
+            i = int(np.flatnonzero(face < 0)[0])
+            raise WrinkleError(
+                f"control point {i} (s,t)=({ctrl_uv[i, 0]:.4g}, {ctrl_uv[i, 1]:.4g}) lies "
+                "outside every UV island", prim=path, attr=pre + "uvPoints")
+        fit = str(get("fit", "interpolate"))
+        degree = int(get("degree", 3))
+        try:
+            dense = macro.fit_curve(ctrl_uv * px_per_uv, fit, degree, spacing=1.0)
+            dev = float(get("deviation", 0.0))
+            if dev > 0:
+                # deviation in scene units → pixels with the local UV scale
+                jac_len = _uv_scale(md, rest, valid)
+                dense = macro.add_deviation(dense, dev / jac_len * px_per_uv,
+                                            int(get("seed", 0)))
+        except ValueError as exc:
+            raise WrinkleError(str(exc), prim=path, attr=pre + "points") from None
+        uv = dense / px_per_uv
+        kind = str(get("type", "expressive"))
+        bh = float(get("bulgeHeight", 0.05))
+        curves.append(CurveInfo(
+            name=name, kind=kind, uv=uv, band_size=band, depth=float(get("depth", 0.02)),
+            bulge_height=bh, gain=float(get("gain", 1.0)),
+            threshold=float(get("threshold", 0.0)), shape=str(get("bulgeShape", "cosine")),
+            static_heights=np.full(len(uv), bh if kind == "static" else 0.0)))
+    return curves
+
+
+def _uv_scale(md, rest: np.ndarray, valid: np.ndarray) -> float:
+    """Median scene length per unit of texture coordinate (sqrt of area ratio)."""
+    p = rest[md.tris]
+    a3 = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    u = md.uv
+    a2 = 0.5 * np.abs((u[:, 1, 0] - u[:, 0, 0]) * (u[:, 2, 1] - u[:, 0, 1])
+                      - (u[:, 2, 0] - u[:, 0, 0]) * (u[:, 1, 1] - u[:, 0, 1]))
+    ok = valid & (a2 > 0) & (a3 > 0)
+    if not ok.any():
+        return 1.0
+    return float(np.sqrt(np.median(a3[ok] / a2[ok])))
+
+
+def _micro_params(prim, cell_texels: float):
+    from . import micro
+
+    names = {
+        "levels": ("skinWrinkles:micro:levels", 2),
+        "level_ratio": ("skinWrinkles:micro:levelRatio", 0.5),
+        "ridge_height": ("skinWrinkles:micro:ridgeHeight", 0.01),
+        "exponent": ("skinWrinkles:micro:exponent", 1.0),
+        "alpha": ("skinWrinkles:micro:alpha", 0.5),
+        "min_angle": ("skinWrinkles:micro:minAngle", 20.0),
+        "anisotropy": ("skinWrinkles:micro:anisotropy", 1.0),
+        "orientation": ("skinWrinkles:micro:orientation", 0.0),
+        "seed": ("skinWrinkles:micro:seed", 0),
+        "shape": ("skinWrinkles:micro:shape", "product"),
+    }
+    kw = {k: _attr(prim, a, d) for k, (a, d) in names.items()}
+    kw["shape"] = str(kw["shape"])
+    kw["cell_size"] = float(cell_texels)
+    return micro.MicroParams(**kw)
+
+
+def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
+                 scene_per_texel: float, warned: set) -> np.ndarray:
+    """Micro height ``(res, res)`` (paper §3.1.1) with macro polylines as constraints."""
+    try:
+        from . import micro
+    except ImportError:
+        if "micro-missing" not in warned:
+            log.warning("%s: micro structure module not available; baking macro only",
+                        md.path)
+            warned.add("micro-missing")
+        return np.zeros((res, res), np.float32)
+    cell_scene = float(_attr(prim, "skinWrinkles:micro:cellSize", 0.4))
+    levels = int(_attr(prim, "skinWrinkles:micro:levels", 2))
+    ratio = float(_attr(prim, "skinWrinkles:micro:levelRatio", 0.5))
+    cell_tx = cell_scene / max(scene_per_texel, 1e-30)
+    usable = 0
+    for r in range(1, levels + 1):
+        if cell_tx * ratio ** (r - 1) >= 2.0:
+            usable = r
+    if usable < levels and md.path not in warned:
+        log.warning("%s: micro level %d (cell %.3g texels) is finer than 2 texels at "
+                    "resolution %d; baking levels 1-%d", md.path, usable + 1,
+                    cell_tx * ratio ** usable, res, usable)
+        warned.add(md.path)
+    if usable == 0:
+        return np.zeros((res, res), np.float32)
+    params = _micro_params(prim, cell_tx)
+    params.levels = usable
+    params.seed = int(params.seed) + (tile - 1001)
+    try:
+        micro.check_micro_params(params, res)
+        h = micro.micro_height(res, params, constraints=constraints or None)
+    except ValueError as exc:
+        raise WrinkleError(f"micro structure: {exc}", prim=md.path,
+                           attr="skinWrinkles:micro") from None
+    return np.asarray(h, np.float32).reshape(res, res)
+
+
+def _build_plan(prim, md, rest: np.ndarray, res: int, fmt: str, tex_dir: Path,
+                warned: set) -> MeshPlan:
+    from . import macro
+    from .dynamic import uv_jacobians
+
+    jac, ok = uv_jacobians(rest, md.tris, md.uv)
+    p = rest[md.tris]
+    area3 = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    bad_uv = ~ok & (area3 > 0)
+    if bad_uv.any():
+        log.warning("%s: %d degenerate UV triangles skipped (primvars:%s)", md.path,
+                    int(bad_uv.sum()), md.uv_primvar)
+    valid = ok
+    curves = _read_curves(prim, md, rest, valid, res)
+    tiles = sorted({int(t) for t in np.unique(_tile_of(md.uv[valid].mean(axis=1)))})
+    if not tiles:
+        raise WrinkleError("no usable UV triangles", prim=md.path,
+                           attr=f"primvars:{md.uv_primvar}")
+    tile_plans = []
+    max_range = 1e-6
+    for tile in tiles:
+        face, bary = _raster_tile(md.uv, tile, res, valid)
+        mask = face >= 0
+        f = np.where(mask, face, 0)
+        js = np.linalg.norm(jac[f][..., 0], axis=-1) / res
+        jt = np.linalg.norm(jac[f][..., 1], axis=-1) / res
+        ts = np.stack([js, jt], axis=-1).astype(np.float32)
+        pad_src = _padding_source(mask)
+        ts = ts.reshape(-1, 2)[pad_src].reshape(res, res, 2)
+        ts = np.where(ts > 0, ts, np.float32(np.median(ts[mask]) if mask.any() else 1.0))
+        scene_per_texel = float(np.median(np.sqrt(ts[..., 0] * ts[..., 1])[mask])) \
+            if mask.any() else 1.0
+        u0, v0 = (tile - 1001) % 10, (tile - 1001) // 10
+        # curve runs in this tile (pixel coordinates)
+        runs = []
+        for ci, c in enumerate(curves):
+            inside = _tile_of(c.uv) == tile
+            if not inside.any():
+                continue
+            idx = np.flatnonzero(inside)
+            breaks = np.flatnonzero(np.diff(idx) > 1)
+            for seg in np.split(idx, breaks + 1):
+                lo, hi = max(seg[0] - 1, 0), min(seg[-1] + 2, len(c.uv))
+                sidx = np.arange(lo, hi)
+                if len(sidx) < 2:
+                    continue
+                px = np.stack([(c.uv[sidx, 0] - u0) * res,
+                               (1.0 - (c.uv[sidx, 1] - v0)) * res], axis=1)
+                runs.append((ci, sidx, px))
+        constraints = [px for _, _, px in runs]
+        micro_h = _static_base(prim, md, res, tile, constraints, scene_per_texel, warned)
+        ridge = float(_attr(prim, "skinWrinkles:micro:ridgeHeight", 0.01))
+        bands = []
+        for ci, sidx, px in runs:
+            c = curves[ci]
+            nrm = macro.polyline_normals(px)
+            fi = np.clip(np.floor(px[:, 1]).astype(int), 0, res - 1)
+            fj = np.clip(np.floor(px[:, 0]).astype(int), 0, res - 1)
+            # scene length per pixel across the curve (per-texel world size)
+            ts_s, ts_t = ts[fi, fj, 0], ts[fi, fj, 1]
+            across = np.hypot(nrm[:, 0] * ts_s, nrm[:, 1] * ts_t)
+            half_px = c.band_size / np.maximum(across, 1e-30)
+            try:
+                g = macro.BandGeometry.build(macro.MacroCurve(
+                    polyline_px=px, half_width_px=half_px, depth=c.depth,
+                    heights=c.static_heights, profile=c.shape, sample_index=sidx,
+                    taper_start=sidx[0] == 0, taper_end=sidx[-1] == len(c.uv) - 1,
+                ), (res, res))
+            except ValueError as exc:
+                raise WrinkleError(str(exc), prim=md.path,
+                                   attr=f"skinWrinkles:curve:{c.name}") from None
+            bands.append((ci, g))
+        furrow = np.zeros(res * res, np.float32)
+        for _, g in bands:
+            furrow[g.index] = np.maximum(furrow[g.index], g.furrow)
+        base = micro_h.reshape(-1) - furrow
+        bulge_max = max([c.bulge_height for c in curves], default=0.0)
+        depth_max = max([c.depth for c in curves], default=0.0)
+        max_range = max(max_range, ridge + bulge_max + depth_max)
+        static_h = [c.static_heights for c in curves]
+        tp = TilePlan(tile=tile, res=res, base=base.astype(np.float32),
+                      base_normal=np.zeros((res, res, 3), np.float32), texel_size=ts,
+                      pad_src=pad_src, bands=bands, window=None)
+        if any(c.kind == "expressive" for c in curves) and bands:
+            allidx = np.concatenate([g.index for _, g in bands])
+            rr, cc = allidx // res, allidx % res
+            tp.window = (int(max(rr.min() - 2, 0)), int(min(rr.max() + 3, res)),
+                         int(max(cc.min() - 2, 0)), int(min(cc.max() + 3, res)))
+            y0, y1, x0, x1 = tp.window
+            inwin = np.zeros((res, res), bool)
+            inwin[y0:y1, x0:x1] = True
+            inwin = inwin.reshape(-1)
+            dst = np.flatnonzero((pad_src != np.arange(res * res)) & inwin[pad_src])
+            tp.win_pad_dst, tp.win_pad_src = dst, pad_src[dst]
+        # base normal (static curves included at their static height)
+        height = tp.base.copy()
+        if bands:
+            union = np.unique(np.concatenate([g.index for _, g in bands]))
+            bulge = np.zeros(len(union), np.float32)
+            for ci, g in bands:
+                pos = np.searchsorted(union, g.index)
+                bulge[pos] = np.maximum(bulge[pos], g.bulge(static_h[ci]))
+            height[union] += bulge
+        height = height[pad_src].reshape(res, res)
+        nrm_img = _height_to_normal(height, ts)
+        tp.base_normal = nrm_img.reshape(-1, 3)[pad_src].reshape(res, res, 3)
+        tile_plans.append(tp)
+    return MeshPlan(path=md.path, name=md.name, tex_dir=str(tex_dir), fmt=fmt,
+                    tiles=tile_plans, curves=curves, png_range=max_range)
+
+
+# ----------------------------------------------------------------------------------
+# summary
+# ----------------------------------------------------------------------------------
+
+
+@dataclass
+class ProcessSummary:
+    """What a run wrote.
+
+    Attributes:
+        output: the output root layer (None with ``write_layer=False``).
+        layers: every layer file written.
+        textures: every texture file written or reused.
+        frames: the baked time codes (``[None]`` for a static bake).
+        max_heights: ``{(mesh path, curve name): largest bulge height over frames}``.
+        validation_errors: UsdValidation error lines on the output (empty when clean).
+        meshes: processed mesh paths.
+    """
+
+    output: Path | None
+    layers: list[Path] = field(default_factory=list)
+    textures: list[Path] = field(default_factory=list)
+    frames: list = field(default_factory=list)
+    max_heights: dict = field(default_factory=dict)
+    validation_errors: list[str] = field(default_factory=list)
+    meshes: list[str] = field(default_factory=list)
+    curve_heights: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------
+# main entry
+# ----------------------------------------------------------------------------------
+
+
+class _Progress:
+    def __init__(self, total: int, quiet: bool, label: str) -> None:
+        self.total, self.label = total, label
+        self.on = (not quiet) and sys.stderr.isatty() and total > 1
+        self.n = 0
+
+    def step(self) -> None:
+        self.n += 1
+        if self.on:
+            sys.stderr.write(f"\r{self.label} {self.n}/{self.total}")
+            sys.stderr.flush()
+            if self.n == self.total:
+                sys.stderr.write("\n")
+
+
+def _select_meshes(stage, prims) -> list:
+    from pxr import UsdGeom
+
+    if prims:
+        out = []
+        for p in prims:
+            prim = stage.GetPrimAtPath(str(p))
+            if not prim or not prim.IsA(UsdGeom.Mesh):
+                raise WrinkleError("--prim does not name a Mesh on the stage", prim=str(p))
+            out.append(prim)
+        return out
+    from pxr import Usd
+
+    return [p for p in stage.Traverse(Usd.TraverseInstanceProxies())
+            if p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
+
+
+def _check_texture_dir(tex_root: Path) -> None:
+    try:
+        tex_root.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".write-test.", dir=tex_root)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise WrinkleError(f"texture directory is not writable ({exc.strerror})",
+                           attr=str(tex_root)) from None
+
+
+def _frame_times(stage, deformers, frames_spec, prim_for_error: str) -> list:
+    """Frames to bake: ``[None]`` for a static stage, else sorted time codes."""
+    animated = sorted({t for d in deformers for t in d.animated_times()})
+    rng = parse_frames(frames_spec) if isinstance(frames_spec, str | type(None)) \
+        else frames_spec
+    if rng is None:
+        if not animated:
+            return [None]
+        a = stage.GetStartTimeCode() if stage.HasAuthoredTimeCodeRange() else animated[0]
+        b = stage.GetEndTimeCode() if stage.HasAuthoredTimeCodeRange() else animated[-1]
+        if b < a:
+            a, b = animated[0], animated[-1]
+        times = [t for t in animated if a <= t <= b] or animated
+        ints = np.arange(math.ceil(times[0]), math.floor(times[-1]) + 1)
+        # one frame per integer time code of the animated range (plus exact samples)
+        return sorted(set(float(x) for x in ints) | set(times))
+    a, b, step = rng
+    if not animated or b < animated[0] - 1e-9 or a > animated[-1] + 1e-9:
+        raise WrinkleError(f"no time samples in --frames {a:g}:{b:g}", prim=prim_for_error,
+                           attr="points", frame=a)
+    n = int(math.floor((b - a) / step + 1e-9)) + 1
+    return [float(a + i * step) for i in range(n)]
+
+
+def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A002
+                  resolution: int | None = None, fmt: str = "exr", prims=None,
+                  jobs: int = 1, smooth: int = 0, write_layer: bool = True,
+                  reuse_textures: bool = False, quiet: bool = True,
+                  validate: bool = True) -> ProcessSummary:
+    """Bake wrinkles of ``input`` into ``output`` (see the module docstring).
+
+    Args:
+        input: the input stage file (never written).
+        output: the output layer (``.usda``: small root + ``.data.usdc``); may be None
+            only with ``write_layer=False``.
+        textures_dir: texture folder (default ``<output stem>_textures`` beside
+            OUTPUT); textures go to ``DIR/<mesh name>/``.
+        frames: ``"A:B[:STEP]"`` or None for the stage's animated range (a single
+            static frame when nothing is animated).
+        resolution: texels per tile side (default ``skinWrinkles:resolution``).
+        fmt: ``"exr"`` or ``"png"``.
+        prims: mesh paths to process (default: every mesh with SkinWrinklesAPI).
+        jobs: worker processes for the texture pass.
+        smooth: centred moving-average window (frames) on curve heights (0 = off).
+        write_layer: False for farm chunks (textures only).
+        reuse_textures: skip frames whose texture files already exist.
+        quiet: no progress output.
+        validate: run UsdValidation on the written output.
+
+    Returns:
+        :class:`ProcessSummary`.
+    """
+    from pxr import Usd  # the package __init__ has registered the schema plugin
+
+    from .dynamic import CurveProbe, bulge_height, smooth_over_frames
+    from .stageio.deform import Deformer
+    from .stageio.mesh_data import read_mesh
+    from .strain import StrainAnalyzer
+
+    in_path = Path(input).resolve()
+    if not in_path.is_file():
+        raise WrinkleError("input stage does not exist", attr=str(input))
+    if fmt not in ("exr", "png"):
+        raise WrinkleError(f"--format must be exr or png, got {fmt!r}")
+    if output is None and write_layer:
+        raise WrinkleError("an OUTPUT layer is required (or use --no-layer)")
+    out_path = Path(output).resolve() if output is not None else None
+    if out_path is not None and out_path == in_path:
+        raise WrinkleError("OUTPUT must differ from INPUT (the input is never written)",
+                           attr=str(output))
+    if out_path is not None and out_path.suffix not in (".usda", ".usdc", ".usd"):
+        raise WrinkleError("OUTPUT must end in .usda, .usdc or .usd", attr=str(output))
+    if textures_dir is None:
+        if out_path is None:
+            raise WrinkleError("--textures is required with --no-layer")
+        textures_dir = out_path.with_name(out_path.stem + "_textures")
+    tex_root = Path(textures_dir).resolve()
+    _check_texture_dir(tex_root)
+
+    stage = Usd.Stage.Open(str(in_path))
+    if stage is None:
+        raise WrinkleError("cannot open the input stage", attr=str(input))
+    mesh_prims = _select_meshes(stage, prims)
+    if not mesh_prims:
+        raise WrinkleError("no mesh with SkinWrinklesAPI on the stage (or use --prim)",
+                           attr=str(input))
+    summary = ProcessSummary(output=out_path if write_layer else None)
+    warned: set = set()
+
+    # ---- static plans ----------------------------------------------------------
+    deformers, plans, mds, probes, analyzers, guides = [], [], [], [], [], []
+    for prim in mesh_prims:
+        d = Deformer(prim)
+        rest = d.rest_points()
+        md = read_mesh(prim, rest_points=rest)
+        if len(rest) != md.n_points:
+            raise WrinkleError(f"rest pose has {len(rest)} points, the mesh {md.n_points}",
+                               prim=md.path, attr=d.rest_source)
+        res = int(resolution or _attr(prim, "skinWrinkles:resolution", 1024))
+        if res < 8:
+            raise WrinkleError(f"resolution must be >= 8, got {res}", prim=md.path,
+                               attr="skinWrinkles:resolution")
+        mtex = tex_root / md.name
+        mtex.mkdir(parents=True, exist_ok=True)
+        plan = _build_plan(prim, md, rest, res, fmt, mtex, warned)
+        an = StrainAnalyzer(rest, md.weld[md.tris],
+                            youngs_modulus=float(_attr(prim, "skinWrinkles:youngsModulus",
+                                                       1e5)),
+                            poisson_ratio=float(_attr(prim, "skinWrinkles:poissonRatio", 0.45)))
+        if an.n_invalid:
+            log.warning("%s: %d zero-area rest faces skipped", md.path, an.n_invalid)
+        probes.append([CurveProbe(c.uv, rest, md.tris, md.uv) if c.kind == "expressive"
+                       else None for c in plan.curves])
+        guides.append([pr if pr is not None else CurveProbe(c.uv, rest, md.tris, md.uv)
+                       for pr, c in zip(probes[-1], plan.curves, strict=True)])
+        deformers.append(d)
+        plans.append(plan)
+        mds.append(md)
+        analyzers.append(an)
+        summary.meshes.append(md.path)
+
+    times = _frame_times(stage, deformers, frames, mds[0].path)
+    static = times == [None]
+    summary.frames = list(times)
+
+    # ---- output layer: static opinions ---------------------------------------------
+    layer = None
+    mouts = []
+    if write_layer:
+        from .stageio.output import OutputLayer, relpath
+
+        layer = OutputLayer(in_path, out_path, stage)
+        taken: set[str] = set()
+        for prim, md, plan in zip(mesh_prims, mds, plans, strict=True):
+            mo = layer.setup_material(prim, md.uv_primvar, fmt, taken)
+            if md.projected:
+                from .stageio.mesh_data import project_uv
+
+                proj = str(_attr(prim, "skinWrinkles:projection", "planar"))
+                axis = str(_attr(prim, "skinWrinkles:projectionAxis", "z"))
+                layer.set_projected_uv(md.path, md.uv_primvar,
+                                       project_uv(deformers[mds.index(md)].rest_points(),
+                                                  proj, axis))
+            for c in plan.curves:
+                layer.set_polyline(md.path, c.name, c.uv)
+            mo.curve_names = [c.name for c in plan.curves]
+            if plan.curves and not static:
+                mo.guides_path = layer.define_guides(prim, mo.curve_names,
+                                                     [len(c.uv) for c in plan.curves])
+            if not static:
+                layer.prepare_samples(mo, with_primvars=True, with_guides=True)
+            mouts.append(mo)
+
+    # ---- pass 1: strains and curve heights over frames (streaming) ------------------
+    n_frames = len(times)
+    curve_h = [[np.zeros((n_frames, len(c.uv)), np.float32) for c in p.curves] for p in plans]
+    curve_s = [[np.zeros((n_frames, len(c.uv)), np.float32) for c in p.curves] for p in plans]
+    prog1 = _Progress(n_frames, quiet, "strain")
+    for mi, (d, plan, md, an) in enumerate(zip(deformers, plans, mds, analyzers, strict=True)):
+        for fi, (t, pts) in enumerate(d.frames(times)):
+            for ci, c in enumerate(plan.curves):
+                probe = probes[mi][ci]
+                if probe is None:
+                    curve_h[mi][ci][fi] = c.static_heights
+                    continue
+                lam = probe.stretch(pts)
+                curve_s[mi][ci][fi] = lam - 1.0
+                curve_h[mi][ci][fi] = bulge_height(lam, c.band_size, c.gain, c.threshold,
+                                                   c.bulge_height)
+            if layer is not None and not static:
+                res_ = an.analyze(pts)
+                area = an.area
+                strain_p = md.tri_to_face(res_.principal, area)
+                order = np.lexsort((-area, md.tri_face))
+                first = np.ones(len(order), bool)
+                first[1:] = md.tri_face[order][1:] != md.tri_face[order][:-1]
+                dir_p = np.zeros((md.n_faces, 3))
+                dir_p[md.tri_face[order[first]]] = res_.direction[order[first]]
+                comp = an.vertex_average(np.clip(-res_.principal[:, 1], 0.0, None))
+                comp = np.clip(np.asarray(comp, np.float64)[md.weld], 0.0, None)
+                vals = {"strain": strain_p, "strainDirection": dir_p, "compression": comp}
+                for ci, c in enumerate(plan.curves):
+                    vals[f"s:{c.name}"] = curve_s[mi][ci][fi]
+                if mouts[mi].guides_path:
+                    guide_pts = np.concatenate([g.positions(pts) for g in guides[mi]])
+                    vals["guides"] = _to_parent_space(d, guide_pts, t)
+                layer.write_frame(mouts[mi], t, vals)
+            if mi == 0:
+                prog1.step()
+    for mi, plan in enumerate(plans):
+        for ci, c in enumerate(plan.curves):
+            if smooth and smooth > 1 and c.kind == "expressive" and not static:
+                curve_h[mi][ci] = smooth_over_frames(curve_h[mi][ci], smooth).astype(np.float32)
+            key = (plan.path, c.name)
+            summary.max_heights[key] = float(curve_h[mi][ci].max()) if n_frames else 0.0
+            summary.curve_heights[key] = curve_h[mi][ci].max(axis=1).copy()
+
+    # ---- pass 2: textures ---------------------------------------------------------
+    names: list[list[tuple[str, str]]] = [[("", "")] * n_frames for _ in plans]
+    work = [(fi, t, [[curve_h[mi][ci][fi] for ci in range(len(p.curves))]
+                     for mi, p in enumerate(plans)], reuse_textures)
+            for fi, t in enumerate(times)]
+    for mi, plan in enumerate(plans):
+        for fi, t in enumerate(times):
+            names[mi][fi] = (texture_name("height", t, fmt, plan.udim),
+                             texture_name("normal", t, fmt, plan.udim))
+    prog2 = _Progress(n_frames, quiet, "bake")
+    old_term = signal.getsignal(signal.SIGTERM)
+
+    def _term(signum, frame):  # noqa: ARG001
+        raise KeyboardInterrupt
+
+    in_main = _is_main_thread()
+    if in_main:
+        signal.signal(signal.SIGTERM, _term)
+    t0 = _time.perf_counter()
+    try:
+        if jobs <= 1 or n_frames <= 1:
+            for item in work:
+                for plan, heights in zip(plans, item[2], strict=True):
+                    bake_frame(plan, item[1], heights, reuse_textures)
+                prog2.step()
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            pool = ctx.Pool(min(jobs, n_frames), initializer=_worker_init, initargs=(plans,))
+            try:
+                for _ in pool.imap_unordered(_worker_bake, work, chunksize=1):
+                    prog2.step()
+                pool.close()
+            except BaseException:
+                pool.terminate()
+                raise
+            finally:
+                pool.join()
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, old_term)
+    log.debug("texture pass: %.2f s for %d frames", _time.perf_counter() - t0, n_frames)
+
+    for mi, plan in enumerate(plans):
+        for fi, t in enumerate(times):
+            for nm in names[mi][fi]:
+                for tp in plan.tiles:
+                    p = Path(plan.tex_dir) / nm.replace("<UDIM>", str(tp.tile))
+                    if not p.exists():
+                        raise WrinkleError("texture missing after bake", prim=plan.path,
+                                           attr=str(p), frame=t if t is not None else 0.0)
+                    summary.textures.append(p)
+
+    # ---- layer: asset paths, heights, save ------------------------------------------
+    if layer is not None:
+        out_dir = out_path.parent
+        for mi, (plan, mo) in enumerate(zip(plans, mouts, strict=True)):
+            for fi, t in enumerate(times):
+                hrel = relpath(Path(plan.tex_dir) / names[mi][fi][0], out_dir)
+                nrel = relpath(Path(plan.tex_dir) / names[mi][fi][1], out_dir)
+                if static:
+                    layer.set_static_assets(mo, hrel, nrel)
+                    continue
+                vals = {"height_file": hrel, "normal_file": nrel, "heightMap": hrel,
+                        "normalMap": nrel}
+                for ci, c in enumerate(plan.curves):
+                    vals[f"h:{c.name}"] = curve_h[mi][ci][fi]
+                layer.write_frame(mo, t, vals)
+        summary.layers = layer.save()
+        log.info("wrote %s (%d frames, %d textures)", out_path, n_frames,
+                 len(summary.textures))
+        if validate:
+            summary.validation_errors = _validate(out_path)
+            for line in summary.validation_errors:
+                log.error("validation: %s", line)
+    return summary
+
+
+def _to_parent_space(d, local_pts: np.ndarray, t) -> np.ndarray:
+    """Mesh-local points → the guide curve's parent space (the guide has no xform)."""
+    from pxr import Usd, UsdGeom
+
+    tc = Usd.TimeCode.Default() if t is None else Usd.TimeCode(t)
+    m = np.array(UsdGeom.Xformable(d.prim).ComputeLocalToWorldTransform(tc), np.float64)
+    world = local_pts @ m[:3, :3] + m[3, :3]
+    parent = d.prim.GetParent()
+    if parent and not parent.IsPseudoRoot():
+        pm = np.array(UsdGeom.Xformable(parent).ComputeLocalToWorldTransform(tc), np.float64)
+        inv = np.linalg.inv(pm)
+        world = world @ inv[:3, :3] + inv[3, :3]
+    return world
+
+
+def _is_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _validate(out_path: Path) -> list[str]:
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(out_path))
+    try:
+        from .validation import validate_stage
+
+        issues = validate_stage(stage)
+        return [str(i) for i in issues if getattr(i, "is_error", False)]
+    except ImportError:
+        from pxr import UsdValidation
+
+        ctx = UsdValidation.ValidationContext(
+            UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+        errs = ctx.Validate(stage)
+        return [e.GetErrorAsString() for e in errs
+                if e.GetType() == UsdValidation.ValidationErrorType.Error]

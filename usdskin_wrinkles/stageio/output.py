@@ -1,0 +1,348 @@
+"""The processor's output layer (DESIGN §5).
+
+OUTPUT is a new layer that sublayers INPUT (by a relative path) and copies its
+stage metadata. Every opinion the processor authors lives in it:
+
+- material: the bound UsdPreviewSurface gets ``inputs:normal`` (and
+  ``inputs:displacement``) connected to the wrinkle textures, every other input
+  kept; otherwise a new PreviewSurface material is created and bound;
+- time-sampled ``inputs:file`` on the two ``UsdUVTexture`` shaders and the
+  ``skinWrinkles:heightMap`` / ``normalMap`` asset attributes;
+- ``skinWrinkles:curve:<name>:polyline`` (once) and time-sampled ``heights`` and
+  ``strains``; the ``primvars:skinWrinkles:*`` strain primvars; guide
+  BasisCurves of the wrinkle lines.
+
+When OUTPUT ends in ``.usda`` the time samples go into ``<stem>.data.usdc``
+beside it (sublayered by the small ``.usda`` root), because crate files are much
+faster to write and open. Layers are written last and atomically (temporary file
+in the destination folder + ``os.replace``); the data layer is replaced before
+the root, so a root on disk never names missing data.
+
+Samples are written with Sdf calls inside ``Sdf.ChangeBlock`` after the specs
+exist (numpy → Vt via ``FromNumpy``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import WrinkleError
+
+log = logging.getLogger("usdskin_wrinkles.stageio.output")
+
+__all__ = ["OutputLayer", "MeshOutput", "relpath", "atomic_export"]
+
+_COPIED_METADATA = ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode",
+                    "upAxis", "metersPerUnit")
+
+
+def relpath(target: str | os.PathLike, start_dir: str | os.PathLike) -> str:
+    """Relative asset path from ``start_dir`` to ``target`` with forward slashes (``./x``)."""
+    rel = os.path.relpath(os.path.abspath(target), os.path.abspath(start_dir))
+    rel = rel.replace(os.sep, "/")
+    return rel if rel.startswith(".") else "./" + rel
+
+
+def atomic_export(layer, path: Path) -> None:
+    """Export an Sdf layer to ``path`` atomically (temp file in the folder + os.replace)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        if not layer.Export(tmp):
+            raise WrinkleError("USD could not write the layer", attr=str(path))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass
+class MeshOutput:
+    """Paths authored for one mesh."""
+
+    mesh_path: str
+    material_path: str = ""
+    normal_tex: str = ""
+    height_tex: str = ""
+    reader: str = ""
+    guides_path: str = ""
+    curve_names: list[str] = field(default_factory=list)
+    created_material: bool = False
+
+
+class OutputLayer:
+    """Build the output layer(s) of a run in memory and save them atomically.
+
+    Args:
+        input_path: the input stage's root layer file.
+        output_path: OUTPUT (``.usda``, ``.usdc`` or ``.usd``).
+        input_stage: the composed input stage (read only).
+    """
+
+    def __init__(self, input_path: str | os.PathLike, output_path: str | os.PathLike,
+                 input_stage) -> None:
+        from pxr import Sdf, Usd
+
+        self.input_path = Path(input_path).resolve()
+        self.output_path = Path(output_path).resolve()
+        self.out_dir = self.output_path.parent
+        if self.output_path == self.input_path:
+            raise WrinkleError("OUTPUT must differ from INPUT (the input is never written)",
+                               attr=str(output_path))
+        self.split = self.output_path.suffix == ".usda"
+        self.data_path = (self.output_path.with_name(self.output_path.stem + ".data.usdc")
+                          if self.split else None)
+        src = input_stage.GetRootLayer()
+        self.root = Sdf.Layer.CreateAnonymous(".usda")
+        self.data = Sdf.Layer.CreateAnonymous(".usdc") if self.split else self.root
+        if src.HasDefaultPrim():
+            self.root.defaultPrim = src.defaultPrim
+        sroot, droot = src.pseudoRoot, self.root.pseudoRoot
+        for key in _COPIED_METADATA:
+            if sroot.HasInfo(key):
+                droot.SetInfo(key, sroot.GetInfo(key))
+        # a sublayer without timeCodesPerSecond is retimed (DESIGN §6)
+        self.root.timeCodesPerSecond = input_stage.GetTimeCodesPerSecond()
+        if not sroot.HasInfo("framesPerSecond"):
+            self.root.framesPerSecond = input_stage.GetFramesPerSecond()
+        if self.split:
+            self.data.timeCodesPerSecond = self.root.timeCodesPerSecond
+            self.data.framesPerSecond = self.root.framesPerSecond
+        self.root.comment = "Written by usdskin-wrinkles process; sublayers the input."
+        # While authoring, sublayer by absolute paths; rewritten relative on save.
+        subs = ([self.data.identifier] if self.split else []) + [str(self.input_path)]
+        self.root.subLayerPaths = subs
+        self.stage = Usd.Stage.Open(self.root)
+        self.stage.SetEditTarget(Usd.EditTarget(self.root))
+        self._sample_specs: dict[str, str] = {}
+
+    # -- helpers -------------------------------------------------------------------
+    def _prim_spec(self, layer, path):
+        from pxr import Sdf
+
+        return Sdf.CreatePrimInLayer(layer, Sdf.Path(str(path)))
+
+    def attr_spec(self, layer, prim_path: str, name: str, type_name, variability=None,
+                  custom: bool = False):
+        """Create (or fetch) an attribute spec in ``layer`` and return it."""
+        from pxr import Sdf
+
+        prim = self._prim_spec(layer, prim_path)
+        full = Sdf.Path(str(prim_path)).AppendProperty(name)
+        spec = layer.GetAttributeAtPath(full)
+        if spec is None:
+            spec = Sdf.AttributeSpec(prim, name, type_name,
+                                     variability or Sdf.VariabilityVarying, custom)
+        return spec
+
+    # -- material --------------------------------------------------------------------
+    def setup_material(self, mesh_prim, uv_primvar: str, fmt: str, taken: set[str]
+                       ) -> MeshOutput:
+        """Connect (or create) the PreviewSurface material of a mesh; see module doc."""
+        from pxr import Sdf, UsdShade
+
+        out = MeshOutput(mesh_path=str(mesh_prim.GetPath()))
+        stage = self.stage
+        prim = stage.GetPrimAtPath(mesh_prim.GetPath())
+        mat, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+        surface = None
+        if mat:
+            shader = mat.ComputeSurfaceSource()[0]
+            if shader and shader.GetIdAttr().Get() == "UsdPreviewSurface":
+                surface = shader
+        if surface is not None and str(mat.GetPath()) in taken:
+            # Shared with another processed mesh: a per-mesh material that inherits
+            # the original (keeps every input) and gets this mesh's textures.
+            base = mat.GetPath()
+            new_path = base.GetParentPath().AppendChild(
+                f"{base.name}_{prim.GetName()}_skinWrinkles")
+            new = UsdShade.Material.Define(stage, new_path)
+            new.GetPrim().GetInherits().AddInherit(base)
+            mat = new
+            surface = UsdShade.Shader.Get(
+                stage, surface.GetPath().ReplacePrefix(base, new_path))
+            UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
+        if surface is None:
+            parent = prim.GetParent()
+            scope = parent.GetPath().AppendChild("SkinWrinklesMaterials") \
+                if not parent.IsPseudoRoot() else Sdf.Path("/SkinWrinklesMaterials")
+            if not stage.GetPrimAtPath(scope):
+                stage.DefinePrim(scope, "Scope")
+            mat = UsdShade.Material.Define(stage, scope.AppendChild(prim.GetName()))
+            surface = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PreviewSurface"))
+            surface.CreateIdAttr("UsdPreviewSurface")
+            surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set((0.8, 0.62, 0.52))
+            surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.6)
+            mat.CreateSurfaceOutput().ConnectToSource(
+                surface.ConnectableAPI(), "surface")
+            UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
+            out.created_material = True
+        taken.add(str(mat.GetPath()))
+        mpath = mat.GetPath()
+        reader = UsdShade.Shader.Define(stage, mpath.AppendChild("skinWrinkles_stReader"))
+        reader.CreateIdAttr("UsdPrimvarReader_float2")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set(uv_primvar)
+        reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+        texs = {}
+        for kind in ("normal", "height"):
+            tex = UsdShade.Shader.Define(stage, mpath.AppendChild(f"skinWrinkles_{kind}Tex"))
+            tex.CreateIdAttr("UsdUVTexture")
+            tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+                reader.ConnectableAPI(), "result")
+            tex.CreateInput("file", Sdf.ValueTypeNames.Asset)
+            tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("raw")
+            tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set("clamp")
+            tex.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set("clamp")
+            texs[kind] = tex
+        ntex = texs["normal"]
+        if fmt == "png":
+            ntex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set((2.0, 2.0, 2.0, 1.0))
+            ntex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set((-1.0, -1.0, -1.0, 0.0))
+        ntex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+        texs["height"].CreateOutput("r", Sdf.ValueTypeNames.Float)
+        surface.CreateInput("normal", Sdf.ValueTypeNames.Normal3f).ConnectToSource(
+            ntex.ConnectableAPI(), "rgb")
+        surface.CreateInput("displacement", Sdf.ValueTypeNames.Float).ConnectToSource(
+            texs["height"].ConnectableAPI(), "r")
+        prim.CreateRelationship("skinWrinkles:material", custom=False).SetTargets([mpath])
+        out.material_path = str(mpath)
+        out.normal_tex = str(ntex.GetPath())
+        out.height_tex = str(texs["height"].GetPath())
+        out.reader = str(reader.GetPath())
+        return out
+
+    # -- static opinions ---------------------------------------------------------------
+    def set_projected_uv(self, mesh_path: str, name: str, uv_per_vertex: np.ndarray) -> None:
+        """Author projected UVs ``(V, 2)`` as the vertex primvar ``primvars:<name>``."""
+        from pxr import Sdf, UsdGeom, Vt
+
+        prim = self.stage.GetPrimAtPath(mesh_path)
+        pv = UsdGeom.PrimvarsAPI(prim).CreatePrimvar(name, Sdf.ValueTypeNames.TexCoord2fArray,
+                                                    UsdGeom.Tokens.vertex)
+        pv.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uv_per_vertex, np.float32)))
+
+    def set_polyline(self, mesh_path: str, curve: str, uv_polyline: np.ndarray) -> None:
+        """Author ``skinWrinkles:curve:<curve>:polyline`` (texture space, once)."""
+        from pxr import Sdf, Vt
+
+        prim = self.stage.GetPrimAtPath(mesh_path)
+        a = prim.CreateAttribute(f"skinWrinkles:curve:{curve}:polyline",
+                                 Sdf.ValueTypeNames.TexCoord2fArray, custom=False)
+        a.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uv_polyline, np.float32)))
+
+    def define_guides(self, mesh_prim, names: list[str], counts: list[int]) -> str:
+        """Define guide BasisCurves (linear, purpose guide) beside the mesh; returns path."""
+        from pxr import Sdf, UsdGeom, Vt
+
+        parent = mesh_prim.GetParent()
+        path = (parent.GetPath() if not parent.IsPseudoRoot() else Sdf.Path.absoluteRootPath
+                ).AppendChild(f"{mesh_prim.GetName()}_skinWrinkleGuides")
+        curves = UsdGeom.BasisCurves.Define(self.stage, path)
+        curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+        curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
+        curves.CreateCurveVertexCountsAttr([int(c) for c in counts])
+        curves.CreateWidthsAttr([0.0])
+        curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+        curves.CreateDisplayColorAttr([(1.0, 0.2, 0.1)])
+        curves.GetPrim().SetCustomDataByKey("skinWrinkles:curves", Vt.StringArray(list(names)))
+        return str(path)
+
+    def set_static_assets(self, mo: MeshOutput, height: str, normal: str) -> None:
+        """Non-animated bake: one default ``inputs:file`` per texture and asset attr."""
+        from pxr import Sdf
+
+        prim = self.stage.GetPrimAtPath(mo.mesh_path)
+        self.stage.GetPrimAtPath(mo.height_tex).GetAttribute("inputs:file").Set(
+            Sdf.AssetPath(height))
+        self.stage.GetPrimAtPath(mo.normal_tex).GetAttribute("inputs:file").Set(
+            Sdf.AssetPath(normal))
+        prim.CreateAttribute("skinWrinkles:heightMap", Sdf.ValueTypeNames.Asset,
+                             custom=False).Set(Sdf.AssetPath(height))
+        prim.CreateAttribute("skinWrinkles:normalMap", Sdf.ValueTypeNames.Asset,
+                             custom=False).Set(Sdf.AssetPath(normal))
+
+    # -- time samples --------------------------------------------------------------------
+    def prepare_samples(self, mo: MeshOutput, with_primvars: bool, with_guides: bool) -> None:
+        """Create every time-sampled spec of a mesh in the data layer."""
+        from pxr import Sdf
+
+        tn = Sdf.ValueTypeNames
+        d = self.data
+        specs = {
+            "height_file": (mo.height_tex, "inputs:file", tn.Asset),
+            "normal_file": (mo.normal_tex, "inputs:file", tn.Asset),
+            "heightMap": (mo.mesh_path, "skinWrinkles:heightMap", tn.Asset),
+            "normalMap": (mo.mesh_path, "skinWrinkles:normalMap", tn.Asset),
+        }
+        for c in mo.curve_names:
+            specs[f"h:{c}"] = (mo.mesh_path, f"skinWrinkles:curve:{c}:heights", tn.FloatArray)
+            specs[f"s:{c}"] = (mo.mesh_path, f"skinWrinkles:curve:{c}:strains", tn.FloatArray)
+        if with_guides and mo.guides_path:
+            specs["guides"] = (mo.guides_path, "points", tn.Point3fArray)
+        for key, (ppath, name, typ) in specs.items():
+            self.attr_spec(d, ppath, name, typ)
+            self._sample_specs[f"{mo.mesh_path}|{key}"] = f"{ppath}.{name}"
+        if with_primvars:
+            for key, name, typ, interp in (
+                ("strain", "primvars:skinWrinkles:strain", tn.Float2Array, "uniform"),
+                ("strainDirection", "primvars:skinWrinkles:strainDirection", tn.Vector3fArray,
+                 "uniform"),
+                ("compression", "primvars:skinWrinkles:compression", tn.FloatArray, "vertex"),
+            ):
+                spec = self.attr_spec(d, mo.mesh_path, name, typ)
+                spec.SetInfo("interpolation", interp)
+                self._sample_specs[f"{mo.mesh_path}|{key}"] = f"{mo.mesh_path}.{name}"
+
+    def write_frame(self, mo: MeshOutput, time: float, values: dict) -> None:
+        """Write one frame's samples (keys as in :meth:`prepare_samples`) with Sdf calls.
+
+        ``values`` maps keys to numpy arrays or asset path strings.
+        """
+        from pxr import Sdf, Vt
+
+        conv = {
+            "height_file": Sdf.AssetPath, "normal_file": Sdf.AssetPath,
+            "heightMap": Sdf.AssetPath, "normalMap": Sdf.AssetPath,
+        }
+        with Sdf.ChangeBlock():
+            for key, val in values.items():
+                attr_path = self._sample_specs.get(f"{mo.mesh_path}|{key}")
+                if attr_path is None:
+                    continue
+                if key in conv:
+                    v = conv[key](val)
+                elif key == "strain":
+                    v = Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(val, np.float32))
+                elif key in ("strainDirection",):
+                    v = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(val, np.float32))
+                elif key == "guides":
+                    v = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(val, np.float32))
+                else:
+                    v = Vt.FloatArray.FromNumpy(np.ascontiguousarray(val, np.float32))
+                self.data.SetTimeSample(Sdf.Path(attr_path), float(time), v)
+
+    # -- save ----------------------------------------------------------------------------
+    def save(self) -> list[Path]:
+        """Write the layer(s) atomically; data layer first, root last. Returns paths."""
+        written = []
+        subs = [relpath(self.input_path, self.out_dir)]
+        if self.split:
+            subs = ["./" + self.data_path.name] + subs
+            atomic_export(self.data, self.data_path)
+            written.append(self.data_path)
+        from pxr import Sdf
+
+        final = Sdf.Layer.CreateAnonymous(".usda")
+        final.TransferContent(self.root)
+        final.subLayerPaths = subs
+        atomic_export(final, self.output_path)
+        written.append(self.output_path)
+        return written
