@@ -1,0 +1,612 @@
+"""Per-triangle strain from three line measurements (paper §3.2.1).
+
+Each triangle gets a local frame ``(X, Y)`` in the plane of its *rest* shape
+(paper Fig. 12: ``Y`` along the muscle, ``X`` along the potential wrinkle). By
+default ``X`` is the first edge ``p1 − p0``; a caller may pass a preferred ``X``
+direction per face (projected into the face plane). ``Y = n × X``.
+
+**Rosette formula** (paper §3.2.1, the unnumbered equation after Fig. 12): the
+strain along a line at angle ``θ`` *measured from the Y axis* is::
+
+    ε_θ = ε_x sin²θ + ε_y cos²θ + γ_xy sinθ cosθ            (R)
+
+so a unit line direction in the local frame is ``d = (sinθ, cosθ)`` and (R) is
+``ε_θ = dᵀ E d`` with the tensor ``E = [[ε_x, γ_xy/2], [γ_xy/2, ε_y]]``: ``γ_xy``
+is the *engineering* shear strain (twice the tensor component). We take the
+three measured lines to be the three edges of the triangle and feed (R) with
+their **Green–Lagrange line strains** ``½(l²/L² − 1)``. Because (R) is linear in
+the tensor and the Green–Lagrange line strain is exactly ``dᵀ E d`` for the
+Green–Lagrange tensor ``E = ½(FᵀF − I)``, the 3×3 solve of (R) returns that
+tensor *exactly*, for arbitrarily large deformations (no small-strain
+approximation).
+
+Per frame this costs one gather of the deformed corners, three squared edge
+lengths and a precomputed 3×3 matrix per face (:class:`StrainAnalyzer`)::
+
+    (ε_x, ε_y, γ_xy) = A_f · (l0², l1², l2²) − (½, ½, 0)
+
+where ``A_f = R_f⁻¹ · diag(1 / (2 L_j²))`` and ``R_f`` holds the rows
+``(sin²θ_j, cos²θ_j, sinθ_j cosθ_j)`` of the rest edges.
+
+Users see **engineering** principal strains ``λ − 1`` with the principal stretch
+``λ = sqrt(1 + 2 E_i)`` (``E_i`` the Green–Lagrange principal values), larger
+first; the most compressive direction is returned as a unit 3D vector in the
+*deformed* configuration (``F·v / |F·v|`` with ``v`` the rest-frame eigenvector)
+and optionally in the rest configuration.
+
+Stress uses plane-stress Hooke's law (paper: "Hook's law is used for computing
+the stress components") on the Green–Lagrange tensor::
+
+    σ_x = E/(1−ν²) (ε_x + ν ε_y),  σ_y = E/(1−ν²) (ε_y + ν ε_x),
+    τ_xy = E/(2(1+ν)) γ_xy
+
+Tension-field state (skin "can not support negative stresses", paper §3.2.1 and
+its ref. [15]): ``TAUT`` when both principal values are ≥ 0, ``WRINKLED`` when one
+is compressive, ``SLACK`` when both are.
+
+Zero-area rest faces are masked (``valid`` is False): their strains are 0,
+their state is ``TAUT``, their direction is 0, and a warning gives the count.
+Nothing returns NaN.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = [
+    "TAUT",
+    "WRINKLED",
+    "SLACK",
+    "RestFrames",
+    "StrainResult",
+    "StrainAnalyzer",
+    "rest_frames",
+    "line_strains",
+    "rosette_strain",
+    "strain_from_deformation_gradient",
+    "principal_strains",
+    "plane_stress",
+    "principal_stresses",
+    "tension_field_state",
+    "nodal_forces",
+    "vertex_average_matrix",
+    "vertex_average",
+]
+
+log = logging.getLogger("usdskin_wrinkles.strain")
+
+TAUT = 0
+WRINKLED = 1
+SLACK = 2
+
+_SQRT2 = float(np.sqrt(2.0))
+_AREA_EPS = 1e-12  # relative: 2·area < eps · (longest edge)² counts as zero area
+_STATE_TOL = 1e-6  # Green–Lagrange values above −1e-6 count as not compressive
+
+
+@dataclass
+class RestFrames:
+    """Per-face local frames of the rest mesh.
+
+    Attributes:
+        x_axis, y_axis, normal: ``(F, 3)`` unit vectors (zero on invalid faces).
+        edges2d: ``(F, 3, 2)`` rest edges ``p1−p0, p2−p1, p0−p2`` in (X, Y).
+        lengths2: ``(F, 3)`` squared rest edge lengths.
+        area: ``(F,)`` rest area (scene units²; 0 on invalid faces).
+        dm_inv: ``(F, 2, 2)`` inverse of the rest edge matrix ``[p1−p0, p2−p0]``
+            in (X, Y): the deformation gradient is ``F = [e01, e02] · dm_inv``.
+        valid: ``(F,)`` bool, False on zero-area rest faces.
+    """
+
+    x_axis: np.ndarray
+    y_axis: np.ndarray
+    normal: np.ndarray
+    edges2d: np.ndarray
+    lengths2: np.ndarray
+    area: np.ndarray
+    dm_inv: np.ndarray
+    valid: np.ndarray
+
+
+def _edges(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]
+
+
+def rest_frames(rest_points: np.ndarray, faces: np.ndarray,
+                x_axis: np.ndarray | None = None, warn: bool = True) -> RestFrames:
+    """Local frames of every rest triangle.
+
+    Args:
+        rest_points: ``(N, 3)`` rest positions (scene units).
+        faces: ``(F, 3)`` vertex indices.
+        x_axis: optional ``(F, 3)`` or ``(3,)`` preferred X direction (e.g. along a
+            wrinkle); projected into each face plane. Where it is (nearly) normal
+            to the face, or not given, X is the first edge ``p1 − p0``.
+        warn: log a warning with the number of zero-area faces.
+
+    Returns:
+        :class:`RestFrames`.
+    """
+    pts = np.asarray(rest_points, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    p = pts[faces]
+    e0, e1, e2 = _edges(p)
+    n = np.cross(e0, -e2)
+    twice_area = np.linalg.norm(n, axis=1)
+    longest2 = np.max(np.stack([(e * e).sum(1) for e in (e0, e1, e2)], 1), axis=1)
+    valid = twice_area > _AREA_EPS * np.maximum(longest2, 1e-300)
+    if warn and not valid.all():
+        log.warning("%d zero-area rest face(s) skipped in the strain analysis",
+                    int((~valid).sum()))
+    safe = np.where(valid, twice_area, 1.0)
+    normal = n / safe[:, None]
+    x = e0.copy()
+    if x_axis is not None:
+        pref = np.broadcast_to(np.asarray(x_axis, dtype=np.float64), e0.shape)
+        proj = pref - (pref * normal).sum(1, keepdims=True) * normal
+        pn = np.linalg.norm(proj, axis=1)
+        pref_len = np.linalg.norm(pref, axis=1)
+        use = pn > 1e-6 * np.maximum(pref_len, 1e-300)
+        x = np.where(use[:, None], proj, x)
+    xl = np.linalg.norm(x, axis=1)
+    x = x / np.where(xl > 0, xl, 1.0)[:, None]
+    y = np.cross(normal, x)
+    x[~valid] = 0.0
+    y[~valid] = 0.0
+    normal[~valid] = 0.0
+    edges2d = np.stack([np.stack([(e * x).sum(1), (e * y).sum(1)], 1) for e in (e0, e1, e2)], 1)
+    lengths2 = (edges2d ** 2).sum(2)
+    dm = np.stack([edges2d[:, 0], -edges2d[:, 2]], axis=2)  # columns e01, e02
+    det = dm[:, 0, 0] * dm[:, 1, 1] - dm[:, 0, 1] * dm[:, 1, 0]
+    det = np.where(valid, det, 1.0)
+    dm_inv = np.empty_like(dm)
+    dm_inv[:, 0, 0] = dm[:, 1, 1] / det
+    dm_inv[:, 1, 1] = dm[:, 0, 0] / det
+    dm_inv[:, 0, 1] = -dm[:, 0, 1] / det
+    dm_inv[:, 1, 0] = -dm[:, 1, 0] / det
+    dm_inv[~valid] = 0.0
+    area = np.where(valid, 0.5 * twice_area, 0.0)
+    return RestFrames(x, y, normal, edges2d, lengths2, area, dm_inv, valid)
+
+
+def line_strains(rest_lengths2: np.ndarray, lengths2: np.ndarray) -> np.ndarray:
+    """Green–Lagrange line strains ``½(l²/L² − 1)``, shape of the inputs ``(F, 3)``.
+
+    Zero rest lengths give 0.
+    """
+    rest = np.asarray(rest_lengths2, dtype=np.float64)
+    safe = np.where(rest > 0, rest, 1.0)
+    return np.where(rest > 0, 0.5 * (np.asarray(lengths2) / safe - 1.0), 0.0)
+
+
+def _rosette_rows(edges2d: np.ndarray) -> np.ndarray:
+    """``(F, 3, 3)`` rows ``(sin²θ, cos²θ, sinθ cosθ)`` per edge (θ from Y)."""
+    length = np.linalg.norm(edges2d, axis=2)
+    d = edges2d / np.where(length > 0, length, 1.0)[..., None]
+    s, c = d[..., 0], d[..., 1]  # sinθ = X component, cosθ = Y component
+    return np.stack([s * s, c * c, s * c], axis=2)
+
+
+def rosette_strain(edges2d: np.ndarray, eps_lines: np.ndarray,
+                   valid: np.ndarray | None = None) -> np.ndarray:
+    """Solve the rosette formula (R) for the strain tensor.
+
+    Args:
+        edges2d: ``(F, 3, 2)`` rest directions of the three measured lines in the
+            local frame (any lengths).
+        eps_lines: ``(F, 3)`` strain measured along each line (Green–Lagrange line
+            strains give the exact Green–Lagrange tensor).
+        valid: optional ``(F,)`` mask; masked faces get 0.
+
+    Returns:
+        ``(F, 3)`` = ``(ε_x, ε_y, γ_xy)`` (γ engineering shear).
+    """
+    rows = _rosette_rows(np.asarray(edges2d, dtype=np.float64))
+    if valid is None:
+        valid = np.abs(np.linalg.det(rows)) > 1e-14
+    rows = np.where(valid[:, None, None], rows, np.eye(3))
+    out = np.linalg.solve(rows, np.asarray(eps_lines, dtype=np.float64)[..., None])[..., 0]
+    out[~valid] = 0.0
+    return out
+
+
+def strain_from_deformation_gradient(frames: RestFrames, points: np.ndarray,
+                                     faces: np.ndarray) -> np.ndarray:
+    """Reference Green–Lagrange tensor ``½(FᵀF − I)`` from the deformation gradient.
+
+    ``F = [x1−x0, x2−x0] · dm_inv`` (3×2). Returns ``(F, 3)`` = ``(E_xx, E_yy,
+    2 E_xy)`` in the same convention as :func:`rosette_strain`. Used to check the
+    rosette; slower than :class:`StrainAnalyzer`.
+    """
+    p = np.asarray(points, dtype=np.float64)[np.asarray(faces)]
+    ds = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)  # (F,3,2)
+    f = ds @ frames.dm_inv
+    c = np.swapaxes(f, 1, 2) @ f
+    out = np.stack([0.5 * (c[:, 0, 0] - 1.0), 0.5 * (c[:, 1, 1] - 1.0), c[:, 0, 1]], 1)
+    out[~frames.valid] = 0.0
+    return out
+
+
+def _principal_gl(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Principal values ``e1 ≥ e2`` and the unit eigenvector ``(u, v)`` of ``e2``."""
+    ex, ey, g = tensor[:, 0], tensor[:, 1], tensor[:, 2]
+    half_diff = 0.5 * (ex - ey)
+    exy = 0.5 * g
+    rad = np.hypot(half_diff, exy)
+    mean = 0.5 * (ex + ey)
+    e1 = mean + rad
+    e2 = mean - rad
+    # angle φ of the e1 axis: cos 2φ = half_diff / rad, sin 2φ = exy / rad
+    safe = np.where(rad > 0, rad, 1.0)
+    c2 = np.where(rad > 0, half_diff / safe, 1.0)
+    cos_phi = np.sqrt(np.clip(0.5 * (1.0 + c2), 0.0, 1.0))
+    sin_phi = np.copysign(np.sqrt(np.clip(0.5 * (1.0 - c2), 0.0, 1.0)), exy)
+    # e2 axis is perpendicular: (−sinφ, cosφ)
+    return e1, e2, -sin_phi, cos_phi
+
+
+def _engineering(e: np.ndarray) -> np.ndarray:
+    """Engineering strain ``λ − 1`` from a Green–Lagrange value, ``λ = sqrt(1+2E)``."""
+    return np.sqrt(np.maximum(1.0 + 2.0 * e, 0.0)) - 1.0
+
+
+def principal_strains(tensor: np.ndarray, frames: RestFrames | None = None,
+                      points: np.ndarray | None = None, faces: np.ndarray | None = None,
+                      ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Engineering principal strains and the most compressive direction.
+
+    Args:
+        tensor: ``(F, 3)`` Green–Lagrange ``(ε_x, ε_y, γ_xy)``.
+        frames, points, faces: when all given, the most compressive direction is
+            returned as a unit vector in the deformed configuration.
+
+    Returns:
+        ``principal (F, 2)`` engineering strains ``λ − 1``, larger first, and
+        ``direction (F, 3)`` (or None).
+    """
+    tensor = np.asarray(tensor, dtype=np.float64)
+    e1, e2, u, v = _principal_gl(tensor)
+    principal = np.stack([_engineering(e1), _engineering(e2)], axis=1)
+    if frames is None or points is None or faces is None:
+        return principal, None
+    p = np.asarray(points, dtype=np.float64)[np.asarray(faces)]
+    a = frames.dm_inv[:, 0, 0] * u + frames.dm_inv[:, 0, 1] * v
+    b = frames.dm_inv[:, 1, 0] * u + frames.dm_inv[:, 1, 1] * v
+    d = a[:, None] * (p[:, 1] - p[:, 0]) + b[:, None] * (p[:, 2] - p[:, 0])
+    n = np.linalg.norm(d, axis=1)
+    d = d / np.where(n > 0, n, 1.0)[:, None]
+    d[~frames.valid] = 0.0
+    return principal, d
+
+
+def plane_stress(tensor: np.ndarray, youngs_modulus: float, poisson_ratio: float) -> np.ndarray:
+    """Plane-stress Hooke's law, ``(F, 3)`` → ``(σ_x, σ_y, τ_xy)``.
+
+    ``σ_x = E/(1−ν²)(ε_x + ν ε_y)``, ``σ_y = E/(1−ν²)(ε_y + ν ε_x)``,
+    ``τ_xy = E/(2(1+ν)) γ_xy``. Units of ``youngs_modulus``.
+    """
+    if not (-1.0 < poisson_ratio < 0.5 + 1e-12):
+        raise ValueError(f"poissonRatio must be in (-1, 0.5], got {poisson_ratio}")
+    t = np.asarray(tensor, dtype=np.float64)
+    k = youngs_modulus / (1.0 - poisson_ratio ** 2)
+    g = youngs_modulus / (2.0 * (1.0 + poisson_ratio))
+    return np.stack([k * (t[:, 0] + poisson_ratio * t[:, 1]),
+                     k * (t[:, 1] + poisson_ratio * t[:, 0]),
+                     g * t[:, 2]], axis=1)
+
+
+def principal_stresses(stress: np.ndarray) -> np.ndarray:
+    """Principal values of ``(σ_x, σ_y, τ_xy)``, ``(F, 2)``, larger first."""
+    s = np.asarray(stress, dtype=np.float64)
+    mean = 0.5 * (s[:, 0] + s[:, 1])
+    rad = np.hypot(0.5 * (s[:, 0] - s[:, 1]), s[:, 2])
+    return np.stack([mean + rad, mean - rad], axis=1)
+
+
+def tension_field_state(principal: np.ndarray, tol: float = 0.0) -> np.ndarray:
+    """Tension-field state per face, ``(F,)`` int8: TAUT, WRINKLED or SLACK.
+
+    Args:
+        principal: ``(F, 2)`` principal strains or stresses, larger first.
+        tol: values ≥ ``-tol`` count as non-compressive.
+    """
+    p = np.asarray(principal)
+    state = np.full(p.shape[0], TAUT, dtype=np.int8)
+    state[p[:, 1] < -tol] = WRINKLED
+    state[p[:, 0] < -tol] = SLACK
+    return state
+
+
+def nodal_forces(frames: RestFrames, stress: np.ndarray) -> np.ndarray:
+    """In-plane CST forces on the three corners, ``(F, 3, 2)`` in the local frame.
+
+    The stress of a constant-strain triangle acts on its edges; lumped at the
+    corners this is ``f_i = −A σ ∇N_i`` (``∇N_i`` the rest shape-function
+    gradients), the "in-plane force along its edges" of paper §3.2.1. Units:
+    stress units × length² (membrane of unit thickness). The three forces sum to 0.
+    """
+    s = np.asarray(stress, dtype=np.float64)
+    sig = np.stack([np.stack([s[:, 0], s[:, 2]], 1), np.stack([s[:, 2], s[:, 1]], 1)], 1)
+    g1 = frames.dm_inv[:, 0, :]
+    g2 = frames.dm_inv[:, 1, :]
+    grads = np.stack([-(g1 + g2), g1, g2], axis=1)  # (F,3,2)
+    return -frames.area[:, None, None] * np.einsum("fij,fkj->fki", sig, grads)
+
+
+def vertex_average_matrix(n_points: int, faces: np.ndarray, area: np.ndarray) -> sp.csr_matrix:
+    """Sparse ``(N, F)`` matrix of area weights, rows normalised to sum 1.
+
+    Rows of vertices without any (valid) face are zero.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    f = faces.shape[0]
+    rows = faces.ravel()
+    cols = np.repeat(np.arange(f), 3)
+    w = np.repeat(np.asarray(area, dtype=np.float64), 3)
+    m = sp.csr_matrix((w, (rows, cols)), shape=(n_points, f))
+    total = np.asarray(m.sum(axis=1)).ravel()
+    inv = np.where(total > 0, 1.0 / np.where(total > 0, total, 1.0), 0.0)
+    return sp.csr_matrix(sp.diags(inv) @ m)
+
+
+def vertex_average(values: np.ndarray, matrix: sp.csr_matrix) -> np.ndarray:
+    """Area-weighted per-vertex average of per-face values ``(F,)``/``(F, k)`` → ``(N,...)``."""
+    return matrix @ np.asarray(values)
+
+
+@dataclass
+class StrainResult:
+    """Per-frame strain of every face.
+
+    Attributes:
+        tensor: ``(F, 3)`` Green–Lagrange ``(ε_x, ε_y, γ_xy)`` in the local frame.
+        principal: ``(F, 2)`` engineering principal strains ``λ − 1``, larger first.
+        direction: ``(F, 3)`` unit most-compressive direction, deformed config
+            (None when not requested).
+        rest_direction: ``(F, 3)`` the same direction in the rest config (or None).
+        state: ``(F,)`` int8 TAUT / WRINKLED / SLACK (from stresses when the
+            analyzer has a Poisson ratio, else from the principal strains; values
+            above −1e-6 (Green–Lagrange strain) count as not compressive, so
+            round-off of an unstrained direction does not flip the state).
+    """
+
+    tensor: np.ndarray
+    principal: np.ndarray
+    direction: np.ndarray | None
+    rest_direction: np.ndarray | None
+    state: np.ndarray
+
+
+class StrainAnalyzer:
+    """Precomputed rest data for fast per-frame strain analysis.
+
+    Build once from the rest mesh, then call :meth:`analyze` per frame. The
+    per-frame kernel works on blocks of faces small enough to stay in the CPU
+    cache, on contiguous per-component arrays, with preallocated temporaries
+    (an analyzer is therefore not thread-safe; use one per thread/process).
+
+    Example::
+
+        >>> import numpy as np
+        >>> rest = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+        >>> an = StrainAnalyzer(rest, np.array([[0, 1, 2]]))
+        >>> r = an.analyze(rest * [0.8, 1.0, 1.0])
+        >>> np.round(r.principal, 6).tolist()
+        [[0.0, -0.2]]
+
+    Args:
+        rest_points: ``(N, 3)`` rest positions.
+        faces: ``(F, 3)`` triangles.
+        x_axis: optional preferred X direction per face ``(F, 3)`` or ``(3,)``.
+        dtype: float type of the per-frame arithmetic (float32 halves the memory
+            traffic and is accurate to ~1e-6 in strain; float64 for mechanics).
+        youngs_modulus, poisson_ratio: material for :meth:`stress`; with a
+            Poisson ratio the tension-field state is decided on the plane-stress
+            principal stresses, otherwise on the principal strains.
+        block: faces per block of the per-frame kernel.
+    """
+
+    def __init__(self, rest_points: np.ndarray, faces: np.ndarray,
+                 x_axis: np.ndarray | None = None, dtype: type = np.float64,
+                 youngs_modulus: float = 1.0, poisson_ratio: float | None = None,
+                 block: int = 32768) -> None:
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
+        self.n_points = int(np.asarray(rest_points).shape[0])
+        self.frames = rest_frames(rest_points, self.faces, x_axis)
+        self.valid = self.frames.valid
+        self.n_invalid = int((~self.valid).sum())
+        self.dtype = np.dtype(dtype)
+        self.youngs_modulus = float(youngs_modulus)
+        self.poisson_ratio = poisson_ratio
+        if poisson_ratio is not None and not (-1.0 < poisson_ratio <= 0.5):
+            raise ValueError(f"poissonRatio must be in (-1, 0.5], got {poisson_ratio}")
+        rows = _rosette_rows(self.frames.edges2d)
+        rows[~self.valid] = np.eye(3)
+        inv = np.linalg.inv(rows)  # rosette: (ex, ey, g) = inv · eps_lines
+        lsafe = np.where(self.frames.lengths2 > 0, self.frames.lengths2, 1.0)
+        a = inv / (2.0 * lsafe[:, None, :])  # (ex, ey, g) + (½,½,0) = a · (q0, q1, q2)
+        # q0 = c00, q2 = c11, q1 = |e02 − e01|² = c00 + c11 − 2 c01 with
+        # c00 = e01·e01, c11 = e02·e02, c01 = e01·e02
+        to_c = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, -2.0], [0.0, 1.0, 0.0]])
+        ac = a @ to_c
+        # rows → (m, hd, exy) = ((ex+ey)/2, (ex−ey)/2, g/2)
+        to_m = np.array([[0.5, 0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 0.5]])
+        b = np.einsum("ij,fjk->fik", to_m, ac)
+        b[~self.valid] = 0.0
+        dt = self.dtype
+        self._bs = np.ascontiguousarray(np.moveaxis(b, 0, -1), dtype=dt)  # (3, 3, F)
+        self._dms = np.ascontiguousarray(np.moveaxis(self.frames.dm_inv, 0, -1), dtype=dt)
+        self._fc = np.ascontiguousarray(self.faces.T)
+        self._block = max(1, min(int(block), max(1, self.faces.shape[0])))
+        self._ws: dict[str, np.ndarray] = {}
+        self._avg: sp.csr_matrix | None = None
+
+    @property
+    def area(self) -> np.ndarray:
+        """``(F,)`` rest areas."""
+        return self.frames.area
+
+    def _workspace(self, n: int) -> dict[str, np.ndarray]:
+        """Temporaries of one block, allocated once."""
+        if not self._ws or self._ws["g0"].shape[1] < n:
+            dt = self.dtype
+            shapes = {"g0": (3, n), "g1": (3, n), "g2": (3, n), "c": (3, n), "t3": (3, n),
+                      "t9": (3, 3, n), "mhx": (3, n), "sq": (2, n), "rad": (n,),
+                      "wv": (2, n), "t4": (2, 2, n), "cab": (2, n)}
+            self._ws = {k: np.empty(v, dtype=dt) for k, v in shapes.items()}
+            self._ws["bb"] = np.empty((2, n), dtype=bool)
+        return self._ws
+
+    def analyze(self, points: np.ndarray, direction: bool = True,
+                rest_direction: bool = False, out: StrainResult | None = None,
+                ) -> StrainResult:
+        """Strain of one frame.
+
+        Args:
+            points: ``(N, 3)`` deformed positions (same topology as the rest).
+            direction: compute the deformed most-compressive direction.
+            rest_direction: also compute it in the rest configuration.
+            out: a previous result of this analyzer whose arrays are overwritten
+                (saves the allocation and first-touch cost on big meshes).
+
+        Returns:
+            :class:`StrainResult` (its arrays are transposed views of
+            component-major storage; shapes are as documented).
+        """
+        pts = np.asarray(points)
+        if pts.shape != (self.n_points, 3):
+            raise ValueError(f"points have shape {pts.shape}, expected ({self.n_points}, 3)")
+        nf = self.faces.shape[0]
+        dt = self.dtype
+        # component-major copy: contiguous gathers (also converts the dtype)
+        pts_t = np.ascontiguousarray(pts.T, dtype=dt)
+        if out is not None and out.tensor.T.flags.c_contiguous and out.tensor.dtype == dt and (
+                out.direction is not None or not direction) and out.tensor.shape[0] == nf:
+            tensor, principal, state = out.tensor.T, out.principal.T, out.state
+            d3 = out.direction.T if direction else None
+        else:
+            tensor = np.empty((3, nf), dtype=dt)
+            principal = np.empty((2, nf), dtype=dt)
+            state = np.empty(nf, dtype=np.int8)
+            d3 = np.empty((3, nf), dtype=dt) if direction else None
+        nu = self.poisson_ratio
+        tiny = dt.type(1e-9)
+        tiny2 = dt.type(1e-30)
+        bmat, dmat, fc = self._bs, self._dms, self._fc
+        blk = self._block
+        w = self._workspace(min(blk, nf))
+        for s in range(0, nf, blk):
+            e = min(nf, s + blk)
+            n = e - s
+            g0, g1, g2 = w["g0"][:, :n], w["g1"][:, :n], w["g2"][:, :n]
+            np.take(pts_t, fc[0, s:e], axis=1, out=g0)
+            np.take(pts_t, fc[1, s:e], axis=1, out=g1)
+            np.take(pts_t, fc[2, s:e], axis=1, out=g2)
+            g1 -= g0  # e01 = p1 − p0
+            g2 -= g0  # e02 = p2 − p0
+            ea, eb = g1, g2
+            c = w["c"][:, :n]  # (c00, c11, c01)
+            t3 = w["t3"][:, :n]
+            np.multiply(ea, ea, out=t3)
+            np.add.reduce(t3, axis=0, out=c[0])
+            np.multiply(eb, eb, out=t3)
+            np.add.reduce(t3, axis=0, out=c[1])
+            np.multiply(ea, eb, out=t3)
+            np.add.reduce(t3, axis=0, out=c[2])
+            t9 = w["t9"][:, :, :n]
+            np.multiply(bmat[:, :, s:e], c[None], out=t9)
+            mhx = w["mhx"][:, :n]  # (m, hd, exy)
+            np.add.reduce(t9, axis=1, out=mhx)
+            m, hd, exy = mhx[0], mhx[1], mhx[2]  # m still holds m + ½
+            sq = w["sq"][:, :n]
+            np.multiply(mhx[1:], mhx[1:], out=sq)
+            rad = w["rad"][:n]
+            np.add(sq[0], sq[1], out=rad)
+            np.sqrt(rad, out=rad)
+            # λ_i² = 1 + 2 E_i = 2 ((m + ½) ± rad)
+            pv = principal[:, s:e]
+            np.add(m, rad, out=pv[0])
+            np.subtract(m, rad, out=pv[1])
+            m -= 0.5
+            tv = tensor[:, s:e]
+            np.add(m, hd, out=tv[0])
+            np.subtract(m, hd, out=tv[1])
+            np.multiply(exy, 2.0, out=tv[2])
+            bb = w["bb"][:, :n]
+            if nu is None:
+                np.less(pv, 0.5 - _STATE_TOL, out=bb)
+            else:  # principal stresses ∝ (E1 + ν E2, E2 + ν E1), E_i = λ_i²/2 − ½ = pv − ½
+                np.multiply(pv[::-1], nu, out=sq)
+                sq += pv
+                np.less(sq, 0.5 * (1.0 + nu) - _STATE_TOL, out=bb)
+            bi = bb.view(np.int8)
+            np.add(bi[0], bi[1], out=state[s:e])
+            np.maximum(pv[1], 0.0, out=pv[1])
+            np.sqrt(pv, out=pv)
+            pv *= _SQRT2
+            pv -= 1.0
+            if d3 is None:
+                continue
+            # eigenvector of the smaller value e2 (not normalised). The null
+            # vectors of the two rows of (E − e2 I), w1 = (−exy, hd + rad) and
+            # w2 = (hd − rad, exy), are parallel with w2 = (exy / (hd + rad))·w1,
+            # so w1 + sign(exy)·w2 never cancels; as a whole, negated:
+            # w = (exy + sign(exy)(rad − hd), −(hd + rad + |exy|))
+            wv = w["wv"][:, :n]
+            np.subtract(rad, hd, out=sq[0])
+            np.copysign(sq[0], exy, out=sq[0])
+            np.add(exy, sq[0], out=wv[0])
+            np.abs(exy, out=sq[0])
+            np.add(hd, rad, out=wv[1])
+            wv[1] += sq[0]
+            wv[1] += tiny
+            np.negative(wv[1], out=wv[1])
+            t4 = w["t4"][:, :, :n]
+            np.multiply(dmat[:, :, s:e], wv[None], out=t4)
+            cab = w["cab"][:, :n]
+            np.add.reduce(t4, axis=1, out=cab)
+            dv = d3[:, s:e]
+            np.multiply(ea, cab[0], out=dv)
+            np.multiply(eb, cab[1], out=t3)
+            dv += t3
+            np.multiply(dv, dv, out=t3)
+            nn = w["rad"][:n]
+            np.add.reduce(t3, axis=0, out=nn)
+            nn += tiny2
+            np.sqrt(nn, out=nn)
+            np.divide(1.0, nn, out=nn)
+            dv *= nn
+        if self.n_invalid:
+            bad = ~self.valid
+            tensor[:, bad] = 0.0
+            principal[:, bad] = 0.0
+            state[bad] = TAUT
+            if d3 is not None:
+                d3[:, bad] = 0.0
+        rd3 = None
+        if rest_direction:
+            t64 = tensor.T.astype(np.float64)
+            _, _, u, v = _principal_gl(t64)
+            fr = self.frames
+            rd3 = fr.x_axis * u[:, None] + fr.y_axis * v[:, None]
+            rd3[~self.valid] = 0.0
+        return StrainResult(tensor.T, principal.T, None if d3 is None else d3.T, rd3, state)
+
+    def tensor(self, points: np.ndarray) -> np.ndarray:
+        """Green–Lagrange tensor ``(F, 3)`` = ``(ε_x, ε_y, γ_xy)`` of one frame."""
+        return self.analyze(points, direction=False).tensor
+
+    def stress(self, tensor: np.ndarray) -> np.ndarray:
+        """Plane-stress Hooke stress ``(F, 3)`` of a tensor from :meth:`analyze`."""
+        nu = 0.0 if self.poisson_ratio is None else self.poisson_ratio
+        return plane_stress(tensor, self.youngs_modulus, nu)
+
+    def vertex_average(self, values: np.ndarray) -> np.ndarray:
+        """Area-weighted per-vertex average of per-face values (matrix built once)."""
+        if self._avg is None:
+            self._avg = vertex_average_matrix(self.n_points, self.faces, self.frames.area)
+        return vertex_average(values, self._avg)
