@@ -352,3 +352,80 @@ def test_unknown_shape_and_bad_fit_raise():
         M.fit_bspline(CTRL2, "guess", 3)
     with pytest.raises(ValueError, match="heights must be finite and >= 0"):
         M.macro_height((32, 32), [M.MacroCurve(STRAIGHT, 3.0, heights=-1.0)])
+
+
+# ------------------------------------------------- macro lines as micro furrows (Fig. 7)
+
+def _micro():
+    micro = pytest.importorskip("usdskin_wrinkles.micro")
+    if "constraints" not in micro.furrow_triangulations.__code__.co_varnames:
+        pytest.xfail("micro.furrow_triangulations has no constraints support yet")
+    return micro
+
+
+MACRO_CTRL = np.array([[10.0, 100.0], [80.0, 60.0], [150.0, 140.0], [246.0, 90.0]])
+
+
+def _constraint_lines():
+    a = M.fit_curve(MACRO_CTRL, "interpolate", 3, spacing=12.0)
+    b = M.fit_curve(np.array([[120.0, 10.0], [100.0, 128.0], [140.0, 246.0]]),
+                    "approximate", 2, spacing=12.0)
+    return [a, b]
+
+
+def test_every_macro_segment_is_an_edge_of_the_micro_triangulation():
+    micro = _micro()
+    lines = _constraint_lines()
+    params = micro.MicroParams(levels=2, cell_size=24.0, ridge_height=1.0, seed=3)
+    for tri in micro.furrow_triangulations((256, 256), params, constraints=lines):
+        edges = {tuple(e) for e in tri.edges().tolist()}
+        pts = tri.points
+        tree_d = np.linalg.norm
+        for line in lines:
+            for a, b in zip(line[:-1], line[1:], strict=True):
+                # triangulation vertices on the segment (its ends, crossings, splits)
+                ab = b - a
+                t = (pts - a) @ ab / (ab @ ab)
+                foot = a + np.clip(t, 0, 1)[:, None] * ab
+                on = np.nonzero((tree_d(pts - foot, axis=1) < 1e-6)
+                                & (t > -1e-9) & (t < 1 + 1e-9))[0]
+                on = on[np.argsort(t[on])]
+                assert len(on) >= 2, f"level {tri.level}: segment end points missing"
+                np.testing.assert_allclose(pts[on[0]], a, atol=1e-6)
+                np.testing.assert_allclose(pts[on[-1]], b, atol=1e-6)
+                for i, j in zip(on[:-1], on[1:], strict=True):
+                    assert (min(i, j), max(i, j)) in edges, \
+                        f"level {tri.level}: segment {a}->{b} is not an edge"
+
+
+def test_along_a_macro_line_the_micro_height_is_minimal():
+    micro = _micro()
+    from scipy.ndimage import map_coordinates
+
+    lines = _constraint_lines()
+    params = micro.MicroParams(levels=2, cell_size=24.0, ridge_height=1.0, seed=3)
+    h = micro.micro_height((256, 256), params, constraints=lines)
+    for line in lines:
+        dense = M.sample_polyline(line, 0.5)[4:-4]
+        n = M.polyline_normals(dense)
+
+        def at(p):
+            return map_coordinates(h, [p[:, 1] - 0.5, p[:, 0] - 0.5], order=1)
+
+        on = at(dense)
+        side = np.minimum(at(dense + 3 * n), at(dense - 3 * n))
+        # the line is a furrow: lower than both sides (except where other furrows meet it)
+        assert np.mean(on <= side) > 0.9
+        # the mean profile across the line has its minimum on the line
+        profile = [at(dense + k * n).mean() for k in range(-5, 6)]
+        assert int(np.argmin(profile)) == 5
+        assert profile[5] < 0.35 * h.mean()
+    # with the macro furrow on top, the line is the lowest place of the combined height
+    total = h + M.macro_height((256, 256), [M.MacroCurve(M.sample_polyline(lines[0]), 10.0,
+                                                         depth=0.5, heights=0.3)])
+    d = seg_distance(texel_centres((256, 256)), lines[0]).reshape(256, 256)
+    c = texel_centres((256, 256))
+    away = (np.minimum(np.linalg.norm(c - lines[0][0], axis=1),
+                       np.linalg.norm(c - lines[0][-1], axis=1)) > 25).reshape(256, 256)
+    band = (d < 10.0) & away
+    assert total[band & (d < 0.75)].mean() < np.percentile(total[band], 5)
