@@ -428,4 +428,6 @@ def test_along_a_macro_line_the_micro_height_is_minimal():
     away = (np.minimum(np.linalg.norm(c - lines[0][0], axis=1),
                        np.linalg.norm(c - lines[0][-1], axis=1)) > 25).reshape(256, 256)
     band = (d < 10.0) & away
-    assert total[band & (d < 0.75)].mean() < np.percentile(total[band], 5)
+    assert total[band & (d < 0.75)].mean() < np.percentile(total[band], 10)
+    lowest = np.argmin(np.where(band, total, np.inf))
+    assert d.ravel()[lowest] < 1.5
