@@ -316,8 +316,8 @@ class MeshPlan:
         return len(self.tiles) > 1 or (len(self.tiles) == 1 and self.tiles[0].tile != 1001)
 
 
-def _compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Height ``(H, W)`` and normal ``(H, W, 3)`` of one tile for per-curve heights."""
+def _compose_height(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, None]:
+    """Padded height ``(H, W)`` of one tile: base + max of the curves' bulges (eq. 4)."""
     res = tp.res
     height = tp.base.copy()
     if tp.bands:
@@ -331,7 +331,17 @@ def _compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, 
                 acc[id(g)] = pos
             bulge[pos] = np.maximum(bulge[pos], g.bulge(heights[ci]))
         height[union] += bulge
-    height = height[tp.pad_src].reshape(res, res)
+    return height[tp.pad_src].reshape(res, res), None
+
+
+def _compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Height ``(H, W)`` and normal ``(H, W, 3)`` of one tile for per-curve heights.
+
+    The normal is the precomputed base normal except inside the window of the
+    expressive bands, where it is recomputed from the frame's height.
+    """
+    res = tp.res
+    height, _ = _compose_height(tp, heights)
     normal = tp.base_normal.copy()
     if tp.window is not None:
         y0, y1, x0, x1 = tp.window
@@ -397,13 +407,41 @@ def _attr(prim, name: str, default=None):
     return default
 
 
-def _read_curves(prim, md, rest: np.ndarray, valid: np.ndarray, px_per_uv: int) -> list:
-    """Fit every SkinWrinkleCurveAPI instance of ``prim`` into texture space."""
+@dataclass
+class _Curve3:
+    """A fitted curve before baking: texture-space samples and per-sample faces."""
+
+    info: CurveInfo
+    faces: np.ndarray  # (M,) triangle of each sample
+    samples3: np.ndarray | None  # (M, 3) rest-space samples for 3D curves
+
+
+def _deviate3(samples: np.ndarray, normals3: np.ndarray, amplitude: float, seed: int
+              ) -> np.ndarray:
+    """Smooth seeded deviation of a 3D polyline across itself, within the surface."""
     from . import macro
+
+    seg = np.linalg.norm(np.diff(samples, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    if arc[-1] <= 0 or amplitude <= 0:
+        return samples
+    flat = np.stack([arc, np.zeros_like(arc)], axis=1)
+    offset = macro.add_deviation(flat, amplitude, seed)[:, 1]  # left normal of +x is +y
+    tan = np.gradient(samples, axis=0)
+    side = np.cross(normals3, tan)
+    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-300)
+    return samples + offset[:, None] * side
+
+
+def _read_curves(prim, md, rest: np.ndarray, rasters: dict, res: int,
+                 scene_per_texel: float) -> list[_Curve3]:
+    """Fit every SkinWrinkleCurveAPI instance of ``prim`` (paper §3.1.2)."""
+    from . import macro, texspace
+    from .dynamic import locate_samples
     from .schema import SkinWrinkleCurveAPI
 
     path = str(prim.GetPath())
-    curves = []
+    out = []
     for api in SkinWrinkleCurveAPI.GetAll(prim):
         name = api.GetName()
         pre = f"skinWrinkles:curve:{name}:"
@@ -417,75 +455,61 @@ def _read_curves(prim, md, rest: np.ndarray, valid: np.ndarray, px_per_uv: int) 
                                attr=pre + "bandSize")
         pts3 = get("points", None)
         uvp = get("uvPoints", None)
-        if pts3 is not None and len(pts3) and uvp is not None and len(uvp):
+        has3 = pts3 is not None and len(pts3) > 0
+        hasuv = uvp is not None and len(uvp) > 0
+        if has3 and hasuv:
             raise WrinkleError("both points and uvPoints are authored (use one)", prim=path,
                                attr=pre + "points")
-        if pts3 is not None and len(pts3):
-            control = np.asarray(pts3, np.float64)
-            if len(control) < 2:
-                raise WrinkleError(f"a curve needs at least 2 points, got {len(control)}",
-                                   prim=path, attr=pre + "points")
-            try:
-                ctrl_uv, _, _ = macro.project_to_surface(control, rest, md.tris, md.uv)
-            except ValueError as exc:
-                raise WrinkleError(str(exc), prim=path, attr=pre + "points") from None
-        elif uvp is not None and len(uvp):
-            ctrl_uv = np.asarray(uvp, np.float64)
-            if len(ctrl_uv) < 2:
-                raise WrinkleError(f"a curve needs at least 2 points, got {len(ctrl_uv)}",
-                                   prim=path, attr=pre + "uvPoints")
-        else:
+        if not has3 and not hasuv:
             raise WrinkleError("a curve needs at least 2 points (neither points nor "
                                "uvPoints is authored)", prim=path, attr=pre + "points")
-        from .dynamic import locate_samples
-
-        face, _ = locate_samples(ctrl_uv, md.uv, valid=valid)
-        if np.any(face < 0):
-            i = int(np.flatnonzero(face < 0)[0])
-            raise WrinkleError(
-                f"control point {i} (s,t)=({ctrl_uv[i, 0]:.4g}, {ctrl_uv[i, 1]:.4g}) lies "
-                "outside every UV island", prim=path, attr=pre + "uvPoints")
+        attr = pre + ("points" if has3 else "uvPoints")
+        control = np.asarray(pts3 if has3 else uvp, np.float64)
+        if len(control) < 2:
+            raise WrinkleError(f"a curve needs at least 2 points, got {len(control)}",
+                               prim=path, attr=attr)
         fit = str(get("fit", "interpolate"))
         degree = int(get("degree", 3))
+        dev = float(get("deviation", 0.0))
+        seed = int(get("seed", 0))
+        samples3 = None
         try:
-            dense = macro.fit_curve(ctrl_uv * px_per_uv, fit, degree, spacing=1.0)
-            dev = float(get("deviation", 0.0))
-            if dev > 0:
-                # deviation in scene units → pixels with the local UV scale
-                jac_len = _uv_scale(md, rest, valid)
-                dense = macro.add_deviation(dense, dev / jac_len * px_per_uv,
-                                            int(get("seed", 0)))
+            if has3:
+                macro.project_to_surface(control, rest, md.tris, md.uv)  # tolerance check
+                dense = macro.fit_curve(control, fit, degree, spacing=scene_per_texel)
+                _, face, bary, _ = macro.closest_point_on_mesh(dense, rest, md.tris)
+                if dev > 0:
+                    p = rest[md.tris[face]]
+                    nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+                    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+                    dense = _deviate3(dense, nrm, dev, seed)
+                    _, face, bary, _ = macro.closest_point_on_mesh(dense, rest, md.tris)
+                samples3 = dense
+                uv = np.einsum("mk,mkd->md", bary, md.uv[face])
+            else:
+                texspace.check_uv_points(control, rasters)
+                dense = macro.fit_curve(control * res, fit, degree, spacing=1.0)
+                if dev > 0:
+                    dense = macro.add_deviation(dense, dev / scene_per_texel, seed)
+                uv = dense / res
+                face, _ = locate_samples(uv, md.uv)
         except ValueError as exc:
-            raise WrinkleError(str(exc), prim=path, attr=pre + "points") from None
-        uv = dense / px_per_uv
+            raise WrinkleError(str(exc), prim=path, attr=attr) from None
         kind = str(get("type", "expressive"))
         bh = float(get("bulgeHeight", 0.05))
-        curves.append(CurveInfo(
+        info = CurveInfo(
             name=name, kind=kind, uv=uv, band_size=band, depth=float(get("depth", 0.02)),
             bulge_height=bh, gain=float(get("gain", 1.0)),
             threshold=float(get("threshold", 0.0)), shape=str(get("bulgeShape", "cosine")),
-            static_heights=np.full(len(uv), bh if kind == "static" else 0.0)))
-    return curves
+            static_heights=np.full(len(uv), bh if kind == "static" else 0.0))
+        out.append(_Curve3(info=info, faces=np.asarray(face), samples3=samples3))
+    return out
 
 
-def _uv_scale(md, rest: np.ndarray, valid: np.ndarray) -> float:
-    """Median scene length per unit of texture coordinate (sqrt of area ratio)."""
-    p = rest[md.tris]
-    a3 = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-    u = md.uv
-    a2 = 0.5 * np.abs((u[:, 1, 0] - u[:, 0, 0]) * (u[:, 2, 1] - u[:, 0, 1])
-                      - (u[:, 2, 0] - u[:, 0, 0]) * (u[:, 1, 1] - u[:, 0, 1]))
-    ok = valid & (a2 > 0) & (a3 > 0)
-    if not ok.any():
-        return 1.0
-    return float(np.sqrt(np.median(a3[ok] / a2[ok])))
-
-
-def _micro_params(prim, cell_texels: float):
+def _micro_params(prim, cell_texels: float, levels: int, seed_offset: int):
     from . import micro
 
     names = {
-        "levels": ("skinWrinkles:micro:levels", 2),
         "level_ratio": ("skinWrinkles:micro:levelRatio", 0.5),
         "ridge_height": ("skinWrinkles:micro:ridgeHeight", 0.01),
         "exponent": ("skinWrinkles:micro:exponent", 1.0),
@@ -498,16 +522,22 @@ def _micro_params(prim, cell_texels: float):
     }
     kw = {k: _attr(prim, a, d) for k, (a, d) in names.items()}
     kw["shape"] = str(kw["shape"])
+    kw["seed"] = int(kw["seed"]) + int(seed_offset)
     kw["cell_size"] = float(cell_texels)
+    kw["levels"] = int(levels)
     return micro.MicroParams(**kw)
 
 
 def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
                  scene_per_texel: float, warned: set) -> np.ndarray:
-    """Micro height ``(res, res)`` (paper §3.1.1) with macro polylines as constraints."""
+    """Micro height ``(res, res)`` (paper §3.1.1) with macro polylines as constraints.
+
+    ``micro:cellSize`` (scene units) becomes texels with the local UV scale; levels
+    finer than 2 texels are dropped with one warning per mesh (not an error).
+    """
     try:
         from . import micro
-    except ImportError:
+    except ImportError:  # pragma: no cover - only while micro.py is missing
         if "micro-missing" not in warned:
             log.warning("%s: micro structure module not available; baking macro only",
                         md.path)
@@ -516,6 +546,8 @@ def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
     cell_scene = float(_attr(prim, "skinWrinkles:micro:cellSize", 0.4))
     levels = int(_attr(prim, "skinWrinkles:micro:levels", 2))
     ratio = float(_attr(prim, "skinWrinkles:micro:levelRatio", 0.5))
+    if levels <= 0:
+        return np.zeros((res, res), np.float32)
     cell_tx = cell_scene / max(scene_per_texel, 1e-30)
     usable = 0
     for r in range(1, levels + 1):
@@ -523,15 +555,13 @@ def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
             usable = r
     if usable < levels and md.path not in warned:
         log.warning("%s: micro level %d (cell %.3g texels) is finer than 2 texels at "
-                    "resolution %d; baking levels 1-%d", md.path, usable + 1,
+                    "resolution %d; baking levels 1-%d only", md.path, usable + 1,
                     cell_tx * ratio ** usable, res, usable)
         warned.add(md.path)
     if usable == 0:
         return np.zeros((res, res), np.float32)
-    params = _micro_params(prim, cell_tx)
-    params.levels = usable
-    params.seed = int(params.seed) + (tile - 1001)
     try:
+        params = _micro_params(prim, cell_tx, usable, tile - 1001)
         micro.check_micro_params(params, res)
         h = micro.micro_height(res, params, constraints=constraints or None)
     except ValueError as exc:
@@ -540,77 +570,80 @@ def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
     return np.asarray(h, np.float32).reshape(res, res)
 
 
-def _build_plan(prim, md, rest: np.ndarray, res: int, fmt: str, tex_dir: Path,
-                warned: set) -> MeshPlan:
-    from . import macro
-    from .dynamic import uv_jacobians
-
-    jac, ok = uv_jacobians(rest, md.tris, md.uv)
+def _scene_per_texel(md, rest: np.ndarray, res: int) -> float:
+    """Median scene length per texel (sqrt of the 3D / texel area ratio)."""
     p = rest[md.tris]
-    area3 = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-    bad_uv = ~ok & (area3 > 0)
-    if bad_uv.any():
-        log.warning("%s: %d degenerate UV triangles skipped (primvars:%s)", md.path,
-                    int(bad_uv.sum()), md.uv_primvar)
-    valid = ok
-    curves = _read_curves(prim, md, rest, valid, res)
-    tiles = sorted({int(t) for t in np.unique(_tile_of(md.uv[valid].mean(axis=1)))})
-    if not tiles:
-        raise WrinkleError("no usable UV triangles", prim=md.path,
+    a3 = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    u = md.uv
+    a2 = 0.5 * np.abs((u[:, 1, 0] - u[:, 0, 0]) * (u[:, 2, 1] - u[:, 0, 1])
+                      - (u[:, 2, 0] - u[:, 0, 0]) * (u[:, 1, 1] - u[:, 0, 1]))
+    ok = (a2 > 1e-14) & (a3 > 0)
+    if not ok.any():
+        return 1.0
+    return float(np.sqrt(np.median(a3[ok] / a2[ok]))) / res
+
+
+def _build_plan(prim, md, rest: np.ndarray, res: int, fmt: str, tex_dir: Path,
+                warned: set) -> tuple[MeshPlan, list[_Curve3]]:
+    from . import macro, texspace
+    from .dynamic import locate_samples
+
+    jac, ok = texspace.uv_jacobians(md.uv, rest[md.tris])
+    if not ok.any():
+        raise WrinkleError("every UV triangle is degenerate", prim=md.path,
                            attr=f"primvars:{md.uv_primvar}")
+    rasters = texspace.rasterize(md.uv, res)
+    if not rasters:
+        raise WrinkleError("no UV triangle lies in the UDIM range", prim=md.path,
+                           attr=f"primvars:{md.uv_primvar}")
+    px_jac = texspace.pixel_jacobians(jac, res)
+    islands = texspace.uv_islands(md.uv, md.tris)
+    spt = _scene_per_texel(md, rest, res)
+    curves3 = _read_curves(prim, md, rest, rasters, res, spt)
+    curves = [c.info for c in curves3]
+    max_half = {c.name: 2.0 for c in curves}
     tile_plans = []
     max_range = 1e-6
-    for tile in tiles:
-        face, bary = _raster_tile(md.uv, tile, res, valid)
-        mask = face >= 0
-        f = np.where(mask, face, 0)
-        js = np.linalg.norm(jac[f][..., 0], axis=-1) / res
-        jt = np.linalg.norm(jac[f][..., 1], axis=-1) / res
-        ts = np.stack([js, jt], axis=-1).astype(np.float32)
+    ridge = float(_attr(prim, "skinWrinkles:micro:ridgeHeight", 0.01))
+    for tile, raster in rasters.items():
+        mask = raster.mask
+        ts = texspace.texel_world_size(raster, jac, fill=True)
+        ts = np.where(ts > 0, ts, np.float32(spt))
         pad_src = _padding_source(mask)
-        ts = ts.reshape(-1, 2)[pad_src].reshape(res, res, 2)
-        ts = np.where(ts > 0, ts, np.float32(np.median(ts[mask]) if mask.any() else 1.0))
-        scene_per_texel = float(np.median(np.sqrt(ts[..., 0] * ts[..., 1])[mask])) \
-            if mask.any() else 1.0
-        u0, v0 = (tile - 1001) % 10, (tile - 1001) // 10
-        # curve runs in this tile (pixel coordinates)
+        isl = texspace.island_image(raster, islands)
         runs = []
-        for ci, c in enumerate(curves):
-            inside = _tile_of(c.uv) == tile
-            if not inside.any():
-                continue
-            idx = np.flatnonzero(inside)
-            breaks = np.flatnonzero(np.diff(idx) > 1)
-            for seg in np.split(idx, breaks + 1):
-                lo, hi = max(seg[0] - 1, 0), min(seg[-1] + 2, len(c.uv))
-                sidx = np.arange(lo, hi)
-                if len(sidx) < 2:
+        for ci, c3 in enumerate(curves3):
+            c = c3.info
+            extend = c.band_size / spt + 2.0
+            if c3.samples3 is not None:
+                rr = texspace.curve_runs(c3.samples3, rest, md.tris, md.uv, islands, res,
+                                         extend_px=extend)
+            else:
+                rr = texspace.uv_curve_runs(c.uv, res, tiles=[tile], extend_px=extend)
+            for run in rr:
+                if run.tile != tile or len(run.polyline_px) < 2:
                     continue
-                px = np.stack([(c.uv[sidx, 0] - u0) * res,
-                               (1.0 - (c.uv[sidx, 1] - v0)) * res], axis=1)
-                runs.append((ci, sidx, px))
-        constraints = [px for _, _, px in runs]
-        micro_h = _static_base(prim, md, res, tile, constraints, scene_per_texel, warned)
-        ridge = float(_attr(prim, "skinWrinkles:micro:ridgeHeight", 0.01))
+                runs.append((ci, run))
+        constraints = [run.polyline_px for _, run in runs]
+        micro_h = _static_base(prim, md, res, tile, constraints,
+                               float(np.median(np.sqrt(ts[..., 0] * ts[..., 1])[mask]))
+                               if mask.any() else spt, warned)
         bands = []
-        for ci, sidx, px in runs:
+        for ci, run in runs:
             c = curves[ci]
-            nrm = macro.polyline_normals(px)
-            fi = np.clip(np.floor(px[:, 1]).astype(int), 0, res - 1)
-            fj = np.clip(np.floor(px[:, 0]).astype(int), 0, res - 1)
-            # scene length per pixel across the curve (per-texel world size)
-            ts_s, ts_t = ts[fi, fj, 0], ts[fi, fj, 1]
-            across = np.hypot(nrm[:, 0] * ts_s, nrm[:, 1] * ts_t)
-            half_px = c.band_size / np.maximum(across, 1e-30)
             try:
-                g = macro.BandGeometry.build(macro.MacroCurve(
-                    polyline_px=px, half_width_px=half_px, depth=c.depth,
-                    heights=c.static_heights, profile=c.shape, sample_index=sidx,
-                    taper_start=sidx[0] == 0, taper_end=sidx[-1] == len(c.uv) - 1,
-                ), (res, res))
+                if run.face is None or np.all(run.face < 0):
+                    run.face, _ = locate_samples(texspace.px_to_uv(run.polyline_px, tile, res),
+                                                 md.uv)
+                half = run.half_width_px(c.band_size, px_jac)
+                allowed = (isl == run.island) if run.island >= 0 else None
+                g = macro.BandGeometry.build(
+                    run.to_macro_curve(half, c.depth, c.static_heights, c.shape, allowed),
+                    (res, res))
             except ValueError as exc:
                 raise WrinkleError(str(exc), prim=md.path,
                                    attr=f"skinWrinkles:curve:{c.name}") from None
+            max_half[c.name] = max(max_half[c.name], float(np.max(half)))
             bands.append((ci, g))
         furrow = np.zeros(res * res, np.float32)
         for _, g in bands:
@@ -623,32 +656,26 @@ def _build_plan(prim, md, rest: np.ndarray, res: int, fmt: str, tex_dir: Path,
         tp = TilePlan(tile=tile, res=res, base=base.astype(np.float32),
                       base_normal=np.zeros((res, res, 3), np.float32), texel_size=ts,
                       pad_src=pad_src, bands=bands, window=None)
-        if any(c.kind == "expressive" for c in curves) and bands:
-            allidx = np.concatenate([g.index for _, g in bands])
-            rr, cc = allidx // res, allidx % res
-            tp.window = (int(max(rr.min() - 2, 0)), int(min(rr.max() + 3, res)),
-                         int(max(cc.min() - 2, 0)), int(min(cc.max() + 3, res)))
+        dyn = [g for ci, g in bands if curves[ci].kind == "expressive"]
+        if dyn:
+            allidx = np.concatenate([g.index for g in dyn])
+            rr_, cc_ = allidx // res, allidx % res
+            tp.window = (int(max(rr_.min() - 2, 0)), int(min(rr_.max() + 3, res)),
+                         int(max(cc_.min() - 2, 0)), int(min(cc_.max() + 3, res)))
             y0, y1, x0, x1 = tp.window
             inwin = np.zeros((res, res), bool)
             inwin[y0:y1, x0:x1] = True
             inwin = inwin.reshape(-1)
             dst = np.flatnonzero((pad_src != np.arange(res * res)) & inwin[pad_src])
             tp.win_pad_dst, tp.win_pad_src = dst, pad_src[dst]
-        # base normal (static curves included at their static height)
-        height = tp.base.copy()
-        if bands:
-            union = np.unique(np.concatenate([g.index for _, g in bands]))
-            bulge = np.zeros(len(union), np.float32)
-            for ci, g in bands:
-                pos = np.searchsorted(union, g.index)
-                bulge[pos] = np.maximum(bulge[pos], g.bulge(static_h[ci]))
-            height[union] += bulge
-        height = height[pad_src].reshape(res, res)
+        # base normal: static curves at their static height, expressive at 0
+        height, _ = _compose_height(tp, static_h)
         nrm_img = _height_to_normal(height, ts)
         tp.base_normal = nrm_img.reshape(-1, 3)[pad_src].reshape(res, res, 3)
         tile_plans.append(tp)
-    return MeshPlan(path=md.path, name=md.name, tex_dir=str(tex_dir), fmt=fmt,
+    plan = MeshPlan(path=md.path, name=md.name, tex_dir=str(tex_dir), fmt=fmt,
                     tiles=tile_plans, curves=curves, png_range=max_range)
+    return plan, curves3
 
 
 # ----------------------------------------------------------------------------------
@@ -832,17 +859,18 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                                attr="skinWrinkles:resolution")
         mtex = tex_root / md.name
         mtex.mkdir(parents=True, exist_ok=True)
-        plan = _build_plan(prim, md, rest, res, fmt, mtex, warned)
+        plan, curves3 = _build_plan(prim, md, rest, res, fmt, mtex, warned)
         an = StrainAnalyzer(rest, md.weld[md.tris],
                             youngs_modulus=float(_attr(prim, "skinWrinkles:youngsModulus",
                                                        1e5)),
                             poisson_ratio=float(_attr(prim, "skinWrinkles:poissonRatio", 0.45)))
         if an.n_invalid:
             log.warning("%s: %d zero-area rest faces skipped", md.path, an.n_invalid)
-        probes.append([CurveProbe(c.uv, rest, md.tris, md.uv) if c.kind == "expressive"
-                       else None for c in plan.curves])
-        guides.append([pr if pr is not None else CurveProbe(c.uv, rest, md.tris, md.uv)
-                       for pr, c in zip(probes[-1], plan.curves, strict=True)])
+        all_probes = [CurveProbe(c3.info.uv, rest, md.tris, md.uv, faces=c3.faces)
+                      for c3 in curves3]
+        probes.append([pr if c3.info.kind == "expressive" else None
+                       for pr, c3 in zip(all_probes, curves3, strict=True)])
+        guides.append(all_probes)
         deformers.append(d)
         plans.append(plan)
         mds.append(md)
