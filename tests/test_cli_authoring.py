@@ -430,8 +430,9 @@ def test_validate_exit_status_and_lines(scene, capsys):
 
 def test_validate_warnings_exit_zero(scene, capsys):
     folder, face = scene
+    applied = 'def Mesh "Face" (\n    prepend apiSchemas = ["SkinWrinklesAPI"]\n)\n{'
     text = FACE_USDA.replace("texCoord2f[] primvars:st", "float2[] primvars:st").replace(
-        'def Mesh "Face"\n{', 'def Mesh "Face" (\n    prepend apiSchemas = ["SkinWrinklesAPI"]\n)\n{')
+        'def Mesh "Face"\n{', applied)
     warn = folder / "warn.usda"
     warn.write_text(text)
     rc, stdout, _ = _run(capsys, "validate", warn)
