@@ -21,9 +21,12 @@ from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixt
     luminance,
     normal_to_png,
     pixel_box,
+    points_mask,
+    polygon_mask,
     project,
     quad_stage,
     region_mean,
+    require_storm,
     storm_fixture,
     write_texture,
 )
@@ -114,6 +117,30 @@ def test_missing_render_venv_is_one_clear_error(tmp_path, monkeypatch):
         render_stage(stage, tmp_path / "out")
 
 
+def test_missing_venv_fails_under_ci_and_skips_elsewhere(tmp_path, monkeypatch):
+    monkeypatch.setenv("USDSKIN_WRINKLES_RENDER_PYTHON", str(tmp_path / "none" / "python"))
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="required under CI"):
+        require_storm()
+    monkeypatch.delenv("CI")
+    with pytest.raises(pytest.skip.Exception, match="headless Storm unavailable"):
+        require_storm()
+
+
+def test_pixel_masks():
+    """polygon_mask covers the pixel centres inside a polygon (a right triangle of
+    legs 40 has 800 px² of area); points_mask dilates projected points."""
+    tri = polygon_mask(np.array([(10.0, 10.0), (50.0, 10.0), (10.0, 50.0)]), (64, 64))
+    assert abs(int(tri.sum()) - 800) <= 40
+    assert tri[12, 12] and not tri[45, 45]
+    cam = {"width": 64, "height": 64, "view": np.eye(4).tolist(),
+           "projection": np.diag([1.0, 1.0, 1.0, 1.0]).tolist()}
+    from usdskin_wrinkles.render import project_points
+
+    px, _ = project_points(np.array([(0.0, 0.0, 0.0), (1.0, 1.0, 0.0)]), cam)
+    np.testing.assert_allclose(px, [(32.0, 32.0), (64.0, 0.0)])
+
+
 # --------------------------------------------------------------------------- Storm
 
 
@@ -137,6 +164,10 @@ def test_quad_renders_where_the_camera_projects_it(storm, tmp_path):
     np.testing.assert_allclose([cols.min(), cols.max() + 1, rows.min(), rows.max() + 1],
                                [corners[:, 0].min(), corners[:, 0].max(),
                                 corners[:, 1].min(), corners[:, 1].max()], atol=1.0)
+    g = np.linspace(-1.0, 1.0, 200)
+    samples = np.stack([*np.meshgrid(g, g), np.zeros((200, 200))], axis=-1).reshape(-1, 3)
+    footprint = points_mask(samples, png, covered.shape, radius_px=0.5)
+    assert np.count_nonzero(footprint != covered) <= 0.02 * covered.sum()
 
 
 def test_user_camera_follows_the_pinhole_model(storm, tmp_path):
