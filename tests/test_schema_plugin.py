@@ -162,3 +162,53 @@ def test_replace_section_keeps_the_rest(tmp_path):
     assert schemadoc.update_file(md, "new\n") is False
     with pytest.raises(ValueError, match="markers"):
         schemadoc.replace_section("no markers", "x")
+
+
+_VALIDATION_PROBE = """
+import json, sys
+from pxr import Usd, UsdGeom, UsdValidation
+stage = Usd.Stage.CreateInMemory()
+prim = UsdGeom.Mesh.Define(stage, "/Face").GetPrim()
+prim.ApplyAPI("SkinWrinklesAPI")
+prim.GetAttribute("skinWrinkles:micro:levels").Set(9)
+validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+errors = UsdValidation.ValidationContext(validators).Validate(stage)
+print(json.dumps({"names": sorted(e.GetName() for e in errors),
+                  "host_imported": "usdskin_wrinkles" in sys.modules}))
+"""
+
+
+def _validator_plugin_dir(tmp_path: Path) -> Path:
+    """plugins/skinWrinkles, with the validator plugin entry added if the checked-in
+    plugInfo.json does not carry it yet."""
+    from usdskin_wrinkles.validation import validator_plugin_entry
+
+    src = Path(usdskin_wrinkles.plugin_path())
+    dst = tmp_path / "skinWrinkles"
+    shutil.copytree(src, dst)
+    info = dst / "plugInfo.json"
+    lines = info.read_text().splitlines()
+    body = json.loads("\n".join(ln for ln in lines if not ln.startswith("#")))
+    names = [p["Name"] for p in body["Plugins"]]
+    entry = validator_plugin_entry()
+    if entry["Name"] in names:
+        assert body["Plugins"][names.index(entry["Name"])] == entry, (
+            "plugInfo.json's validator entry differs from validator_plugin_entry()")
+    else:
+        body["Plugins"].append(entry)
+        info.write_text(json.dumps(body, indent=4))
+    return dst
+
+
+def test_usd_discovers_our_validators_through_plugin_metadata(tmp_path):
+    """A host that never imports usdskin_wrinkles: USD loads the Python validator
+    plugin declared in plugInfo.json on GetOrLoadAllValidators()."""
+    env = _clean_env()
+    env["PXR_PLUGINPATH_NAME"] = str(_validator_plugin_dir(tmp_path))
+    proc = subprocess.run([sys.executable, "-c", _VALIDATION_PROBE], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert "LevelsOutOfRange" in result["names"]
+    # USD imported our module to run it: that is the plugin mechanism at work
+    assert result["host_imported"] is True

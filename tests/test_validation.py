@@ -319,3 +319,46 @@ def test_our_validators_are_usd_validator_objects():
     _set("skinWrinkles:curve:brow:bandSize", 0.0)(stage)
     errors = validators[1].Validate(face(stage))
     assert [e.GetName() for e in errors] == ["BandSizeNotPositive"]
+
+
+def _normal_mapped_stage(folder, file_value):
+    from pxr import UsdShade
+
+    stage = Usd.Stage.CreateNew(str(folder / "looks.usda"))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    world = UsdGeom.Xform.Define(stage, "/World")
+    stage.SetDefaultPrim(world.GetPrim())
+    material = UsdShade.Material.Define(stage, "/World/Mat")
+    surface = UsdShade.Shader.Define(stage, "/World/Mat/Surface")
+    surface.CreateIdAttr("UsdPreviewSurface")
+    tex = UsdShade.Shader.Define(stage, "/World/Mat/NormalTex")
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(file_value))
+    tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("raw")
+    rgb = tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+    surface.CreateInput("normal", Sdf.ValueTypeNames.Normal3f).ConnectToSource(rgb)
+    material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+    stage.Save()
+    return stage
+
+
+def test_udim_normal_map_with_tiles_on_disk_is_not_an_error(tmp_path):
+    """USD's NormalMapTextureValidator does not expand <UDIM>: with a tile on disk the
+    texture resolves for every renderer, so validate_stage drops that report."""
+    (tmp_path / "tex").mkdir()
+    (tmp_path / "tex" / "normal.1001.exr").write_bytes(b"")
+    stage = _normal_mapped_stage(tmp_path, "./tex/normal.<UDIM>.exr")
+    assert validate_stage(stage) == []
+
+
+def test_udim_normal_map_without_tiles_is_still_an_error(tmp_path):
+    (tmp_path / "tex").mkdir()
+    stage = _normal_mapped_stage(tmp_path, "./tex/normal.<UDIM>.exr")
+    names = [i.error_name for i in validate_stage(stage) if i.is_error]
+    assert "InvalidFile" in names
+
+
+def test_missing_plain_normal_map_is_still_an_error(tmp_path):
+    stage = _normal_mapped_stage(tmp_path, "./tex/normal.1001.exr")
+    assert "InvalidFile" in [i.error_name for i in validate_stage(stage)]

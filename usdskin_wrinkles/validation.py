@@ -3,22 +3,25 @@
 Importing this module registers four Python prim validators with USD's
 ``UsdValidation.ValidationRegistry`` (keyword ``skinWrinkles``), so any tool that
 builds a ``ValidationContext`` from ``GetOrLoadAllValidators()`` after the import
-runs them next to USD's own:
+runs them next to USD's own. When a ``plugInfo.json`` on ``PXR_PLUGINPATH_NAME``
+declares them (a ``"python"`` plugin named ``usdskin_wrinkles.validation``, see
+:func:`validator_plugin_entry`), USD imports this module by itself on
+``GetOrLoadAllValidators()``, without the host importing our package.
 
-``skinWrinklesValidators:SkinWrinklesAPIChecker``
+``usdskin_wrinkles.validation:SkinWrinklesAPIChecker``
     schema type ``SkinWrinklesSkinWrinklesAPI``: parameter ranges of paper 3.1.1
     (levels r in 1..6 of eq. 3, exponent n > 0 of eq. 2, alpha in [0, 1] of
     eq. 3, cellSize > 0, levelRatio in (0, 1)), the plane-stress constants of
     3.2.1 (E > 0, poissonRatio in [0, 0.5)), allowed tokens, the texture-space
     primvar and the rest pose size.
-``skinWrinklesValidators:WrinkleCurveChecker``
+``usdskin_wrinkles.validation:WrinkleCurveChecker``
     every ``SkinWrinkleCurveAPI:<name>`` instance (paper 3.1.2): at least two
     control points, not both ``points`` and ``uvPoints``, bandSize > 0 (eq. 4),
     degree 1..5, non-negative heights.
-``skinWrinklesValidators:MuscleChecker``
+``usdskin_wrinkles.validation:MuscleChecker``
     every ``SkinMuscleAPI:<name>``: radius > 0, a path of at least two points,
     contraction in [0, 1] at the default and at every time sample.
-``skinWrinklesValidators:AppliedSchemaChecker``
+``usdskin_wrinkles.validation:AppliedSchemaChecker``
     our schemas only on Mesh prims; curves or muscles without SkinWrinklesAPI are
     ignored by the processor (warning).
 
@@ -33,6 +36,7 @@ starts with the property name, so one line names prim, property and problem.
 
 from __future__ import annotations
 
+import glob
 import logging
 import math
 import os
@@ -54,12 +58,16 @@ __all__ = [
     "validate_stage",
     "validate_prim",
     "validate_file",
+    "validator_plugin_entry",
+    "PLUGIN_NAME",
 ]
 
 log = logging.getLogger("usdskin_wrinkles.validation")
 
 KEYWORD = "skinWrinkles"
-_PREFIX = "skinWrinklesValidators"
+# The plugin name of a Python validator plugin is the module USD imports.
+PLUGIN_NAME = __name__ if __name__ != "__main__" else "usdskin_wrinkles.validation"
+_PREFIX = PLUGIN_NAME
 API_CHECKER = f"{_PREFIX}:SkinWrinklesAPIChecker"
 CURVE_CHECKER = f"{_PREFIX}:WrinkleCurveChecker"
 MUSCLE_CHECKER = f"{_PREFIX}:MuscleChecker"
@@ -461,11 +469,37 @@ _SPECS = (
 )
 
 
+def validator_plugin_entry() -> dict:
+    """The ``plugInfo.json`` entry that makes USD discover these validators.
+
+    Added to the ``"Plugins"`` list of ``plugins/skinWrinkles/plugInfo.json``
+    (usdGenSchema keeps extra entries), hosts with ``PXR_PLUGINPATH_NAME`` set get
+    our validators from ``GetOrLoadAllValidators()`` without importing us.
+    """
+    validators: dict[str, dict] = {"keywords": [KEYWORD]}
+    for name, schema_types, _task, doc in _SPECS:
+        entry: dict = {"doc": doc}
+        if schema_types:
+            entry["schemaTypes"] = list(schema_types)
+        if name == MUSCLE_CHECKER:
+            entry["isTimeDependent"] = True
+        validators[name.split(":", 1)[1]] = entry
+    return {"Type": "python", "Name": PLUGIN_NAME, "Info": {"Validators": validators}}
+
+
 def register_validators() -> None:
-    """Register our validators with ``UsdValidation.ValidationRegistry`` (idempotent)."""
+    """Register our validators with ``UsdValidation.ValidationRegistry`` (idempotent).
+
+    Validators declared by a plugInfo.json are registered against that metadata;
+    otherwise the same metadata is given explicitly.
+    """
     registry = UsdValidation.ValidationRegistry()
     for name, schema_types, task, doc in _SPECS:
         if registry.HasValidator(name):
+            continue
+        declared = registry.GetValidatorMetadata(name)
+        if declared is not None and declared.plugin is not None:
+            registry.RegisterPluginPrimValidator(name, _guarded(name, task))
             continue
         metadata = UsdValidation.ValidatorMetadata(
             name=name,
@@ -509,6 +543,38 @@ def _to_issue(error: Any) -> Issue:
                  name=f"{vname}.{error.GetName()}" if vname else str(error.GetName()))
 
 
+_UDIM_TILE = "[1-9][0-9][0-9][0-9]"
+
+
+def _udim_false_positive(error: Any) -> bool:
+    """USD 26.11's NormalMapTextureValidator reports a ``<UDIM>`` file as unresolvable
+    because it does not expand the tile token. Drop that error when every such file
+    value of the texture has at least one tile on disk."""
+    validator = error.GetValidator()
+    if validator is None or error.GetName() != "InvalidFile" or \
+            not validator.GetMetadata().name.endswith("NormalMapTextureValidator"):
+        return False
+    for site in error.GetSites():
+        prim = site.GetPrim() if site.IsPrim() else None
+        attr = prim.GetAttribute("inputs:file") if prim else None
+        if not attr:
+            continue
+        values = [attr.Get()] + [attr.Get(t) for t in attr.GetTimeSamples()]
+        values = [v for v in values if v is not None and v.path]
+        if not values or not all("<UDIM>" in v.path for v in values):
+            return False
+        stack = attr.GetPropertyStack(Usd.TimeCode.Default())
+        if not stack:
+            return False
+        layer = stack[0].layer
+        for value in values:
+            pattern = layer.ComputeAbsolutePath(value.path).replace("<UDIM>", _UDIM_TILE)
+            if not glob.glob(pattern):
+                return False
+        return True
+    return False
+
+
 def _run(validators: Iterable[Any], target: Any, time_range: Any = None) -> list[Issue]:
     context = UsdValidation.ValidationContext(list(validators))
     if isinstance(target, list):
@@ -517,7 +583,8 @@ def _run(validators: Iterable[Any], target: Any, time_range: Any = None) -> list
         errors = context.Validate(target, time_range)
     else:
         errors = context.Validate(target)
-    issues = {_to_issue(e) for e in errors if not e.HasNoError()}
+    issues = {_to_issue(e) for e in errors
+              if not e.HasNoError() and not _udim_false_positive(e)}
     order = {"error": 0, "warning": 1, "info": 2}
     return sorted(issues, key=lambda i: (i.prim, i.property, order.get(i.severity, 3), i.message))
 
