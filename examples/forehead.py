@@ -42,12 +42,18 @@ def grid() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     counts = np.full(len(quads), 4)
     uv = np.stack([(xx + WIDTH / 2) / WIDTH * 0.9 + 0.05,
                    yy / WIDTH * 0.9 + 0.05 + (1 - HEIGHT / WIDTH * 0.9 - 0.1) / 2], -1)
+    # (T_OFFSET below is the same t offset)
     return pts, counts, quads.reshape(-1), uv.reshape(-1, 2)
 
 
-def amount(frame: float) -> float:
-    """Compression amount in [0, 1]: 0 at frames 0 and 24, 1 at frame 12."""
-    return float(np.sin(np.pi * np.clip(frame, 0, FRAMES) / FRAMES) ** 2)
+def amount(frame: float, frames: int = FRAMES) -> float:
+    """Compression amount in [0, 1]: 0 at frames 0 and ``frames``, 1 half-way."""
+    return float(np.sin(np.pi * np.clip(frame, 0, frames) / frames) ** 2)
+
+
+def stretch_y(y: np.ndarray, a: float) -> np.ndarray:
+    """Closed-form vertical stretch dy'/dy of :func:`deform` at rest height ``y``."""
+    return 1.0 - MAX_COMPRESSION * a * np.exp(-(((y - BAND_CENTRE) / BAND_WIDTH) ** 2))
 
 
 def deform(rest: np.ndarray, a: float) -> np.ndarray:
@@ -63,13 +69,22 @@ def deform(rest: np.ndarray, a: float) -> np.ndarray:
     return out
 
 
+T_OFFSET = 0.05 + (1 - HEIGHT / WIDTH * 0.9 - 0.1) / 2
+
+
+def uv_to_rest_xy(uv: np.ndarray) -> np.ndarray:
+    """Rest (x, y) in cm of texture coordinates ``(..., 2)`` (inverse of the UV layout)."""
+    uv = np.asarray(uv, dtype=np.float64)
+    x = (uv[..., 0] - 0.05) / 0.9 * WIDTH - WIDTH / 2
+    y = (uv[..., 1] - T_OFFSET) / 0.9 * WIDTH
+    return np.stack([x, y], axis=-1)
+
+
 def curve_uv(y_cm: float) -> np.ndarray:
     """uvPoints of a horizontal wrinkle at height ``y_cm`` spanning most of the patch."""
-    _, _, _, uv = grid()
     x = np.array([-3.5, -1.5, 0.5, 2.5, 3.5])
     s = (x + WIDTH / 2) / WIDTH * 0.9 + 0.05
-    t0 = uv[:, 1].min()
-    t = t0 + y_cm / WIDTH * 0.9 + 0.01 * np.sin(x)  # a gentle natural wave
+    t = T_OFFSET + y_cm / WIDTH * 0.9 + 0.01 * np.sin(x)  # a gentle natural wave
     return np.stack([s, t], axis=1)
 
 
@@ -99,7 +114,7 @@ def build(out_dir: str | Path, frames: int = FRAMES, resolution: int = 256) -> P
     pts = mesh.CreatePointsAttr()
     pts.Set(Vt.Vec3fArray.FromNumpy(rest.astype(np.float32)))
     for f in range(frames + 1):
-        pts.Set(Vt.Vec3fArray.FromNumpy(deform(rest, amount(f)).astype(np.float32)), f)
+        pts.Set(Vt.Vec3fArray.FromNumpy(deform(rest, amount(f, frames)).astype(np.float32)), f)
     mesh.CreateExtentAttr([(-WIDTH / 2, 0, -1.0), (WIDTH / 2, HEIGHT, 0.1)])
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
                                                  UsdGeom.Tokens.vertex)

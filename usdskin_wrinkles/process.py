@@ -215,17 +215,10 @@ def _write_image(path: Path, img: np.ndarray, kind: str, fmt: str, png_range: fl
     """Atomic write of a height ``(H, W)`` or normal ``(H, W, 3)`` image.
 
     EXR: height float32, normal half in [-1, 1]. PNG: 16-bit; height stored as
-    ``(h + A) / 2A`` (A = ``png_range``), normal as ``n * 0.5 + 0.5``.
+    ``(h + A) / 2A`` (A = ``png_range``), normal as ``n * 0.5 + 0.5``. No timestamp
+    is written, so equal pixels give equal bytes (``--jobs`` and farm merges rely
+    on it).
     """
-    try:
-        from . import textures
-
-        writer = getattr(textures, f"write_{kind}", None)
-    except ImportError:
-        writer = None
-    if writer is not None and not (fmt == "png" and kind == "height"):
-        writer(str(path), img)
-        return
     import OpenImageIO as oiio
 
     arr = np.ascontiguousarray(img, dtype=np.float32)
@@ -248,6 +241,7 @@ def _write_image(path: Path, img: np.ndarray, kind: str, fmt: str, png_range: fl
         if out is None:
             raise WrinkleError(f"cannot write image: {oiio.geterror()}", attr=str(path))
         spec = oiio.ImageSpec(w, h, c, dtype)
+        spec.attribute("DateTime", "")  # no timestamp: identical bytes for identical pixels
         if fmt == "exr":
             spec.attribute("compression", "zip")
         if not out.open(tmp, spec) or not out.write_image(arr):
@@ -546,7 +540,7 @@ def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
     cell_scene = float(_attr(prim, "skinWrinkles:micro:cellSize", 0.4))
     levels = int(_attr(prim, "skinWrinkles:micro:levels", 2))
     ratio = float(_attr(prim, "skinWrinkles:micro:levelRatio", 0.5))
-    if levels <= 0:
+    if levels <= 0 or float(_attr(prim, "skinWrinkles:micro:ridgeHeight", 0.01)) == 0.0:
         return np.zeros((res, res), np.float32)
     cell_tx = cell_scene / max(scene_per_texel, 1e-30)
     usable = 0
@@ -1053,6 +1047,15 @@ def _is_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+def _udim_false_positive(line: str) -> bool:
+    """usd-core's NormalMapTextureValidator cannot resolve ``<UDIM>`` asset paths.
+
+    The processor checks every tile file itself before writing the layer, so an
+    'unresolvable inputs:file' error on a ``<UDIM>`` path of ours is dropped.
+    """
+    return "<UDIM>" in line and "unresolvable" in line and "skinWrinkles_" in line
+
+
 def _validate(out_path: Path) -> list[str]:
     from pxr import Usd
 
@@ -1061,7 +1064,8 @@ def _validate(out_path: Path) -> list[str]:
         from .validation import validate_stage
 
         issues = validate_stage(stage)
-        return [str(i) for i in issues if getattr(i, "is_error", False)]
+        return [str(i) for i in issues if getattr(i, "is_error", False)
+                and not _udim_false_positive(str(i))]
     except ImportError:
         from pxr import UsdValidation
 
@@ -1069,4 +1073,5 @@ def _validate(out_path: Path) -> list[str]:
             UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
         errs = ctx.Validate(stage)
         return [e.GetErrorAsString() for e in errs
-                if e.GetType() == UsdValidation.ValidationErrorType.Error]
+                if e.GetType() == UsdValidation.ValidationErrorType.Error
+                and not _udim_false_positive(e.GetErrorAsString())]

@@ -1,0 +1,575 @@
+"""The processor end to end: static bake (issue #4) and dynamic bake (issue #5)."""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+
+import usdskin_wrinkles  # noqa: F401
+from usdskin_wrinkles import process as proc
+from usdskin_wrinkles.cli import main as cli_main
+from usdskin_wrinkles.errors import WrinkleError
+from usdskin_wrinkles.process import process_stage
+from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "examples"))
+import forehead  # noqa: E402
+
+RES = 64
+
+
+def read(path) -> np.ndarray:
+    buf = oiio.ImageBuf(str(path))
+    return buf.get_pixels(oiio.FLOAT)
+
+
+def digest(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def patch_stage(path: Path, *, material=True, uv_span=1.0, curve_uv=None, band=0.4,
+                kind="static", animate=False, n=21, micro_levels=0, extra=None) -> Path:
+    """A flat 4x4 patch (cm) with UVs, SkinWrinklesAPI and one horizontal curve."""
+    stage = Usd.Stage.CreateNew(str(path))
+    stage.SetMetadata("metersPerUnit", 0.01)
+    stage.SetMetadata("upAxis", "Y")
+    root = UsdGeom.Xform.Define(stage, "/World")
+    stage.SetDefaultPrim(root.GetPrim())
+    mesh = UsdGeom.Mesh.Define(stage, "/World/Patch")
+    x = np.linspace(0, 4.0, n)
+    xx, yy = np.meshgrid(x, x)
+    pts = np.stack([xx, yy, np.zeros_like(xx)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+    v0 = (i * n + j).reshape(-1)
+    quads = np.stack([v0, v0 + 1, v0 + n + 1, v0 + n], 1)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
+    uv = np.stack([xx.reshape(-1) / 4.0 * 0.98 * uv_span + 0.01,
+                   yy.reshape(-1) / 4.0 * 0.98 + 0.01], 1)
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+        "st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex").Set(
+        Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
+    if animate:
+        for t in range(5):
+            s = 1.0 - 0.1 * t
+            mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(
+                (pts * [1, s, 1]).astype(np.float32)), t)
+    if material:
+        mat = UsdShade.Material.Define(stage, "/World/Looks/Mat")
+        sh = UsdShade.Shader.Define(stage, "/World/Looks/Mat/Surface")
+        sh.CreateIdAttr("UsdPreviewSurface")
+        sh.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.7, 0.5, 0.4))
+        sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.42)
+        sh.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+        mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
+    api.CreateResolutionAttr(RES)
+    api.CreateMicroLevelsAttr(max(micro_levels, 1))
+    if micro_levels == 0:
+        api.CreateMicroRidgeHeightAttr(0.0)  # no micro structure: exact macro heights
+    curve = SkinWrinkleCurveAPI.Apply(mesh.GetPrim(), "line")
+    cu = curve_uv if curve_uv is not None else np.array([[0.15, 0.5], [0.5, 0.5], [0.85, 0.5]])
+    curve.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(np.asarray(cu, np.float32)))
+    curve.CreateTypeAttr(kind)
+    curve.CreateBandSizeAttr(band)
+    curve.CreateDepthAttr(0.02)
+    curve.CreateBulgeHeightAttr(0.05)
+    if extra:
+        extra(stage, mesh)
+    stage.GetRootLayer().Save()
+    return path
+
+
+def no_errors(summary):
+    assert summary.validation_errors == []
+
+
+# ---------------------------------------------------------------------------------
+# static bake (issue #4, item 4)
+# ---------------------------------------------------------------------------------
+
+
+def test_static_bake_writes_one_height_and_normal_and_connects_material(tmp_path):
+    src = patch_stage(tmp_path / "in.usda")
+    before = digest(src)
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES)
+    assert s.frames == [None]
+    tex = sorted(p.name for p in (tmp_path / "out_textures" / "Patch").iterdir())
+    assert tex == ["height.exr", "normal.exr"]
+    no_errors(s)
+    assert digest(src) == before
+
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    root = Sdf.Layer.FindOrOpen(str(tmp_path / "out.usda"))
+    assert "./in.usda" in list(root.subLayerPaths)
+    assert stage.GetRootLayer().defaultPrim == "World"
+    assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.01)
+    mesh = stage.GetPrimAtPath("/World/Patch")
+    mat, _ = UsdShade.MaterialBindingAPI(mesh).ComputeBoundMaterial()
+    assert mat.GetPath() == "/World/Looks/Mat"
+    surf = UsdShade.Shader(stage.GetPrimAtPath("/World/Looks/Mat/Surface"))
+    # every other input kept
+    assert surf.GetInput("roughness").Get() == pytest.approx(0.42)
+    assert tuple(surf.GetInput("diffuseColor").Get()) == pytest.approx((0.7, 0.5, 0.4))
+    src_n = surf.GetInput("normal").GetConnectedSources()[0][0]
+    ntex = UsdShade.Shader(src_n.source.GetPrim())
+    assert ntex.GetIdAttr().Get() == "UsdUVTexture"
+    f = ntex.GetInput("file").GetAttr()
+    assert f.GetTimeSamples() == []
+    assert f.Get().path == "./out_textures/Patch/normal.exr"
+    assert (tmp_path / f.Get().path).is_file()
+    reader = ntex.GetInput("st").GetConnectedSources()[0][0].source
+    varname = UsdShade.Shader(reader.GetPrim()).GetInput("varname")
+    assert varname.GetTypeName() == Sdf.ValueTypeNames.String and varname.Get() == "st"
+    disp = surf.GetInput("displacement").GetConnectedSources()[0][0].source
+    assert UsdShade.Shader(disp.GetPrim()).GetInput("file").Get().path.endswith("height.exr")
+    poly = np.asarray(mesh.GetAttribute("skinWrinkles:curve:line:polyline").Get())
+    assert len(poly) > 10
+    assert np.allclose(poly[0], [0.15, 0.5], atol=1e-5)
+    assert np.allclose(poly[-1], [0.85, 0.5], atol=1e-5)
+    assert mesh.GetAttribute("skinWrinkles:heightMap").Get().path.endswith("height.exr")
+    assert mesh.GetRelationship("skinWrinkles:material").GetTargets() == [mat.GetPath()]
+
+
+def test_static_heights_furrow_at_the_line_and_zero_outside_the_band(tmp_path):
+    src = patch_stage(tmp_path / "in.usda", band=0.4)
+    process_stage(src, tmp_path / "out.usda", resolution=RES)
+    h = read(tmp_path / "out_textures" / "Patch" / "height.exr")[..., 0]
+    # the line is at t = 0.5 → row 32 (rows 31/32 straddle it); 0.4 cm = 0.4/4*0.98 uv
+    band_px = 0.4 / 4.0 / 0.98 * RES
+    rows = np.arange(RES) + 0.5
+    dist = np.abs(rows - RES * 0.5)
+    cols = slice(int(0.3 * RES), int(0.7 * RES))
+    line = h[(dist < 1.0), cols]
+    assert line.max() < -0.01  # furrow of depth 0.02 at the line
+    outside = h[dist > band_px + 1.5][:, cols]
+    assert np.all(outside == 0.0)  # no micro levels: exactly zero outside the band
+    crest = h[np.abs(dist - band_px / 2) < 1.0, cols]
+    assert crest.max() == pytest.approx(0.05, rel=0.1)  # static bulgeHeight
+
+
+def test_material_created_when_none_is_bound(tmp_path):
+    src = patch_stage(tmp_path / "in.usda", material=False)
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES)
+    no_errors(s)
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    mat, _ = UsdShade.MaterialBindingAPI(stage.GetPrimAtPath("/World/Patch")).ComputeBoundMaterial()
+    assert mat
+    surf = mat.ComputeSurfaceSource()[0]
+    assert surf.GetIdAttr().Get() == "UsdPreviewSurface"
+    assert surf.GetInput("normal").HasConnectedSource()
+
+
+def test_png_normal_maps_get_scale_and_bias(tmp_path):
+    src = patch_stage(tmp_path / "in.usda")
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES, fmt="png")
+    no_errors(s)
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    ntex = UsdShade.Shader(stage.GetPrimAtPath("/World/Looks/Mat/skinWrinkles_normalTex"))
+    assert tuple(ntex.GetInput("scale").Get()) == (2, 2, 2, 1)
+    assert tuple(ntex.GetInput("bias").Get()) == (-1, -1, -1, 0)
+    assert ntex.GetInput("sourceColorSpace").Get() == "raw"
+    n = read(tmp_path / "out_textures" / "Patch" / "normal.png")
+    assert n.shape == (RES, RES, 3)
+    flat = n[2, 2] * 2 - 1  # far from the curve: (0, 0, 1)
+    assert np.allclose(flat, [0, 0, 1], atol=2e-3)
+
+
+def test_udim_two_tiles_two_textures(tmp_path):
+    # UVs span s in [0.01, 1.97]: tiles 1001 and 1002; the curve crosses the border
+    src = patch_stage(tmp_path / "in.usda", uv_span=2.0,
+                      curve_uv=np.array([[0.3, 0.5], [1.0, 0.5], [1.7, 0.5]]))
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES)
+    no_errors(s)
+    tex = sorted(p.name for p in (tmp_path / "out_textures" / "Patch").iterdir())
+    assert tex == ["height.1001.exr", "height.1002.exr", "normal.1001.exr", "normal.1002.exr"]
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    f = stage.GetPrimAtPath("/World/Looks/Mat/skinWrinkles_heightTex").GetAttribute(
+        "inputs:file").Get()
+    assert f.path == "./out_textures/Patch/height.<UDIM>.exr"
+    for tile in ("1001", "1002"):
+        h = read(tmp_path / "out_textures" / "Patch" / f"height.{tile}.exr")[..., 0]
+        assert h.min() < -0.01 and h.max() > 0.03  # the curve's furrow and bulge in both
+
+
+# ---------------------------------------------------------------------------------
+# dynamic bake (issue #5)
+# ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def forehead_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("forehead")
+    src = forehead.build(d, frames=8, resolution=RES)
+    files = {p: digest(p) for p in d.iterdir()}
+    s = process_stage(src, d / "out.usda", resolution=RES)
+    return d, src, s, files
+
+
+def test_every_frame_has_textures_and_input_untouched(forehead_run):
+    d, src, s, files = forehead_run
+    assert s.frames == [float(f) for f in range(9)]
+    for t in range(9):
+        for kind in ("height", "normal"):
+            assert (d / "out_textures" / "Skin" / f"{kind}.{t:04d}.exr").is_file()
+    for p, h in files.items():
+        assert digest(p) == h
+    no_errors(s)
+    stage = Usd.Stage.Open(str(d / "out.usda"))
+    tex = stage.GetPrimAtPath("/Forehead/Looks/SkinMat/skinWrinkles_normalTex")
+    attr = tex.GetAttribute("inputs:file")
+    assert attr.GetTimeSamples() == [float(t) for t in range(9)]
+    for t in range(9):
+        assert (d / attr.Get(t).path).is_file()
+    assert stage.GetTimeCodesPerSecond() == 24
+    assert stage.GetEndTimeCode() == 8
+    # the big samples live in the crate layer beneath the small root
+    assert (d / "out.data.usdc").is_file()
+    assert "timeSamples" not in (d / "out.usda").read_text()
+
+
+def test_heights_follow_compression_across_the_wrinkles(forehead_run):
+    d, _, s, _ = forehead_run
+    stage = Usd.Stage.Open(str(d / "out.usda"))
+    mesh = stage.GetPrimAtPath("/Forehead/Skin")
+    for name in ("browLineLow", "browLineHigh"):
+        poly = np.asarray(mesh.GetAttribute(f"skinWrinkles:curve:{name}:polyline").Get())
+        hs = mesh.GetAttribute(f"skinWrinkles:curve:{name}:heights")
+        ss = mesh.GetAttribute(f"skinWrinkles:curve:{name}:strains")
+        assert np.all(np.asarray(hs.Get(0)) == 0.0)  # relaxed
+        assert np.all(np.asarray(hs.Get(8)) == 0.0)
+        peak = np.asarray(hs.Get(4))
+        assert peak.max() > 0.05
+        # strain across the wrinkle, exact: the deformation moves y only, so each
+        # triangle's vertical stretch is the secant (y'(y1) − y'(y0))/(y1 − y0) of its
+        # grid row; the across direction a (surface normal × curve tangent, on the
+        # forehead z = −x²/40) then stretches by |diag(1, λy, 1)·a|
+        xy = forehead.uv_to_rest_xy(poly)
+        y = xy[:, 1]
+        rows = np.linspace(0.0, forehead.HEIGHT, forehead.NY)
+        k = np.clip(np.searchsorted(rows, y) - 1, 0, len(rows) - 2)
+        y0, y1 = rows[k], rows[k + 1]
+
+        def moved(v):
+            return forehead.deform(np.stack([np.zeros_like(v), v, np.zeros_like(v)], 1),
+                                   forehead.amount(4, 8))[:, 1]
+
+        lam_y = (moved(y1) - moved(y0)) / (y1 - y0)
+        tan = np.gradient(xy, axis=0)
+        t3 = np.stack([tan[:, 0], tan[:, 1], tan[:, 0] * (-xy[:, 0] / 20.0)], 1)
+        nrm = np.stack([xy[:, 0] / 20.0, np.zeros(len(xy)), np.ones(len(xy))], 1)
+        a = np.cross(nrm, t3)
+        a /= np.linalg.norm(a, axis=1, keepdims=True)
+        expect = np.sqrt(a[:, 0] ** 2 + a[:, 2] ** 2 + (lam_y * a[:, 1]) ** 2) - 1.0
+        got = np.asarray(ss.Get(4))
+        assert np.allclose(got, expect, atol=5e-4)
+        # and the height is the l0² = l² + d² bulge, gained and capped
+        lam = 1.0 + got
+        d_ = np.minimum(0.6 * 0.35 * np.sqrt(np.clip(1 - lam**2, 0, None)), 0.12)
+        assert np.allclose(peak, d_, atol=1e-5)
+        mid = [float(np.asarray(hs.Get(t)).max()) for t in range(9)]
+        assert mid[0] < mid[2] < mid[4] and mid[4] > mid[6] > mid[8]
+
+
+def test_primvars_and_guides(forehead_run):
+    d, _, _, _ = forehead_run
+    stage = Usd.Stage.Open(str(d / "out.usda"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Forehead/Skin"))
+    pv = UsdGeom.PrimvarsAPI(mesh)
+    n_faces = len(mesh.GetFaceVertexCountsAttr().Get())
+    n_pts = len(mesh.GetPointsAttr().Get(0))
+    strain = pv.GetPrimvar("skinWrinkles:strain")
+    assert strain.GetInterpolation() == "uniform"
+    e = np.asarray(strain.Get(4))
+    assert e.shape == (n_faces, 2)
+    assert np.all(e[:, 0] >= e[:, 1] - 1e-7)  # larger first
+    assert e[:, 1].min() < -0.2 and np.abs(np.asarray(strain.Get(0))).max() < 1e-5
+    direc = np.asarray(pv.GetPrimvar("skinWrinkles:strainDirection").Get(4))
+    most = np.argmin(e[:, 1])
+    assert abs(direc[most][1]) > 0.99  # vertical compression
+    comp = pv.GetPrimvar("skinWrinkles:compression")
+    assert comp.GetInterpolation() == "vertex"
+    c = np.asarray(comp.Get(4))
+    assert c.shape == (n_pts,) and c.min() >= 0 and c.max() > 0.2
+    guides = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Forehead/Skin_skinWrinkleGuides"))
+    assert guides.GetPurposeAttr().Get() == "guide"
+    g0 = np.asarray(guides.GetPointsAttr().Get(0))
+    g4 = np.asarray(guides.GetPointsAttr().Get(4))
+    assert g0.shape == g4.shape and len(g0) == sum(guides.GetCurveVertexCountsAttr().Get())
+    # the lines follow the deformed surface: they moved down with the compression
+    assert g4[:, 1].mean() < g0[:, 1].mean() - 0.1
+
+
+def test_frames_differ_only_inside_the_bands(forehead_run):
+    d, _, _, _ = forehead_run
+    tdir = d / "out_textures" / "Skin"
+    h0, h4 = read(tdir / "height.0000.exr")[..., 0], read(tdir / "height.0004.exr")[..., 0]
+    n0, n4 = read(tdir / "normal.0000.exr"), read(tdir / "normal.0004.exr")
+    stage = Usd.Stage.Open(str(d / "out.usda"))
+    mesh = stage.GetPrimAtPath("/Forehead/Skin")
+    polys = [np.asarray(mesh.GetAttribute(f"skinWrinkles:curve:{n}:polyline").Get())
+             for n in ("browLineLow", "browLineHigh")]
+    from scipy.spatial import cKDTree
+
+    pts = np.concatenate([np.stack([p[:, 0] * RES, (1 - p[:, 1]) * RES], 1) for p in polys])
+    jj, ii = np.meshgrid(np.arange(RES) + 0.5, np.arange(RES) + 0.5)
+    dist, _ = cKDTree(pts).query(np.stack([jj.ravel(), ii.ravel()], 1))
+    dist = dist.reshape(RES, RES)
+    band_px = 0.35 / forehead.WIDTH * 0.9 * RES
+    changed = np.abs(h4 - h0) > 0
+    assert changed.any()
+    assert not changed[dist > band_px + 1.5].any()
+    nchanged = np.abs(n4 - n0).max(axis=-1) > 0
+    assert nchanged.any() and not nchanged[dist > band_px + 3.0].any()
+    assert h4.max() > h0.max() + 0.05
+
+
+def test_jobs_give_byte_identical_outputs(tmp_path):
+    src = forehead.build(tmp_path / "in", frames=4, resolution=32)
+    outs = []
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        out.mkdir()
+        process_stage(src, out / "out.usda", resolution=32, jobs=jobs, validate=False)
+        outs.append(out)
+    files1 = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
+    files2 = sorted(p.relative_to(outs[1]) for p in outs[1].rglob("*") if p.is_file())
+    assert files1 == files2 and len(files1) == 2 + 2 * 5
+    for rel in files1:
+        assert digest(outs[0] / rel) == digest(outs[1] / rel), rel
+
+
+def test_farm_chunks_then_merge_equal_one_run(tmp_path):
+    src = forehead.build(tmp_path / "in", frames=4, resolution=32)
+    one = tmp_path / "one"
+    one.mkdir()
+    process_stage(src, one / "out.usda", resolution=32, validate=False)
+    farm = tmp_path / "farm"
+    farm.mkdir()
+    tex = farm / "out_textures"
+    process_stage(src, None, textures_dir=tex, frames="0:1", resolution=32, write_layer=False)
+    process_stage(src, None, textures_dir=tex, frames="2:4", resolution=32, write_layer=False)
+    assert not (farm / "out.usda").exists()
+    stamp = {p: p.stat().st_mtime_ns for p in tex.rglob("*.exr")}
+    assert len(stamp) == 10
+    process_stage(src, farm / "out.usda", resolution=32, reuse_textures=True, validate=False)
+    assert {p: p.stat().st_mtime_ns for p in tex.rglob("*.exr")} == stamp  # reused
+    for p in (one / "out_textures").rglob("*.exr"):
+        assert digest(p) == digest(tex / p.relative_to(one / "out_textures"))
+    assert digest(one / "out.usda") == digest(farm / "out.usda")
+
+
+def test_interrupted_run_leaves_no_layer(tmp_path, monkeypatch):
+    src = forehead.build(tmp_path / "in", frames=6, resolution=32)
+    calls = {"n": 0}
+    real = proc.bake_frame
+
+    def flaky(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(proc, "bake_frame", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        process_stage(src, tmp_path / "out.usda", resolution=32)
+    assert not (tmp_path / "out.usda").exists()
+    assert not (tmp_path / "out.data.usdc").exists()
+    assert not list(tmp_path.glob(".out*"))  # no temporary layer left behind
+
+
+def test_sigterm_mid_frames_never_leaves_a_dangling_layer(tmp_path):
+    src = forehead.build(tmp_path / "in", frames=24, resolution=128)
+    out = tmp_path / "out.usda"
+    env = dict(os.environ)
+    p = subprocess.Popen([sys.executable, "-m", "usdskin_wrinkles", "-q", "process", str(src),
+                          "-o", str(out), "--resolution", "128"], env=env,
+                         stderr=subprocess.PIPE)
+    tdir = tmp_path / "out_textures" / "Skin"
+    deadline = time.time() + 60
+    while time.time() < deadline and p.poll() is None:
+        if tdir.is_dir() and len(list(tdir.glob("height.*.exr"))) >= 2:
+            break
+        time.sleep(0.02)
+    if p.poll() is None:
+        p.send_signal(signal.SIGTERM)
+    p.wait(60)
+    if out.exists():  # it finished before the signal: then it must be complete
+        stage = Usd.Stage.Open(str(out))
+        attr = stage.GetPrimAtPath("/Forehead/Looks/SkinMat/skinWrinkles_heightTex"
+                                   ).GetAttribute("inputs:file")
+        for t in attr.GetTimeSamples():
+            assert (tmp_path / attr.Get(t).path).is_file()
+    else:
+        assert p.returncode != 0
+        assert not (tmp_path / "out.data.usdc").exists()
+
+
+# ---------------------------------------------------------------------------------
+# bad input: one clear line naming the prim (and frame), non-zero exit, no NaN
+# ---------------------------------------------------------------------------------
+
+
+def _cli(args, capsys) -> tuple[int, str]:
+    rc = cli_main([str(a) for a in args])
+    err = capsys.readouterr().err.strip().splitlines()
+    return rc, (err[-1] if err else "")
+
+
+def test_output_equal_to_input(tmp_path, capsys):
+    src = patch_stage(tmp_path / "in.usda")
+    before = digest(src)
+    rc, line = _cli(["process", src, "-o", src], capsys)
+    assert rc != 0 and "OUTPUT must differ from INPUT" in line
+    assert digest(src) == before
+
+
+def test_unwritable_texture_dir(tmp_path, capsys):
+    src = patch_stage(tmp_path / "in.usda")
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--textures",
+                     blocker / "tex"], capsys)
+    assert rc != 0 and "not writable" in line and "file.txt" in line
+    assert not (tmp_path / "out.usda").exists()
+
+
+def test_frames_without_samples(tmp_path, capsys):
+    src = patch_stage(tmp_path / "in.usda", animate=True, kind="expressive")
+    rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--frames", "50:60",
+                     "--resolution", RES], capsys)
+    assert rc != 0 and "/World/Patch" in line and "no time samples" in line and "50" in line
+
+
+def _bad_points(value_fn):
+    def extra(stage, mesh):
+        pts = np.asarray(mesh.GetPointsAttr().Get(), np.float64)
+        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(value_fn(pts).astype(np.float32)), 3)
+    return extra
+
+
+@pytest.mark.parametrize("fn,needle", [
+    (lambda p: p[:-3], "point count changed"),
+    (lambda p: np.where(np.arange(len(p))[:, None] == 7, np.nan, p), "NaN"),
+])
+def test_bad_points_name_prim_and_frame(tmp_path, capsys, fn, needle):
+    src = patch_stage(tmp_path / "in.usda", animate=True, kind="expressive",
+                      extra=_bad_points(fn))
+    rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--resolution", RES], capsys)
+    assert rc != 0 and "/World/Patch" in line and "frame 3" in line and needle in line
+    assert not (tmp_path / "out.usda").exists()
+
+
+def _set_curve(**values):
+    def extra(stage, mesh):
+        for k, v in values.items():
+            a = mesh.GetPrim().GetAttribute(f"skinWrinkles:curve:line:{k}")
+            if k == "points":
+                a = mesh.GetPrim().CreateAttribute("skinWrinkles:curve:line:points",
+                                                   Sdf.ValueTypeNames.Point3fArray)
+                mesh.GetPrim().GetAttribute("skinWrinkles:curve:line:uvPoints").Clear()
+            a.Set(v)
+    return extra
+
+
+@pytest.mark.parametrize("values,needle", [
+    ({"uvPoints": Vt.Vec2fArray([(0.5, 0.5)])}, "at least 2 points"),
+    ({"bandSize": 0.0}, "bandSize must be > 0"),
+    ({"bandSize": -1.0}, "bandSize must be > 0"),
+    ({"uvPoints": Vt.Vec2fArray([(0.5, 0.5), (1.5, 0.5)])}, "outside every UV island"),
+    ({"points": Vt.Vec3fArray([(1, 1, 0), (2, 1, 3.0)])}, "from the surface"),
+])
+def test_bad_curves_name_prim_and_curve(tmp_path, capsys, values, needle):
+    src = patch_stage(tmp_path / "in.usda", extra=_set_curve(**values))
+    rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--resolution", RES], capsys)
+    assert rc != 0, line
+    assert "/World/Patch" in line and "skinWrinkles:curve:line" in line and needle in line
+
+
+def test_no_uvs_with_projection_uv(tmp_path, capsys):
+    def extra(stage, mesh):
+        UsdGeom.PrimvarsAPI(mesh).RemovePrimvar("st")
+    src = patch_stage(tmp_path / "in.usda", extra=extra)
+    rc, line = _cli(["process", src, "-o", tmp_path / "out.usda"], capsys)
+    assert rc != 0 and "/World/Patch" in line and "primvars:st" in line
+
+
+def test_planar_projection_authors_uvs(tmp_path):
+    def extra(stage, mesh):
+        UsdGeom.PrimvarsAPI(mesh).RemovePrimvar("st")
+        mesh.GetPrim().GetAttribute("skinWrinkles:projection").Set("planar")
+    src = patch_stage(tmp_path / "in.usda", extra=extra)
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES)
+    no_errors(s)
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    st = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath("/World/Patch")).GetPrimvar("st")
+    assert st and len(st.Get()) == 21 * 21
+    src_stage = Usd.Stage.Open(str(src))
+    src_st = UsdGeom.PrimvarsAPI(src_stage.GetPrimAtPath("/World/Patch")).GetPrimvar("st")
+    assert not src_st  # authored in the output layer only
+
+
+def test_degenerate_and_zero_area_faces_warn_and_write_no_nan(tmp_path, caplog):
+    def extra(stage, mesh):
+        uv = np.asarray(UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st").Get(), np.float64)
+        uv[0] = uv[1]  # face 0 gets a degenerate UV triangle... and face 0's corner
+        UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st").Set(Vt.Vec2fArray.FromNumpy(
+            uv.astype(np.float32)))
+        pts = np.asarray(mesh.GetPointsAttr().Get(), np.float64)
+        n = 21
+        pts[n * 20 + 20] = pts[n * 20 + 19]  # last quad collapses to zero area at rest
+        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+        for t in range(3):
+            mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(
+                (pts * [1, 1 - 0.1 * t, 1]).astype(np.float32)), t)
+    src = patch_stage(tmp_path / "in.usda", kind="expressive", extra=extra)
+    caplog.set_level(logging.WARNING, logger="usdskin_wrinkles")
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES)
+    assert "degenerate UV" in caplog.text and "zero-area rest faces" in caplog.text
+    for p in s.textures:
+        assert np.all(np.isfinite(read(p)))
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    e = np.asarray(UsdGeom.PrimvarsAPI(stage.GetPrimAtPath("/World/Patch"))
+                   .GetPrimvar("skinWrinkles:strain").Get(2))
+    assert np.all(np.isfinite(e))
+
+
+def test_micro_level_too_fine_warns_once(tmp_path, caplog):
+    def extra(stage, mesh):
+        mesh.GetPrim().GetAttribute("skinWrinkles:micro:cellSize").Set(0.5)  # 8 texels
+        mesh.GetPrim().GetAttribute("skinWrinkles:micro:levels").Set(4)
+    src = patch_stage(tmp_path / "in.usda", micro_levels=4, extra=extra)
+    caplog.set_level(logging.WARNING, logger="usdskin_wrinkles.process")
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES)
+    msgs = [r.getMessage() for r in caplog.records if "finer than 2 texels" in r.getMessage()]
+    assert len(msgs) == 1 and "/World/Patch" in msgs[0] and "level 3" in msgs[0]
+    h = read(s.textures[0])[..., 0]
+    assert h.max() > 0  # the resolvable levels were baked
+
+
+def test_no_rest_pose(tmp_path, capsys):
+    def extra(stage, mesh):
+        mesh.GetPointsAttr().Clear()
+    src = patch_stage(tmp_path / "in.usda", extra=extra)
+    rc, line = _cli(["process", src, "-o", tmp_path / "out.usda"], capsys)
+    assert rc != 0 and "/World/Patch" in line and "no rest pose" in line
+
+
+def test_errors_are_wrinkle_errors(tmp_path):
+    src = patch_stage(tmp_path / "in.usda")
+    with pytest.raises(WrinkleError):
+        process_stage(src, src)
