@@ -11,6 +11,7 @@ x * focal / d on the film.
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 
 import numpy as np
@@ -270,6 +271,31 @@ def test_udim_textures_render_per_tile(storm, tmp_path):
     tile_1002 = pixel_box(np.array([(0.1, -0.9, 0), (1.9, 0.9, 0)]), png, lum.shape)
     ratio = region_mean(lum, tile_1002) / region_mean(lum, tile_1001)
     assert ratio == pytest.approx(lambert_ratio(TILT_X, FLAT, LIGHT_X), rel=0.05)
+
+
+def test_missing_textures_are_reported(storm, tmp_path):
+    """Storm silently shades a missing texture with the fallback; the render
+    warns, naming the shader input and the path (a UDIM set with no tile too)."""
+    write_texture(tmp_path / "ok.1001.exr", normal_image("flat"))
+    stage = quad_stage(tmp_path / "missing.usda", quads=[
+        {"normal": "./gone.exr"}, {"normal": "./ok.<UDIM>.exr", "center": (3, 0, 0)},
+        {"normal": "./gone.<UDIM>.exr", "center": (6, 0, 0)}])
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler(logging.WARNING)
+    handler.emit = records.append            # the CLI's logging setup may stop propagation
+    logger = logging.getLogger("usdskin_wrinkles.render")
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING)         # ... or leave the package at ERROR (-q)
+    try:
+        storm(stage, tmp_path / "out", width=32, height=16)
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+    warned = [r.getMessage() for r in records if "does not resolve" in r.getMessage()]
+    assert len(warned) == 2
+    assert "Quad0Mat/NormalTexture.inputs:file" in warned[0] and "gone.exr" in warned[0]
+    assert "gone.<UDIM>.exr" in warned[1]
 
 
 def test_render_command_prints_image_paths(storm, tmp_path, capsys):

@@ -314,6 +314,44 @@ def define_distant_light(stage, toward, intensity):
     return light
 
 
+# --------------------------------------------------------------------------- textures
+
+def missing_textures(stage, times, limit: int = 5) -> list[str]:
+    """One line per ``UsdUVTexture.inputs:file`` that resolves to no file at one
+    of ``times`` (Storm silently shades those with the fallback). ``<UDIM>``
+    paths count as missing when no tile exists."""
+    problems: list[str] = []
+    seen: set[tuple[str, str]] = set()
+    for prim in stage.Traverse():
+        if prim.GetTypeName() != "Shader":
+            continue
+        ident = prim.GetAttribute("info:id")
+        if not ident or ident.Get() != "UsdUVTexture":
+            continue
+        attr = prim.GetAttribute("inputs:file")
+        if not attr or not attr.HasAuthoredValue():
+            continue
+        for t in times:
+            value = attr.Get(t)
+            if value is None or not value.path or (str(prim.GetPath()), value.path) in seen:
+                continue
+            seen.add((str(prim.GetPath()), value.path))
+            if value.resolvedPath:
+                continue
+            if "<UDIM>" in value.path:
+                specs = attr.GetPropertyStack(t)
+                layer = specs[0].layer if specs else None
+                anchor = os.path.dirname(layer.realPath) if layer and layer.realPath else ""
+                pattern = os.path.join(anchor, value.path).replace("<UDIM>", "1[0-9][0-9][0-9]")
+                if glob.glob(pattern):
+                    continue
+            problems.append(f"{prim.GetPath()}.inputs:file: texture {value.path!r} "
+                            f"(time {t}) does not resolve to a file")
+            if len(problems) >= limit:
+                return problems
+    return problems
+
+
 # --------------------------------------------------------------------------- render
 
 HARMLESS = ("invalid enum",)
@@ -367,6 +405,9 @@ def render(job: dict) -> int:
     if light_dir is not None:
         define_distant_light(stage, light_dir, job.get("light_intensity", 1.0))
     camera_light = bool(job.get("camera_light", light == "camera"))
+
+    for line in missing_textures(stage, times):
+        print(f"storm_worker: warning: {line}", file=sys.stderr)
 
     recorder = P.UsdAppUtils.FrameRecorder(RENDERER, True)
     recorder.SetImageWidth(width)
