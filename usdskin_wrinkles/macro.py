@@ -612,6 +612,63 @@ def _inverse_bilinear(p: np.ndarray, e00: np.ndarray, e01: np.ndarray, e10: np.n
     return np.where(pick2, u2, u1), np.where(pick2, v2, v1)
 
 
+_PAIRS = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
+
+
+def _hull_texels(corners: np.ndarray, shape: tuple[int, int], max_pairs: int):
+    """Texel centres inside the convex hull of each quad's corners, in chunks.
+
+    ``corners`` ``(Q, 4, 2)`` pixels. A horizontal line meets the hull of four points in
+    an interval whose ends lie on segments between corner pairs, so per (quad, row)
+    the x-span is the min/max of the row's crossings with the six corner-pair segments.
+    Yields ``(quad (K,), row (K,), col (K,))`` int64 arrays (a superset of the quad's
+    texels; eq. 4 filters exactly), with only about the quads' area enumerated.
+    """
+    h, w = shape
+    y0 = np.clip(np.ceil(corners[..., 1].min(1) - 0.5 - 1e-9).astype(np.int64), 0, h)
+    y1 = np.clip(np.floor(corners[..., 1].max(1) - 0.5 + 1e-9).astype(np.int64) + 1, 0, h)
+    nrows = np.maximum(y1 - y0, 0)
+    csum = np.cumsum(nrows)
+    start = 0
+    step = max(1, max_pairs // 64)
+    while start < len(corners):
+        base = csum[start - 1] if start else 0
+        stop = max(int(np.searchsorted(csum, base + step, side="right")), start + 1)
+        sel = np.arange(start, stop)
+        start = stop
+        cnt = nrows[sel]
+        total = int(cnt.sum())
+        if total == 0:
+            continue
+        qi = np.repeat(sel, cnt)
+        row = y0[qi] + (np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+        yc = row + 0.5
+        a = corners[qi][:, _PAIRS[:, 0]]  # (R,6,2)
+        b = corners[qi][:, _PAIRS[:, 1]]
+        dy = b[..., 1] - a[..., 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (yc[:, None] - a[..., 1]) / dy
+        hit = (t >= -1e-9) & (t <= 1 + 1e-9) & (dy != 0)
+        x = a[..., 0] + np.clip(t, 0, 1) * (b[..., 0] - a[..., 0])
+        flat = (dy == 0) & (np.abs(a[..., 1] - yc[:, None]) < 1e-9)
+        xlo = np.minimum(np.where(hit, x, np.inf),
+                         np.where(flat, np.minimum(a[..., 0], b[..., 0]), np.inf)).min(1)
+        xhi = np.maximum(np.where(hit, x, -np.inf),
+                         np.where(flat, np.maximum(a[..., 0], b[..., 0]), -np.inf)).max(1)
+        c0 = np.clip(np.ceil(xlo - 0.5 - 1e-6), 0, w)
+        c1 = np.clip(np.floor(xhi - 0.5 + 1e-6) + 1, 0, w)
+        c0 = np.where(np.isfinite(c0), c0, 0).astype(np.int64)
+        c1 = np.where(np.isfinite(c1), c1, 0).astype(np.int64)
+        ncol = np.maximum(c1 - c0, 0)
+        n = int(ncol.sum())
+        if n == 0:
+            continue
+        ri = np.repeat(np.arange(total), ncol)
+        cols = c0[ri] + (np.arange(n) - np.repeat(np.cumsum(ncol) - ncol, ncol))
+        yield qi[ri], row[ri], cols
+
+
+
 @dataclass
 class BandCoordinates:
     """Texels inside the quad strip of eq. 4 and their band coordinates (all ``(K,)``).
@@ -697,29 +754,8 @@ def band_coordinates(polyline_px: np.ndarray, half_width_px: float | np.ndarray,
     arc = _arc_length(p)
     quads = np.nonzero(seg_len > 0)[0]
     corners = np.stack([e00, e01, e10, e11], axis=1)[quads]  # (Q,4,2)
-    x0 = np.clip(np.floor(corners[..., 0].min(1) - 0.5).astype(np.int64), 0, w_img)
-    x1 = np.clip(np.ceil(corners[..., 0].max(1) - 0.5).astype(np.int64) + 1, 0, w_img)
-    y0 = np.clip(np.floor(corners[..., 1].min(1) - 0.5).astype(np.int64), 0, h_img)
-    y1 = np.clip(np.ceil(corners[..., 1].max(1) - 0.5).astype(np.int64) + 1, 0, h_img)
-    nx, ny = x1 - x0, y1 - y0
-    counts = np.where((nx > 0) & (ny > 0), nx * ny, 0)
     out: list[tuple[np.ndarray, ...]] = []
-    csum = np.cumsum(counts)
-    start = 0
-    while start < len(quads):
-        base = csum[start - 1] if start else 0
-        stop = int(np.searchsorted(csum, base + max_pairs, side="right"))
-        stop = max(stop, start + 1)
-        sel = np.arange(start, stop)
-        cnt = counts[sel]
-        total = int(cnt.sum())
-        start = stop
-        if total == 0:
-            continue
-        qi = np.repeat(sel, cnt)
-        local = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        xs = x0[qi] + local % nx[qi]
-        ys = y0[qi] + local // nx[qi]
+    for qi, ys, xs in _hull_texels(corners, (h_img, w_img), max_pairs):
         pt = np.stack([xs + 0.5, ys + 0.5], axis=1)
         seg = quads[qi]
         u, vb = _inverse_bilinear(pt, e00[seg], e01[seg], e10[seg], e11[seg])

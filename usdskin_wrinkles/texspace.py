@@ -178,6 +178,7 @@ def _raster_tile(px: np.ndarray, fid: np.ndarray, shape: tuple[int, int],
     face = np.full(h * w, -1, np.int32)
     bary = np.zeros((h * w, 3), np.float32)
     best = np.full(h * w, -np.inf)
+    pick = np.zeros(h * w, np.int64)
     a = px[:, 0]
     e1 = px[:, 1] - a
     e2 = px[:, 2] - a
@@ -212,18 +213,16 @@ def _raster_tile(px: np.ndarray, fid: np.ndarray, shape: tuple[int, int],
         ok = mn >= -1e-9
         flat = ys[ok] * w + xs[ok]
         mn = mn[ok]
-        order = np.lexsort((-mn, flat))
-        fs = flat[order]
-        first = np.ones(len(order), bool)
-        first[1:] = fs[1:] != fs[:-1]
-        pick = order[first]
-        flat_p = flat[pick]
-        better = mn[pick] > best[flat_p]
-        flat_p = flat_p[better]
-        sel_idx = np.nonzero(ok)[0][pick[better]]
-        best[flat_p] = mn[pick][better]
-        face[flat_p] = fid[qi[sel_idx]]
-        bary[flat_p] = np.stack([l0[sel_idx], l1[sel_idx], l2[sel_idx]], axis=1)
+        pair = np.nonzero(ok)[0]
+        # per texel keep the face it is most inside (largest min barycentric), also
+        # against earlier chunks; one pair index per texel keeps face and bary consistent
+        np.maximum.at(best, flat, mn)
+        win = mn >= best[flat]
+        upd = flat[win]
+        pick[upd] = pair[win]
+        sel_idx = pick[upd]  # duplicates of a texel all read the same surviving pair
+        face[upd] = fid[qi[sel_idx]]
+        bary[upd] = np.stack([l0[sel_idx], l1[sel_idx], l2[sel_idx]], axis=1)
     return face, bary
 
 
@@ -409,15 +408,13 @@ def uv_islands(tri_uv: np.ndarray, tri_faces: np.ndarray | None = None,
         decided |= lt | gt
     lo = np.where(less[:, None], p0, p1)
     hi = np.where(less[:, None], p1, p0)
-    key = np.concatenate([lo, hi], axis=1)
-    _, inv = np.unique(key, axis=0, return_inverse=True)
-    inv = inv.ravel()
-    face_of_edge = np.repeat(np.arange(n), 3)
-    order = np.argsort(inv, kind="stable")
-    si = inv[order]
-    same = si[1:] == si[:-1]
-    r = face_of_edge[order][:-1][same]
-    c = face_of_edge[order][1:][same]
+    key = np.concatenate([lo, hi], axis=1)  # (3F, K) int64
+    order = np.lexsort(key.T[::-1])
+    ks = key[order]
+    same = np.all(ks[1:] == ks[:-1], axis=1)  # consecutive equal keys: a shared edge
+    face_of_edge = np.repeat(np.arange(n), 3)[order]
+    r = face_of_edge[:-1][same]
+    c = face_of_edge[1:][same]
     g = coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
     _, labels = connected_components(g, directed=False)
     return labels.astype(np.int64)
