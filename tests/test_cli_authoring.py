@@ -531,3 +531,21 @@ def test_author_outputs_compose_over_input_after_move(scene, tmp_path, capsys):
     assert prim.IsA(UsdGeom.Mesh)
     assert SkinWrinklesAPI(prim).GetMicroLevelsAttr().Get() == 6
     assert UsdGeom.GetStageMetersPerUnit(stage) == 0.01
+
+
+def test_docs_scripted_authoring_example_runs(scene, repo_root, monkeypatch, capsys):
+    """The Python example of docs/cli.md, run as written next to face.usda."""
+    folder, _ = scene
+    text = (repo_root / "docs" / "cli.md").read_text(encoding="utf-8")
+    section = text.split("## Scripted authoring", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(folder)
+    exec(compile(code, "docs/cli.md", "exec"), {"__name__": "__docs__"})
+    assert "'SkinWrinkleCurveAPI:brow'" in capsys.readouterr().out
+    stage = Usd.Stage.Open(str(folder / "face_wrinkles.usda"))
+    prim = stage.GetPrimAtPath("/Face")
+    assert SkinWrinklesAPI(prim).GetMicroLevelsAttr().Get() == 3
+    assert SkinMuscleAPI(prim, "frontalis").GetContractionAttr().GetTimeSamples() == [1.0, 24.0]
+    assert (folder / "face.usda").read_text() == FACE_USDA
+    rc = main(["validate", str(folder / "face_wrinkles.usda")])
+    assert rc == 0

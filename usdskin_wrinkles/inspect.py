@@ -16,7 +16,8 @@ from pxr import Sdf, Usd
 
 from .schema import PropertyInfo, SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
 
-__all__ = ["PropertyReport", "InstanceReport", "MeshReport", "inspect_stage", "format_reports"]
+__all__ = ["PropertyReport", "InstanceReport", "MeshReport", "inspect_stage", "inspect_file",
+           "format_reports"]
 
 _OURS = ("SkinWrinklesAPI", "SkinWrinkleCurveAPI", "SkinMuscleAPI")
 
@@ -187,3 +188,17 @@ def format_reports(reports: list[MeshReport], authored_only: bool = False) -> st
                 lines.append(f"  {inst.schema}:{inst.name}")
                 lines += _fmt_props(keep(inst.properties), "    ")
     return "\n".join(lines)
+
+
+def inspect_file(stage: str | os.PathLike, authored: bool = False) -> str:
+    """The text ``usdskin-wrinkles inspect STAGE`` prints (``authored``: hide fallbacks).
+
+    Raises :class:`~usdskin_wrinkles.errors.WrinkleError` for a missing or unreadable file.
+    """
+    from .authoring import open_stage
+    from .errors import WrinkleError
+
+    path = os.fspath(stage)
+    if not os.path.isfile(path):
+        raise WrinkleError(f"{path}: stage file does not exist")
+    return format_reports(inspect_stage(open_stage(path)), authored_only=authored)

@@ -104,9 +104,18 @@ class _SchemaBase:
         return _definition(cls._schema_name)
 
     @classmethod
-    def GetSchemaAttributeNames(cls, includeInherited: bool = True) -> list[str]:  # noqa: N802
-        """Property names as the registry defines them (with ``__INSTANCE_NAME__``)."""
-        return list(cls._definition().GetPropertyNames())
+    def GetSchemaAttributeNames(cls, includeInherited: bool = True,  # noqa: N802, N803
+                                instanceName: str = "") -> list[str]:  # noqa: N803
+        """Property names as the registry defines them.
+
+        Multiple-apply names keep ``__INSTANCE_NAME__`` unless ``instanceName`` is
+        given (as in generated multiple-apply schema classes). ``includeInherited``
+        is accepted for signature compatibility: our schemas inherit no properties.
+        """
+        names = list(cls._definition().GetPropertyNames())
+        if instanceName:
+            names = [n.replace(_INSTANCE, instanceName) for n in names]
+        return names
 
     @classmethod
     def GetSchemaPropertyInfos(cls) -> list[PropertyInfo]:  # noqa: N802
@@ -171,9 +180,11 @@ class _SchemaBase:
         return template
 
     def GetPrim(self) -> Usd.Prim:  # noqa: N802
+        """The prim this schema object wraps (possibly invalid)."""
         return self._prim
 
     def GetPath(self) -> Sdf.Path:  # noqa: N802
+        """Path of the wrapped prim."""
         return self._prim.GetPath()
 
     def GetPropertyName(self, base: str) -> str:  # noqa: N802
@@ -245,6 +256,10 @@ class SkinWrinklesAPI(_SchemaBase):
 
     @classmethod
     def Apply(cls, prim: Usd.Prim) -> SkinWrinklesAPI:  # noqa: N802
+        """Apply the schema at the current edit target and return it.
+
+        Raises :class:`SchemaError` with USD's reason when the prim is not a Mesh.
+        """
         ok, why = cls.CanApply(prim)
         if not ok:
             raise SchemaError(f"{prim.GetPath()}: cannot apply {cls._schema_name}: {why}")
@@ -253,12 +268,15 @@ class SkinWrinklesAPI(_SchemaBase):
 
     @classmethod
     def Get(cls, stage: Usd.Stage, path: Any) -> SkinWrinklesAPI:  # noqa: N802
+        """The schema object for the prim at ``path`` (false if not applied)."""
         return cls(stage.GetPrimAtPath(str(path)))
 
     def GetCurves(self) -> list[SkinWrinkleCurveAPI]:  # noqa: N802
+        """Every SkinWrinkleCurveAPI instance applied to this prim."""
         return SkinWrinkleCurveAPI.GetAll(self._prim)
 
     def GetMuscles(self) -> list[SkinMuscleAPI]:  # noqa: N802
+        """Every SkinMuscleAPI instance applied to this prim."""
         return SkinMuscleAPI.GetAll(self._prim)
 
 
@@ -270,6 +288,7 @@ class _MultipleApply(_SchemaBase):
         self._name = name
 
     def GetName(self) -> str:  # noqa: N802
+        """The instance name (``"browFurrow"``)."""
         return self._name
 
     @classmethod
@@ -290,6 +309,7 @@ class _MultipleApply(_SchemaBase):
 
     @classmethod
     def WhyInvalidInstanceName(cls, name: str) -> str:  # noqa: N802
+        """``""`` for a valid instance name, else a one-line reason."""
         if not name or not Tf.IsValidIdentifier(name):
             return f"instance name {name!r} is not a valid identifier"
         bases = {cls._base_of(t).split(":")[0] for t in cls.GetSchemaAttributeNames()}
@@ -299,6 +319,7 @@ class _MultipleApply(_SchemaBase):
 
     @classmethod
     def CanApply(cls, prim: Usd.Prim, name: str) -> tuple[bool, str]:  # noqa: N802
+        """``(ok, whyNot)``: the instance name is valid and the prim is a Mesh."""
         why = cls.WhyInvalidInstanceName(name)
         if why:
             return False, why
@@ -307,6 +328,10 @@ class _MultipleApply(_SchemaBase):
 
     @classmethod
     def Apply(cls, prim: Usd.Prim, name: str):  # noqa: N802, ANN206
+        """Apply instance ``name`` at the current edit target and return it.
+
+        Raises :class:`SchemaError` for an invalid name or a prim that is not a Mesh.
+        """
         ok, why = cls.CanApply(prim, name)
         if not ok:
             raise SchemaError(f"{prim.GetPath()}: cannot apply {cls._schema_name}:{name}: {why}")
@@ -315,6 +340,7 @@ class _MultipleApply(_SchemaBase):
 
     @classmethod
     def Get(cls, stage: Usd.Stage, path: Any, name: str):  # noqa: N802, ANN206
+        """The instance ``name`` on the prim at ``path`` (false if not applied)."""
         return cls(stage.GetPrimAtPath(str(path)), name)
 
     @classmethod
@@ -329,6 +355,7 @@ class _MultipleApply(_SchemaBase):
 
     @classmethod
     def InstanceNames(cls, prim: Usd.Prim) -> list[str]:  # noqa: N802
+        """Names of the applied instances, in authored order."""
         return [c.GetName() for c in cls.GetAll(prim)]
 
 

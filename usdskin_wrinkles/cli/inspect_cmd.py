@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..authoring import open_stage
-from ..errors import WrinkleError
-from ..inspect import format_reports, inspect_stage
+from ..inspect import inspect_file
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,15 +18,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--authored", action="store_true",
                         help="show only authored properties")
     parser.set_defaults(func=run)
-
-
-def inspect_file(stage: str, authored: bool = False) -> str:
-    """The text that ``inspect`` prints for the stage file ``stage``."""
-    import os
-
-    if not os.path.isfile(stage):
-        raise WrinkleError(f"{stage}: stage file does not exist")
-    return format_reports(inspect_stage(open_stage(stage)), authored_only=authored)
 
 
 def run(args: argparse.Namespace) -> int:
