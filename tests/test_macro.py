@@ -32,14 +32,23 @@ def closed_profile(name: str, v: np.ndarray, height: float, depth: float,
     return height * bulge - depth * furrow
 
 
-def seg_distance(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance from points (N,2) to a polyline (M,2), brute force."""
-    a = poly[:-1][None]
-    b = poly[1:][None]
-    p = pts[:, None]
+def seg_distance(pts: np.ndarray, poly: np.ndarray, cutoff: float = 40.0) -> np.ndarray:
+    """Distance from points (N,2) to a polyline (M,2): exact (brute force) where it is
+    below ``cutoff``, elsewhere a lower bound that is itself above ``cutoff``."""
+    from scipy.spatial import cKDTree
+
+    a, b = poly[:-1], poly[1:]
+    half = 0.5 * np.linalg.norm(b - a, axis=1).max()
+    d0, _ = cKDTree(0.5 * (a + b)).query(pts)
+    out = d0 - half  # every segment point is within `half` of its midpoint
+    near = np.nonzero(out <= cutoff)[0]
     ab = b - a
-    t = np.clip(np.sum((p - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-300), 0, 1)
-    return np.min(np.linalg.norm(p - (a + t[..., None] * ab), axis=-1), axis=1)
+    for c in range(0, len(near), 1024):
+        p = pts[near[c:c + 1024]][:, None]
+        t = np.clip(np.sum((p - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-300), 0, 1)
+        out[near[c:c + 1024]] = np.min(np.linalg.norm(p - (a + t[..., None] * ab), axis=-1),
+                                       axis=1)
+    return out
 
 
 def texel_centres(shape: tuple[int, int]) -> np.ndarray:
