@@ -440,3 +440,43 @@ def test_along_a_macro_line_the_micro_height_is_minimal():
     assert total[band & (d < 0.75)].mean() < np.percentile(total[band], 10)
     lowest = np.argmin(np.where(band, total, np.inf))
     assert d.ravel()[lowest] < 1.5
+
+
+def _fig8_uv(p, e00, e01, e10, e11):
+    """The paper's Fig. 8 construction for one point: lines through P along S and T
+    meet the quad's edges at Ps1, Ps2, Pt1, Pt2, whose (u, v) follow linearly along
+    the edges; (u, v) of P is where the chords Ps1Ps2 and Pt1Pt2 cross in uv space."""
+    edges = [(e00, e10, lambda a: (a, 0.0)), (e01, e11, lambda a: (a, 1.0)),
+             (e00, e01, lambda a: (0.0, a)), (e10, e11, lambda a: (1.0, a))]
+
+    def hits(axis):
+        out = []
+        for a, b, uv in edges:
+            if abs(b[axis] - a[axis]) < 1e-12:
+                continue
+            t = (p[axis] - a[axis]) / (b[axis] - a[axis])
+            if -1e-12 <= t <= 1 + 1e-12:
+                out.append(np.array(uv(t)))
+        return out[0], out[1]
+
+    s1, s2 = hits(1)  # the S line (constant T, i.e. constant y) meets two edges
+    t1, t2 = hits(0)  # the T line (constant x)
+    # intersect s1 + a (s2 - s1) = t1 + b (t2 - t1) in uv space
+    mat = np.column_stack([s2 - s1, t1 - t2])
+    a, _ = np.linalg.solve(mat, t1 - s1)
+    return s1 + a * (s2 - s1)
+
+
+def test_closed_form_equals_fig8_construction_on_parallelograms():
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        e00 = rng.normal(size=2)
+        du = np.array([3.0, 0.0]) + rng.normal(scale=0.8, size=2)
+        dv = np.array([0.0, 2.0]) + rng.normal(scale=0.8, size=2)
+        e10, e01, e11 = e00 + du, e00 + dv, e00 + du + dv
+        u, v = rng.uniform(0.05, 0.95, 2)
+        p = e00 + u * du + v * dv
+        fig8 = _fig8_uv(p, e00, e01, e10, e11)
+        uu, vv = M._inverse_bilinear(p[None], e00[None], e01[None], e10[None], e11[None])
+        np.testing.assert_allclose(fig8, [u, v], atol=1e-9)
+        np.testing.assert_allclose([uu[0], vv[0]], [u, v], atol=1e-9)

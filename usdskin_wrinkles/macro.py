@@ -575,8 +575,11 @@ def _inverse_bilinear(p: np.ndarray, e00: np.ndarray, e01: np.ndarray, e10: np.n
     ``(f x g) v^2 + (f x e - h x g) v - h x e = 0``; then
     ``u = (h - v f)·(e + v g) / |e + v g|^2``. Of the (up to) two roots the one with
     (u, v) inside [0,1]² (or nearest to it) is kept. This is the exact inverse of the
-    bilinear map; the paper's Fig. 8 construction (intersecting the isoparametric
-    lines through P) computes the same point. Vectorised over all inputs ``(K, 2)``.
+    bilinear map. The paper's Fig. 8 construction (lines through P along S and T, their
+    edge crossings' (u, v), the crossing of the two chords in uv space) gives the same
+    point on parallelograms (tested) and differs by under 0.1 of a quad on the thin
+    quads of a bent band, where the chord is only an approximation of the curved
+    image of a straight line. Vectorised over all inputs ``(K, 2)``.
 
     Returns ``u, v`` ``(K,)``; NaN where there is no solution (degenerate quad).
     """
