@@ -27,8 +27,8 @@ declares them (a ``"python"`` plugin named ``usdskin_wrinkles.validation``, see
 
 UsdValidation matches a validator's ``schemaTypes`` against applied schema names
 exactly, which never matches a multiple-apply instance (``SkinWrinkleCurveAPI:brow``),
-so the curve, muscle and applied-schema checkers run on every prim and return
-at once for prims without our schemas.
+so the curve and muscle checkers are registered for ``UsdGeomMesh`` and return at
+once for meshes without instances, and the applied-schema checker runs on every prim.
 
 Every error's site is the offending property (or the prim), and its message
 starts with the property name, so one line names prim, property and problem.
@@ -458,10 +458,10 @@ _SPECS = (
     (API_CHECKER, ["SkinWrinklesSkinWrinklesAPI"], _api_task,
      "SkinWrinklesAPI parameter ranges (paper 3.1.1 eqs. 1-3, 3.2.1), allowed tokens, "
      "the texCoord2f uvPrimvar and the rest pose size."),
-    (CURVE_CHECKER, [], _curve_task,
+    (CURVE_CHECKER, ["UsdGeomMesh"], _curve_task,
      "Every SkinWrinkleCurveAPI instance (paper 3.1.2): >= 2 control points, not both "
      "points and uvPoints, bandSize > 0, degree 1..5, non-negative heights."),
-    (MUSCLE_CHECKER, [], _muscle_task,
+    (MUSCLE_CHECKER, ["UsdGeomMesh"], _muscle_task,
      "Every SkinMuscleAPI instance: radius > 0, path >= 2 points, contraction in [0, 1] "
      "at every time sample."),
     (APPLIED_CHECKER, [], _applied_task,
