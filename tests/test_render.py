@@ -309,3 +309,18 @@ def test_render_command_prints_image_paths(storm, tmp_path, capsys):
     assert (out / "cli.render.json").is_file()
     assert cli_main(["render", str(stage), "-o", str(out), "--camera", "/Nope"]) == 1
     assert "camera /Nope does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.assets
+def test_framing_camera_keeps_a_skinned_character_in_view(storm, assets_dir, tmp_path):
+    """CesiumMan (UsdSkel walk): the framing camera bounds the skinned points
+    (BBoxCache's joint-based SkelRoot bound is 0.3 m short and cut the head
+    off), so on every frame the figure stays clear of the image border."""
+    stage = assets_dir / "CesiumMan_usdz" / "CesiumMan.usdz"
+    pngs = storm(stage, tmp_path / "out", times=[0, 20], width=96, height=96,
+                 purposes=("proxy",))
+    for png in pngs:
+        covered = coverage(load_image(png))
+        assert covered.sum() > 500, f"{png.name}: the figure is drawn"
+        border = np.concatenate([covered[0], covered[-1], covered[:, 0], covered[:, -1]])
+        assert not border.any(), f"{png.name}: the figure touches the image border"

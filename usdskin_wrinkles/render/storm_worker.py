@@ -144,10 +144,10 @@ def import_pxr(plugin_path: str | None) -> None:
         if plugin_path not in paths:
             os.environ["PXR_PLUGINPATH_NAME"] = os.pathsep.join([plugin_path, *paths])
     sys.path.insert(0, bpy_pxr_site_packages())
-    from pxr import Gf, Tf, Usd, UsdAppUtils, UsdGeom, UsdLux
+    from pxr import Gf, Tf, Usd, UsdAppUtils, UsdGeom, UsdLux, UsdSkel
 
     P.__dict__.update(Gf=Gf, Tf=Tf, Usd=Usd, UsdAppUtils=UsdAppUtils, UsdGeom=UsdGeom,
-                      UsdLux=UsdLux)
+                      UsdLux=UsdLux, UsdSkel=UsdSkel)
 
 
 # --------------------------------------------------------------------------- camera
@@ -183,13 +183,51 @@ def fit_aperture(width: int, height: int, horizontal: float) -> float:
     return vertical
 
 
+def skinned_bounds(stage, times):
+    """World box of every UsdSkel-skinned mesh's *skinned* points over ``times``.
+
+    ``UsdGeom.BBoxCache`` bounds a SkelRoot from its joints and padding, which
+    can cut off a character's head (CesiumMan: 1.15 instead of 1.45 high), so
+    the framing camera skins the points instead (blend shapes are ignored)."""
+    import numpy as np
+
+    box = P.Gf.Range3d()
+    cache = P.UsdSkel.Cache()
+    predicate = P.Usd.TraverseInstanceProxies()
+    for prim in stage.Traverse(predicate):
+        if not prim.IsA(P.UsdSkel.Root):
+            continue
+        root = P.UsdSkel.Root(prim)
+        cache.Populate(root, predicate)
+        for binding in cache.ComputeSkelBindings(root, predicate):
+            skel_query = cache.GetSkelQuery(binding.GetSkeleton())
+            skel_xf = P.UsdGeom.Xformable(binding.GetSkeleton().GetPrim())
+            for target in binding.GetSkinningTargets():
+                points_attr = P.UsdGeom.PointBased(target.GetPrim()).GetPointsAttr()
+                for t in times:
+                    points = points_attr.Get(t)
+                    xforms = skel_query.ComputeSkinningTransforms(t)
+                    if not points or not xforms:
+                        continue
+                    if not target.ComputeSkinnedPoints(xforms, points, t):
+                        continue
+                    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+                    m = np.array(skel_xf.ComputeLocalToWorldTransform(t), dtype=np.float64)
+                    world = pts @ m[:3, :3] + m[3, :3]
+                    box.UnionWith(P.Gf.Range3d(P.Gf.Vec3d(*world.min(axis=0)),
+                                               P.Gf.Vec3d(*world.max(axis=0))))
+    return box
+
+
 def stage_bounds(stage, times, purposes):
-    """World-space aligned box of the stage over ``times`` (union)."""
+    """World-space aligned box of the stage over ``times`` (union), with skinned
+    meshes bounded by their skinned points."""
     tokens = [P.UsdGeom.Tokens.default_, *purposes]
     box = P.Gf.Range3d()
     for t in times:
         cache = P.UsdGeom.BBoxCache(t, tokens, useExtentsHint=True)
         box.UnionWith(cache.ComputeWorldBound(stage.GetPseudoRoot()).ComputeAlignedRange())
+    box.UnionWith(skinned_bounds(stage, times))
     if box.IsEmpty():
         raise JobError("the stage has no renderable geometry with extents "
                        "(nothing to frame); give a camera")
