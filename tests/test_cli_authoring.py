@@ -549,3 +549,19 @@ def test_docs_scripted_authoring_example_runs(scene, repo_root, monkeypatch, cap
     assert (folder / "face.usda").read_text() == FACE_USDA
     rc = main(["validate", str(folder / "face_wrinkles.usda")])
     assert rc == 0
+
+
+def test_instance_proxy_is_refused(scene, capsys):
+    folder, _ = scene
+    (folder / "char.usda").write_text(
+        '#usda 1.0\ndef Xform "Char"\n{\n    def "Head" (\n        references = '
+        '@./face.usda@</Face>\n    )\n    {\n    }\n}\n')
+    crowd = folder / "crowd.usda"
+    crowd.write_text('#usda 1.0\ndef Xform "A" (\n    instanceable = true\n    references = '
+                     '@./char.usda@</Char>\n)\n{\n}\n')
+    stage = Usd.Stage.Open(str(crowd))
+    assert stage.GetPrimAtPath("/A/Head").IsInstanceProxy()
+    before = _snapshot(folder)
+    rc, _, err = _run(capsys, "apply", crowd, "/A/Head", "-o", folder / "o.usda")
+    assert rc == 1 and "instance" in err and len(err.strip().splitlines()) == 1
+    assert _snapshot(folder) == before

@@ -567,9 +567,17 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
         target = work_stage.GetPrimAtPath(str(prim))
         if not target:
             raise WrinkleError(f"{prim}: no such prim in {os.fspath(stage)}")
+        if target.IsInstanceProxy() or target.IsInPrototype():
+            raise WrinkleError("is inside an instance: author on the prototype's source "
+                               "(or make the instance non-instanceable)", prim=str(prim))
         work_stage.SetEditTarget(Usd.EditTarget(layer))
-        author(target, sets, curve=curve, uv_points=uv_points, points=points,
-               muscle=muscle, path=path, result=result)
+        try:
+            author(target, sets, curve=curve, uv_points=uv_points, points=points,
+                   muscle=muscle, path=path, result=result)
+        except Tf.ErrorException as exc:
+            lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+            raise WrinkleError(f"USD refused the edit: {lines[-1] if lines else exc}",
+                               prim=str(prim)) from None
         issues = validate_prim(target)
         errors = [i for i in issues if i.is_error]
         if errors:
