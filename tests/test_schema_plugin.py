@@ -34,7 +34,7 @@ print(json.dumps({"found": found, "applied": list(prim.GetAppliedSchemas()), "ba
 
 
 def _clean_env() -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("PXR_PLUGINPATH_NAME", "PYTHONPATH")}
+    env = {k: v for k, v in os.environ.items() if k != "PXR_PLUGINPATH_NAME"}
     return env
 
 

@@ -362,3 +362,18 @@ def test_udim_normal_map_without_tiles_is_still_an_error(tmp_path):
 def test_missing_plain_normal_map_is_still_an_error(tmp_path):
     stage = _normal_mapped_stage(tmp_path, "./tex/normal.1001.exr")
     assert "InvalidFile" in [i.error_name for i in validate_stage(stage)]
+
+
+def test_time_range_limits_the_samples_checked():
+    from pxr import Gf
+
+    stage = good_stage()
+    face(stage).GetAttribute("skinWrinkles:muscle:jaw:contraction").Set(3.0, 20)
+    assert [i.error_name for i in validate_stage(stage, standard=False)] == [
+        "ContractionOutOfRange"]
+    early = UsdValidation.ValidationTimeRange(Gf.Interval(0, 10))
+    # static properties (the path, the curve points) are still checked, and pass
+    assert validate_stage(stage, standard=False, time_range=early) == []
+    late = UsdValidation.ValidationTimeRange(Gf.Interval(15, 25))
+    assert [i.error_name for i in validate_stage(stage, standard=False, time_range=late)] == [
+        "ContractionOutOfRange"]

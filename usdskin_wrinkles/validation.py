@@ -201,14 +201,17 @@ class _Collector:
 
 def _samples(attr: Usd.Attribute, time_range: UsdValidation.ValidationTimeRange | None
              ) -> Iterator[tuple[Usd.TimeCode, Any]]:
-    """(time, value) at the default (or fallback) and at every time sample in range."""
-    include_default = time_range is None or time_range.IncludesTimeCodeDefault()
+    """(time, value) pairs to check: the default (or fallback) value, and every time
+    sample inside ``time_range``. An attribute without time samples has the same
+    value at every time, so its default is checked whatever the range."""
+    times = attr.GetTimeSamples()
+    include_default = time_range is None or time_range.IncludesTimeCodeDefault() or not times
     interval = time_range.GetInterval() if time_range is not None else Gf.Interval.GetFullInterval()
     if include_default:
         value = attr.Get(Usd.TimeCode.Default())
         if value is not None:
             yield Usd.TimeCode.Default(), value
-    for t in attr.GetTimeSamples():
+    for t in times:
         if interval.Contains(t):
             yield Usd.TimeCode(t), attr.Get(t)
 
