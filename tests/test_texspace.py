@@ -177,3 +177,43 @@ def test_pad_fills_outside_with_nearest_inside_value():
     assert near[1, 2] == 1 and near[0, 0] == 0
     with pytest.raises(ValueError, match="mask shape"):
         T.pad(img, mask[:4])
+
+
+def cylinder(n_around: int = 32, n_up: int = 6, radius: float = 1.0, height: float = 3.0):
+    """Cylinder about z, UV s = angle / 2 pi with the seam at angle 0 (x = +radius)."""
+    ang = np.linspace(0, 2 * np.pi, n_around + 1)
+    z = np.linspace(0, height, n_up + 1)
+    aa, zz = np.meshgrid(ang, z)
+    pts = np.stack([radius * np.cos(aa), radius * np.sin(aa), zz], -1).reshape(-1, 3)
+    uv = np.stack([aa / (2 * np.pi), zz / height], -1).reshape(-1, 2)
+    cols = n_around + 1
+    i, j = np.meshgrid(np.arange(n_up), np.arange(n_around), indexing="ij")
+    v0 = (i * cols + j).ravel()
+    quads = np.stack([v0, v0 + 1, v0 + cols + 1, v0 + cols], 1)
+    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    return pts, tris, uv[tris]
+
+
+def test_curve_across_a_wraparound_seam_is_cut_and_baked_on_both_sides():
+    pts, tris, tri_uv = cylinder()
+    res = 128
+    isl = T.uv_islands(tri_uv, tris)
+    assert len(np.unique(isl)) == 1  # one chart, with a seam inside it
+    a = np.linspace(-0.6, 0.6, 7)
+    ctrl = np.c_[np.cos(a), np.sin(a), np.full(7, 1.5)]
+    samples = M.fit_curve(ctrl, "interpolate", 3, n_samples=300)
+    runs = T.curve_runs(samples, pts, tris, tri_uv, isl, res, extend_px=10)
+    assert len(runs) == 2
+    for run in runs:  # no segment jumps across the texture
+        assert np.linalg.norm(np.diff(run.polyline_px, axis=0), axis=1).max() < 3.0
+    jac, _ = T.uv_jacobians(tri_uv, pts[tris])
+    pj = T.pixel_jacobians(jac, res)
+    h = M.macro_height((res, res), [r.to_macro_curve(r.half_width_px(0.2, pj), 0.01, 0.05,
+                                                     "cosine") for r in runs])
+    cols = np.nonzero(np.any(h != 0, axis=0))[0]
+    # 0.6 rad of arc on each side of the seam: about 0.0955 of the texture width
+    width = 0.6 / (2 * np.pi) * res
+    assert cols.min() == 0 and cols.max() == res - 1
+    assert set(cols) <= set(range(int(width) + 2)) | set(range(res - int(width) - 2, res))
+    # full bulge height right at the seam on both sides (no taper at the cut)
+    assert h[:, 0].max() > 0.045 and h[:, -1].max() > 0.045

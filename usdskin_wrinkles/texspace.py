@@ -513,13 +513,22 @@ class CurveRun:
                                 taper_end=self.taper_end, allowed=allowed, **kw)
 
 
-def _plane_bary(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """Barycentrics ``(K,3)`` of points ``(K,3)`` projected into the plane of ``tri (3,3)``
-    (unbounded: extrapolates outside the triangle)."""
-    e = np.stack([tri[1] - tri[0], tri[2] - tri[0]], axis=1)  # (3,2)
-    lam, *_ = np.linalg.lstsq(e, (p - tri[0]).T, rcond=None)
-    lam = lam.T
-    return np.concatenate([1.0 - lam.sum(1, keepdims=True), lam], axis=1)
+def _plane_bary_many(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Barycentrics ``(K,3)`` of points ``p (K,3)`` in the planes of triangles
+    ``tri (K,3,3)`` (unbounded; least squares via the 2x2 normal equations)."""
+    e1 = tri[:, 1] - tri[:, 0]
+    e2 = tri[:, 2] - tri[:, 0]
+    d = p - tri[:, 0]
+    a11 = np.einsum("ij,ij->i", e1, e1)
+    a12 = np.einsum("ij,ij->i", e1, e2)
+    a22 = np.einsum("ij,ij->i", e2, e2)
+    b1 = np.einsum("ij,ij->i", e1, d)
+    b2 = np.einsum("ij,ij->i", e2, d)
+    det = a11 * a22 - a12 * a12
+    det = np.where(np.abs(det) > 1e-300, det, 1.0)
+    l1 = (a22 * b1 - a12 * b2) / det
+    l2 = (a11 * b2 - a12 * b1) / det
+    return np.stack([1.0 - l1 - l2, l1, l2], axis=1)
 
 
 def curve_runs(samples: np.ndarray, rest_points: np.ndarray, tri_faces: np.ndarray,
@@ -531,7 +540,10 @@ def curve_runs(samples: np.ndarray, rest_points: np.ndarray, tri_faces: np.ndarr
     Each sample is projected to its closest point on the rest mesh (no distance check
     here: check the control points with :func:`macro.project_to_surface`); the
     sample's face gives its island, tile and UV. Consecutive samples with the same
-    (island, tile) form a run. Where a run is cut (a UV seam or tile border), it is
+    (island, tile) and a continuous UV mapping form a run (a jump of the mapping
+    inside one island, such as a cylinder's wrap-around seam, also cuts: sample
+    ``i+1`` mapped through sample ``i``'s face must land within ``2 + step/2`` pixels
+    of its own UV). Where a run is cut (a UV seam or tile border), it is
     extended by up to ``extend_px`` pixels of arc length over the neighbouring samples,
     whose positions are mapped through the *boundary face's* UV mapping (affine
     extrapolation in the face plane), so the band continues across the seam inside
@@ -563,7 +575,19 @@ def curve_runs(samples: np.ndarray, rest_points: np.ndarray, tri_faces: np.ndarr
     bad = degenerate_uv_faces(uv)[face] | (ftile < 0)
     key = np.where(bad, -1, isl * 100000 + ftile)
     m = len(x)
-    cut = np.nonzero(key[1:] != key[:-1])[0] + 1
+    # a cut where the (island, tile) changes, or where the UV mapping jumps between
+    # consecutive samples although the island is the same (a seam inside one chart,
+    # e.g. the wrap-around seam of a cylinder): sample i+1 mapped through face i's
+    # chart must land near its own UV
+    jump = np.zeros(max(m - 1, 0), bool)
+    if m > 1:
+        ext = _plane_bary_many(x[1:], v[f[face[:-1]]])
+        st_ext = np.einsum("nk,nkd->nd", ext, uv[face[:-1]])
+        h, w = shape
+        dpx = np.abs(st_ext - st[1:]) * np.array([w, h])
+        step = np.abs(st[1:] - st[:-1]) * np.array([w, h])
+        jump = np.linalg.norm(dpx, axis=1) > 2.0 + 0.5 * np.linalg.norm(step, axis=1)
+    cut = np.nonzero((key[1:] != key[:-1]) | jump)[0] + 1
     bounds = np.concatenate([[0], cut, [m]])
     runs: list[CurveRun] = []
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
@@ -603,7 +627,7 @@ def _extend(x: np.ndarray, at: int, step: int, face: int, uv: np.ndarray, v: np.
     idx = idx[(idx >= 0) & (idx < m)]
     if len(idx) == 0:
         return np.zeros((0, 2)), np.zeros(0, np.int64)
-    bary = _plane_bary(x[idx], v[f[face]])
+    bary = _plane_bary_many(x[idx], np.broadcast_to(v[f[face]], (len(idx), 3, 3)))
     px = uv_to_px(bary @ uv[face], tile, shape)
     arc = np.cumsum(np.linalg.norm(np.diff(np.vstack([anchor_px, px]), axis=0), axis=1))
     keep = np.searchsorted(arc, extend_px, side="right") + 1
