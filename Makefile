@@ -40,7 +40,8 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check usdskin_wrinkles tests examples benchmarks
 
 render: $(STAMP) $(RENDER_STAMP)
-	$(VENV)/bin/usdskin-wrinkles render $(STAGE) -o $(OUT)/render
+	@test -n "$(STAGE)" || { echo "usage: make render STAGE=stage.usda [FRAMES=A:B[:STEP]]"; exit 2; }
+	$(VENV)/bin/usdskin-wrinkles render $(STAGE) -o $(OUT)/render $(if $(FRAMES),--frames $(FRAMES))
 
 bench: $(STAMP)
 	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
