@@ -76,7 +76,9 @@ def test_check_fails_on_a_stale_plugin_and_writes_nothing(repo_root, tmp_path):
 def test_pluginfo_is_a_relocatable_resource_plugin(repo_root):
     text = (repo_root / "plugins" / "skinWrinkles" / "plugInfo.json").read_text()
     body = json.loads("\n".join(ln for ln in text.splitlines() if not ln.startswith("#")))
-    (plugin,) = body["Plugins"]
+    (plugin,) = [p for p in body["Plugins"] if p["Name"] == "skinWrinkles"]
+    # the only other entry allowed is the Python validator plugin
+    assert {p["Name"] for p in body["Plugins"]} <= {"skinWrinkles", "usdskin_wrinkles.validation"}
     assert plugin["Type"] == "resource"
     assert plugin["ResourcePath"] == "." and plugin["Root"] == "."
     assert "LibraryPath" not in plugin
