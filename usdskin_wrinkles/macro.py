@@ -710,7 +710,10 @@ def _as_widths(half_width_px: float | np.ndarray, m: int) -> np.ndarray:
         if np.ndim(half_width_px) == 0 else np.asarray(half_width_px, dtype=np.float64)
     if w.shape != (m,):
         raise ValueError(f"half_width_px must be a scalar or have shape ({m},), got {w.shape}")
-    if not np.all(np.isfinite(w)) or np.any(w <= 0):
+    if not np.all(np.isfinite(w)):
+        raise ValueError("band half width is not finite (bandSize on faces with degenerate "
+                         "UVs?)")
+    if np.any(w <= 0):
         raise ValueError(f"bandSize must be > 0 (half width in pixels, smallest {w.min():g})")
     return w
 
