@@ -49,6 +49,7 @@ bench: $(STAMP)
 # Regenerate plugins/skinWrinkles from schema/schema.usda with usd-core's usdGenSchema.
 schema: $(STAMP)
 	$(PY) -m usdskin_wrinkles.tools.genschema
+	$(PY) -m usdskin_wrinkles.tools.schemadoc
 
 clean:
 	rm -rf $(VENV) $(RENDER_VENV) out .pytest_cache
