@@ -1,0 +1,119 @@
+"""`make demo`: the main job end to end on examples this repo generates.
+
+1. An animated forehead patch (time-sampled points) whose skin is compressed across
+   two expressive wrinkle curves: ``process`` bakes per-frame height/normal textures,
+   primvars and curve heights into an output layer; Storm renders relaxed and
+   compressed frames.
+2. The same kind of forehead driven by a frontalis-like pair of muscles through the
+   plane-stress simulator (``simulate``), then ``process`` on the simulated stage.
+3. A static bake of a palm-like patch with three palm lines.
+
+Every stage, texture and preview path is printed at the end.
+
+Run: ``python examples/demo.py --out out/demo``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import usdskin_wrinkles  # noqa: F401  (registers the schema plugin before pxr schemas)
+from usdskin_wrinkles.cli import configure_logging
+from usdskin_wrinkles.process import process_stage
+
+HERE = Path(__file__).resolve().parent
+
+
+def _example(name: str):
+    spec = importlib.util.spec_from_file_location(f"examples_{name}", HERE / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(module)
+    return module
+
+
+def _render(stage: Path, out_dir: Path, times: list, prefix: str) -> list[Path]:
+    from usdskin_wrinkles.render.storm import render_available, render_stage
+
+    ok, why = render_available()
+    if not ok:
+        print(f"  (previews skipped: {why})")
+        return []
+    return render_stage(stage, out_dir, times=times, width=512, height=384, prefix=prefix)
+
+
+def _report(title: str, summary, previews: list[Path], t0: float) -> None:
+    print(f"\n== {title} ({time.perf_counter() - t0:.1f} s)")
+    print(f"  output stage : {summary.output}")
+    for layer in summary.layers:
+        if layer != summary.output:
+            print(f"  data layer   : {layer}")
+    if summary.textures:
+        folders = sorted({str(p.parent) for p in summary.textures})
+        print(f"  textures     : {len(summary.textures)} files in {', '.join(folders)}")
+    for (mesh, curve), h in sorted(summary.max_heights.items()):
+        print(f"  curve {curve:<14s} on {mesh}: max bulge height {h:.4g}")
+    for p in previews:
+        print(f"  preview      : {p}")
+    if summary.validation_errors:
+        print("  validation errors:")
+        for e in summary.validation_errors:
+            print(f"    {e}")
+    else:
+        print("  UsdValidation: no errors")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="out/demo", help="output folder")
+    parser.add_argument("--resolution", type=int, default=512)
+    args = parser.parse_args(argv)
+    configure_logging()
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+
+    # 1. time-sampled forehead
+    t0 = time.perf_counter()
+    forehead = _example("forehead")
+    src = forehead.build(out / "forehead")
+    result = out / "forehead" / "forehead_wrinkles.usda"
+    summary = process_stage(src, result, resolution=args.resolution, quiet=False)
+    frames = [f for f in summary.frames if f is not None]
+    pick = [frames[0], frames[len(frames) // 2]] if frames else [None]
+    previews = _render(result, out / "forehead" / "preview", pick, "forehead")
+    _report("forehead (time-sampled points)", summary, previews, t0)
+
+    # 2. muscle-driven forehead (biomechanical simulator)
+    if (HERE / "forehead_muscles.py").exists():
+        t0 = time.perf_counter()
+        muscles = _example("forehead_muscles")
+        simulated = muscles.build(out / "forehead_muscles")
+        result = out / "forehead_muscles" / "forehead_muscles_wrinkles.usda"
+        summary = process_stage(simulated, result, resolution=args.resolution, quiet=False)
+        frames = [f for f in summary.frames if f is not None]
+        pick = [frames[0], frames[len(frames) // 2]] if frames else [None]
+        previews = _render(result, out / "forehead_muscles" / "preview", pick, "muscles")
+        _report("forehead driven by muscles (simulate + process)", summary, previews, t0)
+
+    # 3. static palm lines
+    if (HERE / "palm.py").exists():
+        t0 = time.perf_counter()
+        palm = _example("palm")
+        src = palm.build(out / "palm")
+        result = out / "palm" / "palm_wrinkles.usda"
+        summary = process_stage(src, result, resolution=args.resolution, quiet=False)
+        previews = _render(result, out / "palm" / "preview", [None], "palm")
+        _report("palm lines (static bake)", summary, previews, t0)
+
+    print(f"\nAll demo outputs are under {out}")
+    print("Open them in usdview with PXR_PLUGINPATH_NAME="
+          f"{usdskin_wrinkles.plugin_path()} usdview {out / 'forehead' / 'forehead_wrinkles.usda'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
