@@ -687,7 +687,8 @@ class ProcessSummary:
         textures: every texture file written or reused.
         frames: the baked time codes (``[None]`` for a static bake).
         max_heights: ``{(mesh path, curve name): largest bulge height over frames}``.
-        validation_errors: UsdValidation error lines on the output (empty when clean).
+        validation_errors: UsdValidation errors the output adds (empty when clean).
+        input_validation_errors: errors the input already had (reported only).
         meshes: processed mesh paths.
     """
 
@@ -697,6 +698,7 @@ class ProcessSummary:
     frames: list = field(default_factory=list)
     max_heights: dict = field(default_factory=dict)
     validation_errors: list[str] = field(default_factory=list)
+    input_validation_errors: list[str] = field(default_factory=list)
     meshes: list[str] = field(default_factory=list)
     curve_heights: dict = field(default_factory=dict)
 
@@ -1020,7 +1022,10 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         log.info("wrote %s (%d frames, %d textures)", out_path, n_frames,
                  len(summary.textures))
         if validate:
-            summary.validation_errors = _validate(out_path)
+            summary.validation_errors, summary.input_validation_errors = _validate(
+                out_path, in_path)
+            for line in summary.input_validation_errors:
+                log.warning("validation (already in the input): %s", line)
             for line in summary.validation_errors:
                 log.error("validation: %s", line)
     return summary
@@ -1056,22 +1061,42 @@ def _udim_false_positive(line: str) -> bool:
     return "<UDIM>" in line and "unresolvable" in line and "skinWrinkles_" in line
 
 
-def _validate(out_path: Path) -> list[str]:
-    from pxr import Usd
-
-    stage = Usd.Stage.Open(str(out_path))
+def _validation_errors(stage) -> list[str]:
+    """Error lines of UsdValidation (our validators and USD's standard ones)."""
     try:
         from .validation import validate_stage
 
         issues = validate_stage(stage)
-        return [str(i) for i in issues if getattr(i, "is_error", False)
-                and not _udim_false_positive(str(i))]
-    except ImportError:
+        lines = [str(i) for i in issues if getattr(i, "is_error", False)]
+    except ImportError:  # pragma: no cover - validation.py is part of the package
         from pxr import UsdValidation
 
         ctx = UsdValidation.ValidationContext(
             UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
-        errs = ctx.Validate(stage)
-        return [e.GetErrorAsString() for e in errs
-                if e.GetType() == UsdValidation.ValidationErrorType.Error
-                and not _udim_false_positive(e.GetErrorAsString())]
+        lines = [e.GetErrorAsString() for e in ctx.Validate(stage)
+                 if e.GetType() == UsdValidation.ValidationErrorType.Error]
+    return [ln for ln in lines if not _udim_false_positive(ln)]
+
+
+def _normalise(line: str) -> str:
+    import re
+
+    return re.sub(r"root layer <[^>]*>", "root layer <>", line)
+
+
+def _validate(out_path: Path, in_path: Path) -> tuple[list[str], list[str]]:
+    """``(new, inherited)``: errors the output adds, and errors already in the input.
+
+    The processor must add no error; problems of the input itself (for example a
+    token-typed ``inputs:varname`` in a third-party asset) are reported, not blamed
+    on the bake.
+    """
+    from pxr import Usd
+
+    out_lines = _validation_errors(Usd.Stage.Open(str(out_path)))
+    if not out_lines:
+        return [], []
+    in_keys = {_normalise(ln) for ln in _validation_errors(Usd.Stage.Open(str(in_path)))}
+    new = [ln for ln in out_lines if _normalise(ln) not in in_keys]
+    old = [ln for ln in out_lines if _normalise(ln) in in_keys]
+    return new, old

@@ -86,8 +86,10 @@ class _Skin:
             out.update(anim.GetJointTransformTimeSamples())
             if self.blend_query is not None:
                 out.update(anim.GetBlendShapeWeightTimeSamples())
-        if self.skin_query.HasJointInfluences():
+        try:  # jointIndices/jointWeights/geomBindTransform samples
             out.update(self.skin_query.GetTimeSamples())
+        except Exception:  # noqa: BLE001  (usd-core raises on some unset primvars)
+            pass
         for xf_prim in (self.skel_query.GetPrim(),):
             from pxr import UsdGeom
 

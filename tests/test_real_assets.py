@@ -1,0 +1,309 @@
+"""The processor on real third-party assets ($SKIN_WRINKLES_TEST_ASSETS).
+
+- MakeHuman base mesh (OBJ, imported here) with palm lines on one hand: static bake;
+- ICT FaceKit neutral face with forehead curves: static bake;
+- ICT neutral face + browInnerUp_L/R as UsdSkel blend shapes built here: forehead
+  curves bulge at full weight and not at rest;
+- CesiumMan (UsdSkel walk, 48 frames): a curve behind a knee gets heights that rise
+  and fall with the knee bend.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+import usdskin_wrinkles  # noqa: F401
+from usdskin_wrinkles.process import process_stage
+from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
+
+pytestmark = pytest.mark.assets
+
+
+def parse_obj(path: Path):
+    """Minimal OBJ reader keeping polygons and face-varying UV indices."""
+    v, vt, counts, fv, ft, groups = [], [], [], [], [], []
+    g = ""
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("v "):
+                v.append(line.split()[1:4])
+            elif line.startswith("vt "):
+                vt.append(line.split()[1:3])
+            elif line.startswith("f "):
+                toks = line.split()[1:]
+                counts.append(len(toks))
+                for t in toks:
+                    parts = t.split("/")
+                    fv.append(parts[0])
+                    ft.append(parts[1] if len(parts) > 1 and parts[1] else "0")
+                groups.append(g)
+            elif line.startswith(("g ", "usemtl ")) and len(line.split()) > 1:
+                g = line.split(maxsplit=1)[1].strip()
+    return (np.array(v, float), np.array(vt, float), np.array(counts),
+            np.array(fv, int) - 1, np.array(ft, int) - 1, np.array(groups))
+
+
+def obj_mesh(stage, path: str, obj: Path, group: str, mpu_scale=None):
+    """Define a Mesh from the faces of one OBJ group (all points kept)."""
+    v, vt, counts, fv, ft, groups = parse_obj(obj)
+    off = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    keep = np.flatnonzero(groups == group)
+    corner = np.concatenate([off[f] + np.arange(counts[f]) for f in keep])
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(v.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts[keep].astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(fv[corner].astype(np.int32)))
+    mesh.CreateSubdivisionSchemeAttr("none")
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                 UsdGeom.Tokens.faceVarying)
+    st.Set(Vt.Vec2fArray.FromNumpy(vt.astype(np.float32)))
+    st.SetIndices(Vt.IntArray.FromNumpy(ft[corner].astype(np.int32)))
+    used = np.unique(fv[corner])
+    return mesh, v, used
+
+
+def digest(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def add_curve(prim, name, points, kind="static", band=0.4, depth=0.02, bulge=0.05, gain=1.0):
+    c = SkinWrinkleCurveAPI.Apply(prim, name)
+    c.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(points, np.float32)))
+    c.CreateTypeAttr(kind)
+    c.CreateBandSizeAttr(band)
+    c.CreateDepthAttr(depth)
+    c.CreateBulgeHeightAttr(bulge)
+    c.CreateGainAttr(gain)
+    return c
+
+
+def surface_points_on(v: np.ndarray, used: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Nearest mesh vertex (among ``used``) to each target: exactly on the surface."""
+    from scipy.spatial import cKDTree
+
+    _, i = cKDTree(v[used]).query(targets)
+    return v[used][i]
+
+
+# ---------------------------------------------------------------------------------
+# ICT FaceKit
+# ---------------------------------------------------------------------------------
+
+
+def forehead_curves(v, used):
+    """Two horizontal curves on the forehead (front surface, above the brows)."""
+    face = v[used]
+    front = face[face[:, 2] > np.percentile(face[:, 2], 60)]
+    top = np.percentile(front[:, 1], 97)
+    curves = []
+    for dy in (0.8, 1.6):  # above the brows, where browInnerUp compresses the skin
+        y = top - dy
+        xs = np.linspace(-3.5, 3.5, 5)
+        tgt = []
+        for x in xs:
+            near = front[(np.abs(front[:, 1] - y) < 0.4) & (np.abs(front[:, 0] - x) < 0.4)]
+            tgt.append(near[np.argmax(near[:, 2])])
+        curves.append(np.array(tgt))
+    return curves
+
+
+def test_ict_face_static_forehead_bake(assets_dir, tmp_path):
+    obj = assets_dir / "ICT_FaceKit" / "generic_neutral_mesh.obj"
+    before = digest(obj)
+    stage = Usd.Stage.CreateNew(str(tmp_path / "face.usda"))
+    stage.SetMetadata("metersPerUnit", 0.01)
+    stage.SetMetadata("upAxis", "Y")
+    mesh, v, used = obj_mesh(stage, "/Face", obj, "M_Face")
+    stage.SetDefaultPrim(mesh.GetPrim())
+    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
+    api.CreateMicroCellSizeAttr(0.4)
+    api.CreateMicroLevelsAttr(1)  # keeps the test within its time budget
+    for k, pts in enumerate(forehead_curves(v, used)):
+        add_curve(mesh.GetPrim(), f"forehead{k}", pts, kind="static", band=0.5)
+    stage.GetRootLayer().Save()
+    res = 512
+    s = process_stage(tmp_path / "face.usda", tmp_path / "out.usda", resolution=res)
+    assert s.validation_errors == []
+    assert digest(obj) == before
+    assert len(s.textures) == 2 and all(p.is_file() for p in s.textures)
+    import OpenImageIO as oiio
+
+    h = oiio.ImageBuf(str(s.textures[0])).get_pixels(oiio.FLOAT)[..., 0]
+    out = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    for k in range(2):
+        poly = np.asarray(out.GetPrimAtPath("/Face").GetAttribute(
+            f"skinWrinkles:curve:forehead{k}:polyline").Get())
+        px = np.clip((poly * [res, -res] + [0, res]).astype(int), 1, res - 2)
+        near = np.min([h[px[:, 1] + dy, px[:, 0] + dx] for dy in (-1, 0, 1)
+                       for dx in (-1, 0, 1)], axis=0)
+        assert np.median(near) < -0.01  # the furrow (depth 0.02) is at the line
+        away = -12 if k == 0 else 12  # ~1.3 bands away, on the side without the other curve
+        far = h[np.clip(px[:, 1] + away, 0, res - 1), px[:, 0]]
+        assert np.all(far >= 0.0)  # only micro ridges there
+
+
+def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
+    ict = assets_dir / "ICT_FaceKit"
+    stage = Usd.Stage.CreateNew(str(tmp_path / "brow.usda"))
+    stage.SetMetadata("metersPerUnit", 0.01)
+    stage.SetMetadata("upAxis", "Y")
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(2)
+    stage.SetTimeCodesPerSecond(24)
+    root = UsdSkel.Root.Define(stage, "/Head")
+    stage.SetDefaultPrim(root.GetPrim())
+    skel = UsdSkel.Skeleton.Define(stage, "/Head/Skel")
+    skel.CreateJointsAttr(["root"])
+    skel.CreateBindTransformsAttr([Gf.Matrix4d(1)])
+    skel.CreateRestTransformsAttr([Gf.Matrix4d(1)])
+    anim = UsdSkel.Animation.Define(stage, "/Head/Skel/Anim")
+    anim.CreateJointsAttr(["root"])
+    anim.CreateTranslationsAttr([Gf.Vec3f(0)])
+    anim.CreateRotationsAttr([Gf.Quatf(1)])
+    anim.CreateScalesAttr([Gf.Vec3h(1, 1, 1)])
+    names = ["browInnerUp_L", "browInnerUp_R"]
+    anim.CreateBlendShapesAttr(names)
+    w = anim.CreateBlendShapeWeightsAttr()
+    for t, val in ((0, 0.0), (1, 0.5), (2, 1.0)):
+        w.Set(Vt.FloatArray([val, val]), t)
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+        [anim.GetPath()])
+    mesh, v, used = obj_mesh(stage, "/Head/Face", ict / "generic_neutral_mesh.obj", "M_Face")
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    targets = []
+    for nm in names:
+        sv, *_ = parse_obj(ict / f"{nm}.obj")
+        off = sv - v
+        moved = np.flatnonzero(np.linalg.norm(off, axis=1) > 1e-6)
+        shape = UsdSkel.BlendShape.Define(stage, f"/Head/Face/{nm}")
+        shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off[moved].astype(np.float32)))
+        shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moved.astype(np.int32)))
+        targets.append(shape.GetPath())
+    binding.CreateBlendShapesAttr(names)
+    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
+    api.CreateMicroLevelsAttr(1)
+    api.CreateMicroRidgeHeightAttr(0.0)
+    for k, pts in enumerate(forehead_curves(v, used)):
+        add_curve(mesh.GetPrim(), f"forehead{k}", pts, kind="expressive", band=0.3,
+                  bulge=0.2)
+    stage.GetRootLayer().Save()
+    s = process_stage(tmp_path / "brow.usda", tmp_path / "out.usda", resolution=128)
+    assert s.validation_errors == []
+    assert s.frames == [0.0, 1.0, 2.0]
+    for k in range(2):
+        h = s.curve_heights[("/Head/Face", f"forehead{k}")]
+        assert h[0] == 0.0  # rest
+        assert h[2] > 0.005  # full weight: compressed forehead skin bulges
+        assert h[2] >= h[1] - 1e-6
+
+
+# ---------------------------------------------------------------------------------
+# MakeHuman hand
+# ---------------------------------------------------------------------------------
+
+
+def test_makehuman_palm_lines_static_bake(assets_dir, tmp_path):
+    obj = assets_dir / "MakeHuman_base" / "base.obj"
+    stage = Usd.Stage.CreateNew(str(tmp_path / "human.usda"))
+    stage.SetMetadata("metersPerUnit", 0.1)  # MakeHuman units are decimetres
+    stage.SetMetadata("upAxis", "Y")
+    mesh, v, used = obj_mesh(stage, "/Human", obj, "body")
+    stage.SetDefaultPrim(mesh.GetPrim())
+    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
+    api.CreateMicroCellSizeAttr(0.05)
+    api.CreateMicroRidgeHeightAttr(0.002)
+    api.CreateMicroLevelsAttr(1)
+    # the left hand: principal axes of its vertices (length, width, thickness)
+    p = v[used]
+    hand = p[p[:, 0] > 4.45]
+    c = hand.mean(0)
+    _, _, axes = np.linalg.svd(hand - c, full_matrices=False)
+    along, across, thick = axes
+    lines = []
+    for a in (-0.05, 0.05, 0.15):
+        tgt = np.array([c + a * along + w * across - 0.3 * thick for w in (-0.2, 0.0, 0.2)])
+        lines.append(surface_points_on(v, np.flatnonzero(
+            (v[:, 0] > 4.45) & np.isin(np.arange(len(v)), used)), tgt))
+    for k, pts in enumerate(lines):
+        add_curve(mesh.GetPrim(), f"palm{k}", pts, kind="static", band=0.04, depth=0.004,
+                  bulge=0.004)
+    stage.GetRootLayer().Save()
+    s = process_stage(tmp_path / "human.usda", tmp_path / "out.usda", resolution=256)
+    assert s.validation_errors == []
+    assert len(s.textures) == 2
+    out = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    for k in range(3):
+        poly = out.GetPrimAtPath("/Human").GetAttribute(
+            f"skinWrinkles:curve:palm{k}:polyline").Get()
+        assert len(poly) >= 2
+
+
+# ---------------------------------------------------------------------------------
+# CesiumMan knee
+# ---------------------------------------------------------------------------------
+
+
+def _knee_angles(stage, times) -> np.ndarray:
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath(
+        "/CesiumMan/Geom/Z_UP/Armature/Skeleton_torso_joint_1_3/Skeleton"))
+    cache = UsdSkel.Cache()
+    q = cache.GetSkelQuery(skel)
+    joints = [str(j).split("/")[-1] for j in q.GetJointOrder()]
+    hip, knee, ankle = (joints.index(n) for n in ("leg_joint_L_1", "leg_joint_L_2",
+                                                  "leg_joint_L_3"))
+    out = []
+    for t in times:
+        m = q.ComputeJointSkelTransforms(t)
+        p = [np.array(m[i].ExtractTranslation()) for i in (hip, knee, ankle)]
+        a, b = p[0] - p[1], p[2] - p[1]
+        ang = np.degrees(np.arccos(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b)))
+        out.append(180.0 - ang)  # knee flexion
+    return np.array(out)
+
+
+def test_cesiumman_knee_curve_follows_the_bend(assets_dir, tmp_path):
+    usdz = assets_dir / "CesiumMan_usdz" / "CesiumMan.usdz"
+    before = digest(usdz)
+    layer = Sdf.Layer.CreateNew(str(tmp_path / "cesium.usda"))
+    layer.subLayerPaths.append(str(usdz))
+    src = Sdf.Layer.FindOrOpen(str(usdz))
+    for key in ("upAxis", "metersPerUnit", "timeCodesPerSecond", "startTimeCode",
+                "endTimeCode", "defaultPrim"):
+        if src.pseudoRoot.HasInfo(key):
+            layer.pseudoRoot.SetInfo(key, src.pseudoRoot.GetInfo(key))
+    layer.Save()
+    stage = Usd.Stage.Open(layer)
+    mesh_path = "/CesiumMan/Geom/Z_UP/Armature/Skeleton_torso_joint_1_3/Cesium_Man_2"
+    prim = stage.GetPrimAtPath(mesh_path)
+    from usdskin_wrinkles.stageio.deform import Deformer
+
+    rest = Deformer(prim).rest_points()  # skinned bind pose (skeleton space, Z up)
+    # behind the left knee: knee joint at (0.068, 0.082, 0.352), forward is +x
+    ring = rest[(np.abs(rest[:, 2] - 0.352) < 0.02) & (np.abs(rest[:, 1] - 0.082) < 0.07)]
+    back = ring[ring[:, 0] < np.percentile(ring[:, 0], 25)]
+    order = np.argsort(back[:, 1])
+    pts = back[order][np.linspace(0, len(back) - 1, 4).astype(int)]
+    api = SkinWrinklesAPI.Apply(prim)
+    api.CreateMicroLevelsAttr(1)
+    api.CreateMicroRidgeHeightAttr(0.0)
+    add_curve(prim, "kneeBack", pts, kind="expressive", band=0.03, depth=0.001,
+              bulge=0.05)
+    stage.GetRootLayer().Save()
+    s = process_stage(tmp_path / "cesium.usda", tmp_path / "out.usda", frames="1:48:2",
+                      resolution=256)
+    assert s.validation_errors == []  # nothing new (the asset's own varname is a token)
+    assert digest(usdz) == before
+    h = s.curve_heights[(mesh_path, "kneeBack")]
+    bend = _knee_angles(Usd.Stage.Open(str(usdz)), s.frames)
+    assert h.max() > 0.005 and h.min() < 0.5 * h.max()  # rises and falls
+    r = np.corrcoef(h, bend)[0, 1]
+    assert r > 0.7, (r, h, bend)
