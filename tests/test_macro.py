@@ -480,3 +480,11 @@ def test_closed_form_equals_fig8_construction_on_parallelograms():
         uu, vv = M._inverse_bilinear(p[None], e00[None], e01[None], e10[None], e11[None])
         np.testing.assert_allclose(fig8, [u, v], atol=1e-9)
         np.testing.assert_allclose([uu[0], vv[0]], [u, v], atol=1e-9)
+
+
+def test_constraint_polyline_lies_on_the_band_polyline():
+    dense = M.fit_curve(MACRO_CTRL, "interpolate", 3, spacing=1.0)
+    coarse = M.constraint_polyline(dense, 24.0)
+    assert np.linalg.norm(np.diff(coarse, axis=0), axis=1).max() <= 12.0 + 1e-9
+    assert seg_distance(coarse, dense).max() < 1e-9
+    np.testing.assert_allclose(coarse[[0, -1]], dense[[0, -1]])

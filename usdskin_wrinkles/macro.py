@@ -70,6 +70,7 @@ __all__ = [
     "fit_curve",
     "sample_polyline",
     "polyline_normals",
+    "constraint_polyline",
     "add_deviation",
     "closest_point_on_mesh",
     "project_to_surface",
@@ -244,6 +245,24 @@ def polyline_normals(polyline_px: np.ndarray) -> np.ndarray:
         nt = np.linalg.norm(tan, axis=1, keepdims=True)
     tan = tan / np.maximum(nt, 1e-300)
     return np.stack([-tan[:, 1], tan[:, 0]], axis=1)
+
+
+def constraint_polyline(polyline_px: np.ndarray, cell_px: float) -> np.ndarray:
+    """A macro polyline resampled for the micro triangulation's constraints (Fig. 7).
+
+    Every constraint vertex becomes a triangulation vertex, so a 1-texel polyline
+    makes thin triangles and a slow conforming step; half the level-1 cell size is
+    enough (the chord error is ``s^2 / 8R`` for spacing ``s`` and curvature radius
+    ``R``: 0.1 px for ``s = 12``, ``R = 200``). Vertices lie on the input polyline.
+
+    Args:
+        polyline_px: ``(M, 2)`` band polyline in pixels.
+        cell_px: micro level-1 cell size in pixels.
+
+    Returns:
+        ``(K, 2)`` polyline with spacing ``<= max(1, cell_px / 2)``.
+    """
+    return sample_polyline(polyline_px, max(1.0, float(cell_px) / 2.0))
 
 
 def add_deviation(polyline_px: np.ndarray, amplitude_px: float, seed: int = 0,
