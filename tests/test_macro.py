@@ -488,3 +488,24 @@ def test_constraint_polyline_lies_on_the_band_polyline():
     assert np.linalg.norm(np.diff(coarse, axis=0), axis=1).max() <= 12.0 + 1e-9
     assert seg_distance(coarse, dense).max() < 1e-9
     np.testing.assert_allclose(coarse[[0, -1]], dense[[0, -1]])
+
+
+def test_paper_figures_are_reproducible_and_small(tmp_path, repo_root):
+    pytest.importorskip("usdskin_wrinkles.micro")
+    import importlib.util
+
+    import OpenImageIO as oiio
+
+    spec = importlib.util.spec_from_file_location("macro_figures",
+                                                  repo_root / "examples" / "macro_figures.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    paths = mod.build(tmp_path)
+    assert [p.name for p in paths] == ["fig7_constrained_triangulation.png",
+                                       "fig9_bulge_shapes.png", "fig10_macro_micro.png"]
+    for p in paths:
+        spec = oiio.ImageInput.open(str(p)).spec()
+        assert spec.width <= 512 and spec.height <= 512
+        assert p.stat().st_size < 300_000
+        img = oiio.ImageBuf(str(p)).get_pixels(oiio.FLOAT)
+        assert img.std() > 0.02  # not blank
