@@ -183,27 +183,9 @@ def _raster_tile(px: np.ndarray, fid: np.ndarray, shape: tuple[int, int],
     e1 = px[:, 1] - a
     e2 = px[:, 2] - a
     det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    x0 = np.clip(np.ceil(px[..., 0].min(1) - 0.5).astype(np.int64), 0, w)
-    x1 = np.clip(np.floor(px[..., 0].max(1) - 0.5).astype(np.int64) + 1, 0, w)
-    y0 = np.clip(np.ceil(px[..., 1].min(1) - 0.5).astype(np.int64), 0, h)
-    y1 = np.clip(np.floor(px[..., 1].max(1) - 0.5).astype(np.int64) + 1, 0, h)
-    nx, ny = x1 - x0, y1 - y0
-    counts = np.where((nx > 0) & (ny > 0), nx * ny, 0)
-    csum = np.cumsum(counts)
-    start = 0
-    while start < len(px):
-        base = csum[start - 1] if start else 0
-        stop = max(int(np.searchsorted(csum, base + max_pairs, side="right")), start + 1)
-        sel = np.arange(start, stop)
-        start = stop
-        cnt = counts[sel]
-        total = int(cnt.sum())
-        if total == 0:
-            continue
-        qi = np.repeat(sel, cnt)
-        local = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        xs = x0[qi] + local % nx[qi]
-        ys = y0[qi] + local // nx[qi]
+    # only the texels in each triangle's row spans (not its bounding box)
+    corners = np.concatenate([px, px[:, 2:3]], axis=1)  # (K,4,2), hull = the triangle
+    for qi, ys, xs in macro._hull_texels(corners, (h, w), max_pairs):
         dx = xs + 0.5 - a[qi, 0]
         dy = ys + 0.5 - a[qi, 1]
         l1 = (dx * e2[qi, 1] - dy * e2[qi, 0]) / det[qi]
