@@ -1,0 +1,824 @@
+"""Micro-structure of skin: hierarchical Delaunay furrows (paper §3.1.1, eqs. 1-3).
+
+The texture plane is triangulated (Delaunay, scipy.spatial); every edge is a furrow
+and every triangle carries a ridge
+
+    H(P) = H(C) · f(P)                                       (eq. 1)
+    f(P(u, v, w)) = K(u, v, w) ** n                           (eq. 2)
+
+over the barycentric coordinates ``(u, v, w)`` of the texel in its triangle, with
+``K = 27·u·v·w`` (``shape="product"``) or ``K = 3·min(u, v, w)`` (``shape="min"``), both
+0 on the edges and 1 at the centroid. Level ``r+1`` triangulates the inside of every
+level-``r`` triangle at cell size ``cellSize·levelRatio**r`` and keeps the parent edges
+as furrows; the levels combine by
+
+    H(r, P) = H(r-1, P) - α · H(r-1, P) · (1 - f(P, r))       (eq. 3)
+
+so ``levels=1`` is eq. 1 alone and ``levels=L`` applies eq. 3 for the ``L-1`` finer
+triangulations (the paper's ``H(0, P)`` is our level 1).
+
+Method (all in pixel coordinates ``x = s·W``, ``y = (1-t)·H``, see docs/architecture.md):
+
+* **Points.** A jittered hexagonal lattice (spacing ``cellSize``, random rotation, each
+  point moved by up to ``0.3·cellSize`` in a random direction) in the *metric frame*: the
+  frame in which the structure is isotropic. ``anisotropy`` ``a`` stretches that frame by
+  ``sqrt(a)`` along ``orientation`` (degrees counter-clockwise from +s, in texture space)
+  and shrinks it by ``sqrt(a)`` across, so triangles are ``a`` times longer along the
+  preferred direction (the paper's "orientation preferences at different body sites").
+* **Triangulation.** ``scipy.spatial.Delaunay`` in the metric frame (an anisotropic
+  Delaunay triangulation; with ``anisotropy=1`` it is the ordinary one).
+* **Angle constraint.** Level-1 triangles inside the image whose smallest angle (in the
+  metric frame) is below ``minAngle`` have the jitter of their vertices halved, and the
+  lattice is re-triangulated, until none is left (after 6 rounds the jitter of offending
+  vertices is set to 0: the bare lattice has 60° angles). ``minAngle`` must be < 60°.
+* **Constraints / hierarchy (conforming Delaunay).** scipy has no constrained Delaunay, so
+  constraint polylines (and, at levels ≥ 2, every parent edge) are split into
+  sub-segments no longer than the level's cell, lattice points closer than
+  ``0.55·cell`` to a constraint are removed, and any sub-segment that Delaunay still does
+  not produce (a neighbouring constraint point inside its diametral circle) is split at
+  its midpoint, repeatedly, until every sub-segment is an edge. Each polyline vertex is a
+  triangulation vertex and each of its segments is a chain of collinear edges at every
+  level, so the constraint lines are furrows (height 0, the minimum) everywhere.
+* **Tiling.** With ``tileable=True`` the lattice is made periodic (its basis is rounded so
+  that the tile periods are lattice vectors) and points are replicated across the borders,
+  so the pattern wraps seamlessly.
+* **Evaluation.** Per level, triangles are scan-converted into a triangle-id image
+  (vectorized span filling, exact shared-edge rule, no texel is lost or doubled), and
+  every texel's distances to its triangle's three edges come from per-triangle linear
+  forms.
+* **Filtering.** Furrows are V-shaped kinks (with infinite slope when ``n < 1``) that
+  point sampling aliases. Near an edge ``f ≈ c·d**n`` in the distance ``d`` (texels) to the
+  nearest furrow; the texel value is the analytic box filter of that profile across the
+  furrow, ``f·G(d)/d**n`` with ``G(d) = ∫_{d-1/2}^{d+1/2} |t|**n dt`` (exact for the
+  ``min`` family with n=1 away from the triangle corners and median creases).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import Delaunay, cKDTree
+
+log = logging.getLogger("usdskin_wrinkles.micro")
+
+SHAPES = ("product", "min")
+MAX_LEVELS = 6
+JITTER = 0.3            # lattice jitter radius, fraction of the cell
+CLEARANCE = 0.55        # lattice points kept this far (× cell) from constraints
+_MAX_ROUNDS = 24        # conforming / min-angle repair rounds
+_ROWS_TARGET = 1 << 17  # texels per evaluation block
+
+Size = int | tuple[int, int] | Sequence[int]
+
+
+@dataclass(frozen=True)
+class MicroParams:
+    """Parameters of the micro structure (schema ``skinWrinkles:micro:*``).
+
+    ``cell_size`` is in texels here (the processor converts scene units with the UV scale);
+    ``ridge_height`` is H(C) of eq. 1 in scene units; ``exponent`` is n of eq. 2; ``alpha``
+    is α of eq. 3; ``min_angle`` and ``orientation`` are in degrees.
+    """
+
+    levels: int = 2
+    cell_size: float = 32.0
+    level_ratio: float = 0.5
+    ridge_height: float = 1.0
+    exponent: float = 1.0
+    alpha: float = 0.5
+    min_angle: float = 20.0
+    anisotropy: float = 1.0
+    orientation: float = 0.0
+    seed: int = 0
+    shape: str = "product"
+
+    def cell_at(self, level: int) -> float:
+        """Cell size (texels) of 1-based ``level``: ``cellSize·levelRatio**(level-1)``."""
+        return float(self.cell_size) * float(self.level_ratio) ** (level - 1)
+
+
+@dataclass
+class Triangulation:
+    """One level of the furrow pattern.
+
+    ``points`` ``(N, 2)`` float64 pixel coordinates (for tileable patterns including the
+    copies replicated across the borders); ``simplices`` ``(T, 3)`` int32 indices;
+    ``constraint_edges`` ``(E, 2)`` int32 index pairs: the sub-segments of the constraint
+    polylines (and, at level ≥ 2, of the parent edges) -- every one is an edge of
+    ``simplices``. ``metric`` ``(2, 2)`` maps pixel to metric coordinates (``p @ metric.T``).
+    """
+
+    level: int
+    cell_size: float
+    points: np.ndarray
+    simplices: np.ndarray
+    constraint_edges: np.ndarray
+    metric: np.ndarray
+    delaunay: Delaunay = field(repr=False)
+
+    def edges(self) -> np.ndarray:
+        """Unique undirected edges ``(E, 2)`` int64, smaller index first."""
+        s = self.simplices
+        e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [2, 0]]])
+        e.sort(axis=1)
+        return np.unique(e, axis=0)
+
+
+# --------------------------------------------------------------------------- checks
+
+def parse_size(size: Size) -> tuple[int, int]:
+    """``(W, H)`` from an int (square) or a ``(W, H)`` pair; raises ``ValueError``."""
+    if isinstance(size, (int, np.integer)):
+        w = h = int(size)
+    else:
+        try:
+            w, h = (int(v) for v in size)
+        except (TypeError, ValueError):
+            raise ValueError(f"size must be N or (W, H), got {size!r}") from None
+    if w < 1 or h < 1:
+        raise ValueError(f"size must be positive, got {w}x{h}")
+    return w, h
+
+
+def available_memory() -> int:
+    """Bytes of memory available to this process (MemAvailable, else physical)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover
+        return 1 << 34
+
+
+def estimate_bytes(size: Size, params: MicroParams) -> int:
+    """Peak bytes for ``micro_height`` + normal map + preview of ``size``.
+
+    Per texel: height (4) + triangle-id image (4) + normal map (12) + preview (1) +
+    slope/normalize temporaries (16); per finest-level point about 600 bytes
+    (Delaunay, its transform, edge samples); plus a fixed 64 MiB.
+    """
+    w, h = parse_size(size)
+    texels = w * h
+    finest = max(params.cell_at(params.levels), 1e-3)
+    points = texels / (finest * finest * 0.866) * 2.0
+    return int(texels * 37 + points * 600 + (64 << 20))
+
+
+def check_micro_params(params: MicroParams, size: Size) -> None:
+    """Validate everything before any work; raises ``ValueError`` with one clear line."""
+    w, h = parse_size(size)
+    lv = params.levels
+    if isinstance(lv, bool) or not isinstance(lv, (int, np.integer)) or not 1 <= lv <= MAX_LEVELS:
+        raise ValueError(f"levels must be an integer in 1..{MAX_LEVELS}, got {lv!r}")
+
+    def finite(name: str, value: float) -> float:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number, got {value!r}") from None
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        return v
+
+    cell = finite("cellSize", params.cell_size)
+    if cell <= 0:
+        raise ValueError(f"cellSize must be > 0 texels, got {cell:g}")
+    ratio = finite("levelRatio", params.level_ratio)
+    if not 0 < ratio <= 1:
+        raise ValueError(f"levelRatio must be in (0, 1], got {ratio:g}")
+    finest = params.cell_at(lv)
+    if finest < 2:
+        raise ValueError(
+            f"cellSize {cell:g} texels gives {finest:.3g} texels at level {lv} "
+            f"(levelRatio {ratio:g}); the finest level needs at least 2 texels")
+    if finite("ridgeHeight", params.ridge_height) < 0:
+        raise ValueError(f"ridgeHeight must be >= 0, got {params.ridge_height:g}")
+    if finite("exponent", params.exponent) <= 0:
+        raise ValueError(f"exponent n must be > 0, got {params.exponent:g}")
+    a = finite("alpha", params.alpha)
+    if not 0 <= a <= 1:
+        raise ValueError(f"alpha must be in [0, 1], got {a:g}")
+    ang = finite("minAngle", params.min_angle)
+    if not 0 <= ang < 60:
+        raise ValueError(f"minAngle must be in [0, 60) degrees, got {ang:g}")
+    an = finite("anisotropy", params.anisotropy)
+    if not 1 / 16 <= an <= 16:
+        raise ValueError(f"anisotropy must be in [1/16, 16], got {an:g}")
+    finite("orientation", params.orientation)
+    if params.shape not in SHAPES:
+        raise ValueError(f"shape must be one of {', '.join(SHAPES)}, got {params.shape!r}")
+    seed = params.seed
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    need = estimate_bytes((w, h), params)
+    have = available_memory()
+    if need > have:
+        raise ValueError(
+            f"size {w}x{h} with finest cell {finest:.3g} texels needs about "
+            f"{need / 2**30:.1f} GiB, only {have / 2**30:.1f} GiB of memory is available")
+
+
+# --------------------------------------------------------------------------- eq. 2
+
+def shape_function(bary: np.ndarray, shape: str = "product", exponent: float = 1.0) -> np.ndarray:
+    """Eq. 2: ``f = K(u, v, w)**n`` for barycentrics ``bary`` ``(..., 3)`` (summing to 1).
+
+    ``product``: ``K = 27·u·v·w``; ``min``: ``K = 3·min(u, v, w)``. 0 on the edges, 1 at
+    the centroid. Negative coordinates are clipped to 0.
+    """
+    b = np.clip(np.asarray(bary, dtype=np.float64), 0.0, None)
+    if shape == "product":
+        k = 27.0 * b[..., 0] * b[..., 1] * b[..., 2]
+    elif shape == "min":
+        k = 3.0 * b.min(axis=-1)
+    else:
+        raise ValueError(f"shape must be one of {', '.join(SHAPES)}, got {shape!r}")
+    return np.clip(k, 0.0, 1.0) ** float(exponent)
+
+
+# --------------------------------------------------------------------------- geometry
+
+def metric_matrix(anisotropy: float, orientation_deg: float) -> np.ndarray:
+    """``(2, 2)`` pixel → metric map. Pixel y points down, so the preferred direction
+    ``orientation`` (counter-clockwise from +s) is ``(cos θ, -sin θ)`` in pixels."""
+    th = math.radians(orientation_deg)
+    d = np.array([math.cos(th), -math.sin(th)])
+    e = np.array([math.sin(th), math.cos(th)])
+    ra = math.sqrt(anisotropy)
+    return np.stack([d / ra, e * ra])
+
+
+def _disk(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
+    r = radius * np.sqrt(rng.random(n))
+    a = rng.random(n) * (2 * math.pi)
+    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+
+
+def _lattice(w: int, h: int, cell: float, minv: np.ndarray, rot: float, tileable: bool,
+             margin: float, offset: np.ndarray) -> np.ndarray:
+    """Hexagonal lattice points (pixel coords) of metric spacing ``cell``.
+
+    Tileable: the tile ``[0, W) x [0, H)`` of a lattice whose basis is rounded so that
+    ``(W, 0)`` and ``(0, H)`` are lattice vectors. Otherwise the box grown by ``margin``.
+    """
+    c, s = math.cos(rot), math.sin(rot)
+    bm = cell * np.array([[c, -s], [s, c]]) @ np.array([[1.0, 0.5], [0.0, math.sqrt(3) / 2]])
+    basis = minv @ bm
+    if tileable:
+        dmat = np.diag([float(w), float(h)])
+        nmat = np.rint(np.linalg.solve(basis, dmat)).astype(np.int64)
+        det = int(nmat[0, 0] * nmat[1, 1] - nmat[0, 1] * nmat[1, 0])
+        if det == 0:
+            nmat = np.array([[max(1, round(w / cell)), 0], [0, max(1, round(h / cell))]])
+            det = int(nmat[0, 0] * nmat[1, 1])
+        corners = nmat @ np.array([[0, 1, 0, 1], [0, 0, 1, 1]])
+        lo, hi = corners.min(axis=1), corners.max(axis=1)
+        kx, ky = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+        k = np.stack([kx.ravel(), ky.ravel()])
+        adj = np.array([[nmat[1, 1], -nmat[0, 1]], [-nmat[1, 0], nmat[0, 0]]])
+        num = adj @ k
+        if det > 0:
+            keep = np.all((num >= 0) & (num < det), axis=0)
+        else:
+            keep = np.all((num <= 0) & (num > det), axis=0)
+        frac = num[:, keep].T / det
+        return frac * np.array([w, h], dtype=np.float64)
+    binv = np.linalg.inv(basis)
+    box = np.array([[-margin, -margin], [w + margin, -margin], [-margin, h + margin],
+                    [w + margin, h + margin]])
+    kb = box @ binv.T
+    lo, hi = np.floor(kb.min(axis=0)) - 1, np.ceil(kb.max(axis=0)) + 1
+    kx, ky = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+    p = np.stack([kx.ravel(), ky.ravel()], axis=1) @ basis.T + offset
+    inside = ((p[:, 0] >= -margin) & (p[:, 0] <= w + margin)
+              & (p[:, 1] >= -margin) & (p[:, 1] <= h + margin))
+    return p[inside]
+
+
+def _replicate(p: np.ndarray, w: int, h: int, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Periodic copies of tile points ``p`` within ``margin`` of the tile; the originals
+    come first. Returns points ``(N', 2)`` and the original index of each."""
+    nx, ny = math.ceil(margin / w) + 1, math.ceil(margin / h) + 1
+    offs = [(0, 0)] + [(i, j) for j in range(-ny, ny + 1) for i in range(-nx, nx + 1)
+                       if (i, j) != (0, 0)]
+    offs = np.array(offs, dtype=np.float64) * np.array([w, h], dtype=np.float64)
+    q = (p[None, :, :] + offs[:, None, :]).reshape(-1, 2)
+    orig = np.tile(np.arange(len(p)), len(offs))
+    keep = ((q[:, 0] >= -margin) & (q[:, 0] < w + margin)
+            & (q[:, 1] >= -margin) & (q[:, 1] < h + margin))
+    keep[: len(p)] = True
+    return q[keep], orig[keep]
+
+
+def _min_angles(pm: np.ndarray, simp: np.ndarray) -> np.ndarray:
+    """Smallest interior angle (degrees) of each triangle ``(T,)``."""
+    a, b, c = pm[simp[:, 0]], pm[simp[:, 1]], pm[simp[:, 2]]
+    la = np.linalg.norm(b - c, axis=1)
+    lb = np.linalg.norm(c - a, axis=1)
+    lc = np.linalg.norm(a - b, axis=1)
+    area2 = np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                   - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    # the smallest angle is opposite the shortest side: sin = 2A / (product of others)
+    lmin = np.minimum(np.minimum(la, lb), lc)
+    prod = la * lb * lc / np.maximum(lmin, 1e-300)
+    return np.degrees(np.arcsin(np.clip(area2 / np.maximum(prod, 1e-300), 0.0, 1.0)))
+
+
+def _missing(segs: np.ndarray, simp: np.ndarray, n: int) -> np.ndarray:
+    """Boolean ``(E,)``: constraint sub-segments that are not edges of ``simp``."""
+    if len(segs) == 0:
+        return np.zeros(0, dtype=bool)
+    s = np.sort(segs.astype(np.int64), axis=1)
+    e = np.concatenate([simp[:, [0, 1]], simp[:, [1, 2]], simp[:, [2, 0]]]).astype(np.int64)
+    e.sort(axis=1)
+    keys = np.sort(e[:, 0] * n + e[:, 1])
+    q = s[:, 0] * n + s[:, 1]
+    pos = np.minimum(np.searchsorted(keys, q), len(keys) - 1)
+    return keys[pos] != q
+
+
+def _split_segments(fixed: np.ndarray, segs: np.ndarray, which: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Split ``segs[which]`` at their midpoints (new points appended to ``fixed``)."""
+    bad = segs[which]
+    mid = 0.5 * (fixed[bad[:, 0]] + fixed[bad[:, 1]])
+    idx = len(fixed) + np.arange(len(bad))
+    new = np.concatenate([segs[~which], np.stack([bad[:, 0], idx], 1),
+                          np.stack([idx, bad[:, 1]], 1)])
+    return np.concatenate([fixed, mid]), new
+
+
+def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float,
+               graded: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Split each edge ``(E, 2)`` (indices into ``fixed``) into sub-segments no longer
+    than ``h`` (metric length). Returns the points (``fixed`` first) and the sub-segments.
+
+    ``graded``: the first sub-segment at every vertex has the same length ``δ_v`` on all
+    edges incident to it (``δ_v = min(0.45·h, shortest incident edge / 3)``), so samples
+    of two edges meeting at ``v`` form isosceles pairs and never lie in each other's
+    diametral circles (the "concentric shells" of conforming Delaunay); the middle part
+    is split uniformly.
+    """
+    if len(edges) == 0:
+        return fixed, edges.reshape(0, 2)
+    a, b = fixed[edges[:, 0]], fixed[edges[:, 1]]
+    lm = np.linalg.norm((b - a) @ m.T, axis=1)
+    ne = len(edges)
+    if graded:
+        lmin = np.full(len(fixed), np.inf)
+        np.minimum.at(lmin, edges[:, 0], lm)
+        np.minimum.at(lmin, edges[:, 1], lm)
+        dv = np.minimum(0.45 * h, lmin / 3.0)
+        da, db = dv[edges[:, 0]] / lm, dv[edges[:, 1]] / lm          # as fractions
+        mid = np.maximum(np.ceil((1.0 - da - db) * lm / h - 1e-9).astype(np.int64), 1)
+        k = mid + 2
+    else:
+        da = db = np.zeros(ne)
+        mid = np.maximum(np.ceil(lm / h - 1e-9).astype(np.int64), 1)
+        k = mid
+    inner = k - 1                                     # new points per edge
+    tot = int(inner.sum())
+    eid = np.repeat(np.arange(ne), inner)
+    start = np.cumsum(inner) - inner
+    i = np.arange(tot) - np.repeat(start, inner) + 1  # 1..k-1
+    if graded:
+        # t_1 = da, t_i = da + (i-1)/mid (1-da-db), t_{k-1} = 1 - db
+        t = np.repeat(da, inner) + (i - 1) / np.repeat(mid, inner) * np.repeat(1 - da - db, inner)
+    else:
+        t = i / np.repeat(k, inner)
+    pts = a[eid] + t[:, None] * (b[eid] - a[eid])
+    new_idx = len(fixed) + np.arange(tot)
+    # chain per edge: a, p1, ..., p_{k-1}, b  (k+1 nodes)
+    nn = k + 1
+    pos = np.arange(int(nn.sum())) - np.repeat(np.cumsum(nn) - nn, nn)
+    kk = np.repeat(k, nn)
+    inner_at = np.clip(np.repeat(start, nn) + pos - 1, 0, max(tot - 1, 0))
+    node = np.where(pos == 0, np.repeat(edges[:, 0], nn),
+                    np.where(pos == kk, np.repeat(edges[:, 1], nn),
+                             new_idx[inner_at] if tot else 0))
+    link = pos[:-1] < kk[:-1]
+    segs = np.stack([node[:-1][link], node[1:][link]], axis=1)
+    return np.concatenate([fixed, pts]), segs
+
+
+def _prepare_constraints(polylines: Sequence[np.ndarray] | None, w: int, h: int,
+                         tileable: bool, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Constraint points ``(Nc, 2)`` and segments ``(E, 2)``: the polylines' vertices
+    welded, crossings inserted as vertices (so crossing lines can both be edges)."""
+    if not polylines:
+        return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
+    segs = []
+    for i, pl in enumerate(polylines):
+        a = np.asarray(pl, dtype=np.float64)
+        if a.ndim != 2 or a.shape[1] != 2 or len(a) < 2:
+            raise ValueError(f"constraint polyline {i} must be an (M>=2, 2) array, got "
+                             f"shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"constraint polyline {i} has non-finite coordinates")
+        segs.append(np.stack([a[:-1], a[1:]], axis=1))
+    s = np.concatenate(segs)
+    if tileable:
+        offs = np.array([(i * w, j * h) for j in (-1, 0, 1) for i in (-1, 0, 1)], float)
+        s = (s[None] + offs[:, None, None, :]).reshape(-1, 2, 2)
+        lo = np.minimum(s[:, 0], s[:, 1])
+        hi = np.maximum(s[:, 0], s[:, 1])
+        near = ((hi[:, 0] >= -margin) & (lo[:, 0] <= w + margin)
+                & (hi[:, 1] >= -margin) & (lo[:, 1] <= h + margin))
+        s = s[near]
+    s = s[np.linalg.norm(s[:, 1] - s[:, 0], axis=1) > 1e-9]
+    # crossings: candidate pairs from a KD-tree over midpoints
+    seg_t = [np.zeros(len(s)), np.ones(len(s))]
+    seg_id = [np.arange(len(s)), np.arange(len(s))]
+    if len(s) > 1:
+        mid = 0.5 * (s[:, 0] + s[:, 1])
+        half = 0.5 * np.linalg.norm(s[:, 1] - s[:, 0], axis=1)
+        pairs = cKDTree(mid).query_pairs(2.0 * half.max() + 1e-9, output_type="ndarray")
+        if len(pairs):
+            i, j = pairs[:, 0], pairs[:, 1]
+            p, r = s[i, 0], s[i, 1] - s[i, 0]
+            q, u = s[j, 0], s[j, 1] - s[j, 0]
+            den = r[:, 0] * u[:, 1] - r[:, 1] * u[:, 0]
+            qp = q - p
+            ok = np.abs(den) > 1e-12 * np.linalg.norm(r, axis=1) * np.linalg.norm(u, axis=1)
+            den = np.where(ok, den, 1.0)
+            ti = (qp[:, 0] * u[:, 1] - qp[:, 1] * u[:, 0]) / den
+            tj = (qp[:, 0] * r[:, 1] - qp[:, 1] * r[:, 0]) / den
+            eps = 1e-9
+            hit = ok & (ti >= -eps) & (ti <= 1 + eps) & (tj >= -eps) & (tj <= 1 + eps)
+            for sid, tv in ((i, ti), (j, tj)):
+                m = hit & (tv > eps) & (tv < 1 - eps)
+                seg_id.append(sid[m])
+                seg_t.append(tv[m])
+    sid = np.concatenate(seg_id)
+    tv = np.concatenate(seg_t)
+    order = np.lexsort((tv, sid))
+    sid, tv = sid[order], tv[order]
+    pts = s[sid, 0] + tv[:, None] * (s[sid, 1] - s[sid, 0])
+    same = sid[1:] == sid[:-1]
+    # weld coincident points (shared vertices, crossings)
+    scale = max(w, h, 1)
+    key = np.round(pts / (scale * 1e-9)).astype(np.int64)
+    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    upts = np.zeros((len(uniq), 2))
+    upts[inv] = pts
+    e = np.stack([inv[:-1][same], inv[1:][same]], axis=1)
+    e = e[e[:, 0] != e[:, 1]]
+    e.sort(axis=1)
+    e = np.unique(e, axis=0)
+    return upts, e
+
+
+def _dist_tree(fixed: np.ndarray, segs: np.ndarray, m: np.ndarray, step: float
+               ) -> tuple[cKDTree | None, float]:
+    """KD-tree over dense samples (metric frame, spacing ≤ ``step``) of the segments."""
+    if len(segs) == 0:
+        return None, 0.0
+    a, b = fixed[segs[:, 0]] @ m.T, fixed[segs[:, 1]] @ m.T
+    ln = np.linalg.norm(b - a, axis=1)
+    k = np.maximum(np.ceil(ln / step).astype(np.int64), 1)
+    sid = np.repeat(np.arange(len(segs)), k + 1)
+    pos = np.arange(int((k + 1).sum())) - np.repeat(np.cumsum(k + 1) - (k + 1), k + 1)
+    t = (pos / np.repeat(k, k + 1))[:, None]
+    pts = a[sid] + t * (b[sid] - a[sid])
+    return cKDTree(pts), float((ln / k).max()) * 0.5
+
+
+def _conform(fixed: np.ndarray, segs: np.ndarray, free: np.ndarray, m: np.ndarray,
+             level: int, min_len: float) -> tuple[np.ndarray, np.ndarray, Delaunay]:
+    """Delaunay of ``fixed ∪ free`` (metric frame) with every segment of ``segs`` an edge,
+    by midpoint splitting (segments shorter than ``min_len``, metric, are not split
+    further). Returns points (fixed first), segments, triangulation."""
+    for _ in range(_MAX_ROUNDS):
+        pts = np.concatenate([fixed, free])
+        tri = Delaunay(pts @ m.T)
+        miss = _missing(segs, tri.simplices, len(pts))
+        if len(segs):
+            ln = np.linalg.norm((fixed[segs[:, 1]] - fixed[segs[:, 0]]) @ m.T, axis=1)
+            miss &= ln > min_len
+        if not miss.any():
+            return pts, segs, tri
+        fixed, segs = _split_segments(fixed, segs, miss)
+    log.warning("micro level %d: %d constraint sub-segments could not be made Delaunay "
+                "edges", level, int(miss.sum()))
+    return pts, segs, tri
+
+
+# --------------------------------------------------------------------------- levels
+
+def _margin(params: MicroParams) -> float:
+    a = float(params.anisotropy)
+    return 2.5 * params.cell_size * max(math.sqrt(a), 1 / math.sqrt(a)) + 2.0
+
+
+def _level_rng(params: MicroParams, level: int) -> np.random.Generator:
+    return np.random.default_rng([int(params.seed), int(level), 0x5EED])
+
+
+def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
+               ) -> Triangulation:
+    cell = params.cell_at(1)
+    m = metric_matrix(params.anisotropy, params.orientation)
+    minv = np.linalg.inv(m)
+    margin = _margin(params)
+    rng = _level_rng(params, 1)
+    rot = rng.random() * (math.pi / 3)
+    offset = rng.random(2) @ (minv * cell).T
+    base = _lattice(w, h, cell, minv, rot, tileable, margin, offset)
+    jit = _disk(rng, len(base), JITTER * cell)           # metric frame
+    fixed, segs = _prepare_constraints(constraints, w, h, tileable, margin)
+    fixed, segs = _subdivide(fixed, segs, m, cell)
+    tree, err = _dist_tree(fixed, segs, m, 0.1 * cell)
+    clear = CLEARANCE * cell
+    for rnd in range(_MAX_ROUNDS):
+        lat = base + jit @ minv.T
+        if tileable:
+            lat, orig = _replicate(lat, w, h, margin)
+        else:
+            orig = np.arange(len(lat))
+        if tree is not None:
+            d, _ = tree.query(lat @ m.T, distance_upper_bound=clear + err + 1e-9)
+            keep = d > clear + err
+            lat, orig = lat[keep], orig[keep]
+        pts, segs, tri = _conform(fixed, segs, lat, m, 1, 0.02 * cell)
+        nfix = len(pts) - len(lat)
+        fixed = pts[:nfix]
+        simp = tri.simplices
+        cen = pts[simp].mean(axis=1)
+        inside = (cen[:, 0] >= 0) & (cen[:, 0] <= w) & (cen[:, 1] >= 0) & (cen[:, 1] <= h)
+        free_tri = np.all(simp >= nfix, axis=1)
+        bad = inside & free_tri & (_min_angles(tri.points, simp) < params.min_angle)
+        if not bad.any():
+            break
+        verts = orig[np.unique(simp[bad]) - nfix]
+        jit[verts] *= 0.0 if rnd >= 6 else 0.5
+    else:  # pragma: no cover - the bare lattice always satisfies minAngle < 60
+        log.warning("micro level 1: %d triangles below minAngle remain", int(bad.sum()))
+    return Triangulation(1, cell, pts, tri.simplices.astype(np.int32),
+                         segs.astype(np.int32), m, tri)
+
+
+def _child_level(parent: Triangulation, level: int, w: int, h: int, params: MicroParams,
+                 tileable: bool) -> Triangulation:
+    cell = params.cell_at(level)
+    m = parent.metric
+    minv = np.linalg.inv(m)
+    margin = _margin(params)
+    rng = _level_rng(params, level)
+    rot = rng.random() * (math.pi / 3)
+    offset = rng.random(2) @ (minv * cell).T
+    lat = _lattice(w, h, cell, minv, rot, tileable, margin, offset)
+    lat = lat + _disk(rng, len(lat), JITTER * cell) @ minv.T
+    if tileable:
+        lat, _ = _replicate(lat, w, h, margin)
+    # keep lattice points inside the parent hull and clear of every parent edge
+    ptri = parent.delaunay
+    pm = lat @ m.T
+    s = ptri.find_simplex(pm)
+    ok = s >= 0
+    pm, lat, s = pm[ok], lat[ok], s[ok]
+    tr = ptri.transform[s]
+    b01 = np.einsum("nij,nj->ni", tr[:, :2], pm - tr[:, 2])
+    g0, g1 = tr[:, 0], tr[:, 1]
+    g2 = -(g0 + g1)
+    b = np.concatenate([b01, 1 - b01.sum(axis=1, keepdims=True)], axis=1)
+    gn = np.stack([np.linalg.norm(g0, axis=1), np.linalg.norm(g1, axis=1),
+                   np.linalg.norm(g2, axis=1)], axis=1)
+    dist = (b / gn).min(axis=1)
+    lat = lat[dist > CLEARANCE * cell]
+    # parent edges near the image (the hull of the margin holds degenerate slivers)
+    edges = parent.edges()
+    lim = 0.6 * margin
+    pp = parent.points
+    near = np.all((pp[edges] >= -lim) & (pp[edges] <= np.array([w, h]) + lim), axis=(1, 2))
+    fixed, segs = _subdivide(pp, edges[near], m, cell)
+    pts, segs, tri = _conform(fixed, segs, lat, m, level, 0.02 * cell)
+    return Triangulation(level, cell, pts, tri.simplices.astype(np.int32),
+                         segs.astype(np.int32), m, tri)
+
+
+def furrow_triangulations(size: Size, params: MicroParams,
+                          constraints: Sequence[np.ndarray] | None = None,
+                          tileable: bool = False) -> list[Triangulation]:
+    """One :class:`Triangulation` per level (paper §3.1.1, "Furrow pattern", "Hierarchical
+    structure").
+
+    ``constraints``: polylines ``(M, 2)`` in pixel coordinates that are edges at every
+    level (the macro lines of §3.1.2). Pass them sampled at about the cell size: each
+    vertex becomes a triangulation vertex, so very dense polylines give thin triangles.
+    """
+    check_micro_params(params, size)
+    w, h = parse_size(size)
+    levels = [_level_one(w, h, params, constraints, tileable)]
+    for r in range(2, params.levels + 1):
+        levels.append(_child_level(levels[-1], r, w, h, params, tileable))
+    return levels
+
+
+# --------------------------------------------------------------------------- evaluation
+
+def _edge_forms(tri: Triangulation) -> tuple[np.ndarray, np.ndarray]:
+    """Per triangle, linear forms of the pixel distance to each edge:
+    ``d_k = A[k,0]·x + A[k,1]·y + A[k,2]`` → ``A`` ``(3, 3, T)`` float32; and
+    ``1/altitude_k`` ``(3, T)`` float32 (so ``barycentric_k = d_k / altitude_k``)."""
+    p = tri.points[tri.simplices]                                   # (T, 3, 2)
+    a2 = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+          - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
+    sgn = np.where(a2 < 0, -1.0, 1.0)
+    forms = np.zeros((3, 3, len(p)))
+    inv_alt = np.zeros((3, len(p)))
+    for k in range(3):
+        pa, pb = p[:, (k + 1) % 3], p[:, (k + 2) % 3]
+        e = pb - pa
+        ln = np.maximum(np.linalg.norm(e, axis=1), 1e-300)
+        forms[k, 0] = -e[:, 1] / ln * sgn
+        forms[k, 1] = e[:, 0] / ln * sgn
+        forms[k, 2] = (e[:, 1] * pa[:, 0] - e[:, 0] * pa[:, 1]) / ln * sgn
+        inv_alt[k] = ln / np.maximum(np.abs(a2), 1e-300)
+    return forms.astype(np.float32), inv_alt.astype(np.float32)
+
+
+def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 18) -> np.ndarray:
+    """``(H, W)`` int32: index into ``tri.simplices`` of the triangle holding each texel
+    centre (``-1`` where none does). Vectorized scan conversion: for every triangle and
+    texel row its x-span; shared edges are computed from the same endpoints in the same
+    order, so spans of neighbours meet exactly."""
+    out = np.full(h * w, -1, dtype=np.int32)
+    pts, simp = tri.points, tri.simplices
+    py = pts[:, 1]
+    ymin = py[simp].min(axis=1)
+    ymax = py[simp].max(axis=1)
+    xmin = pts[simp, 0].min(axis=1)
+    xmax = pts[simp, 0].max(axis=1)
+    cand = np.nonzero((ymax > 0) & (ymin < h) & (xmax > 0) & (xmin < w))[0]
+    for c0 in range(0, len(cand), chunk):
+        tid = cand[c0:c0 + chunk]
+        r0 = np.clip(np.ceil(ymin[tid] - 0.5), 0, h).astype(np.int64)
+        r1 = np.clip(np.ceil(ymax[tid] - 0.5), 0, h).astype(np.int64)
+        n = r1 - r0
+        tot = int(n.sum())
+        if tot == 0:
+            continue
+        pid = np.repeat(np.arange(len(tid)), n)
+        row = np.repeat(r0, n) + (np.arange(tot) - np.repeat(np.cumsum(n) - n, n))
+        yc = row + 0.5
+        xl = np.full(tot, np.inf)
+        xr = np.full(tot, -np.inf)
+        sv = simp[tid[pid]]
+        for k in range(3):
+            ia = np.minimum(sv[:, k], sv[:, (k + 1) % 3])
+            ib = np.maximum(sv[:, k], sv[:, (k + 1) % 3])
+            xa, ya, xb, yb = pts[ia, 0], pts[ia, 1], pts[ib, 0], pts[ib, 1]
+            lo, hi = np.minimum(ya, yb), np.maximum(ya, yb)
+            valid = (yc >= lo) & (yc < hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x = xa + (yc - ya) * (xb - xa) / (yb - ya)
+            xl = np.where(valid, np.minimum(xl, x), xl)
+            xr = np.where(valid, np.maximum(xr, x), xr)
+        good = np.isfinite(xl) & np.isfinite(xr)
+        j0 = np.clip(np.ceil(xl[good] - 0.5), 0, w).astype(np.int64)
+        j1 = np.clip(np.ceil(xr[good] - 0.5), 0, w).astype(np.int64)
+        ln = np.maximum(j1 - j0, 0)
+        row, tsel = row[good], tid[pid[good]]
+        nz = ln > 0
+        ln, j0, row, tsel = ln[nz], j0[nz], row[nz], tsel[nz]
+        tot = int(ln.sum())
+        flat = np.repeat(row * w + j0 - (np.cumsum(ln) - ln), ln) + np.arange(tot)
+        out[flat] = np.repeat(tsel.astype(np.int32), ln)
+    return out.reshape(h, w)
+
+
+def _box_gain(d: np.ndarray, n: float) -> np.ndarray:
+    """``G(d)/d**n`` with ``G(d) = ∫_{d-1/2}^{d+1/2} |t|**n dt``: the texel box filter of
+    the furrow profile ``|t|**n`` relative to its point sample (float32, ``d`` > 0)."""
+    if n == 1.0:
+        return np.where(d < 0.5, d + 0.25 / d, np.float32(1.0)).astype(np.float32)
+    out = (1.0 + (n * (n - 1) / 24.0) / (d * d)).astype(np.float32)
+    near = d < 3.0
+    if near.any():
+        dn = d[near].astype(np.float64)
+        m = n + 1.0
+        hi = (dn + 0.5) ** m
+        lo = np.sign(dn - 0.5) * np.abs(dn - 0.5) ** m
+        out[near] = ((hi - lo) / m / dn ** n).astype(np.float32)
+    return out
+
+
+def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarray,
+                  inv_alt: np.ndarray, q27: np.ndarray, shape: str, n: float,
+                  antialias: bool) -> np.ndarray:
+    """Anti-aliased eq. 2 ``f`` for texels at ``(x, y)`` in triangles ``ids`` (float32)."""
+    d = [forms[k, 0][ids] * x + forms[k, 1][ids] * y + forms[k, 2][ids] for k in range(3)]
+    for k in range(3):
+        np.maximum(d[k], np.float32(1e-4), out=d[k])
+    if shape == "product":
+        kk = d[0] * d[1]
+        kk *= d[2]
+        kk *= q27[ids]
+    else:
+        kk = np.minimum(np.minimum(d[0] * inv_alt[0][ids], d[1] * inv_alt[1][ids]),
+                        d[2] * inv_alt[2][ids])
+        kk *= np.float32(3.0)
+    np.minimum(kk, np.float32(1.0), out=kk)
+    f = kk if n == 1.0 else np.power(kk, np.float32(n))
+    if antialias:
+        dmin = np.minimum(np.minimum(d[0], d[1]), d[2])
+        f *= _box_gain(dmin, n)
+        np.minimum(f, np.float32(1.0), out=f)
+    return f
+
+
+def micro_height(size: Size, params: MicroParams,
+                 constraints: Sequence[np.ndarray] | None = None, tileable: bool = False,
+                 *, antialias: bool = True,
+                 triangulations: list[Triangulation] | None = None,
+                 progress: Callable[[float], None] | None = None) -> np.ndarray:
+    """Micro-structure height ``(H, W)`` float32 in ``[0, ridge_height]`` (scene units),
+    eqs. 1-3, anti-aliased (see the module docstring). ``triangulations`` may be passed
+    to reuse :func:`furrow_triangulations` output of the same size and parameters."""
+    check_micro_params(params, size)
+    w, h = parse_size(size)
+    tris = triangulations or furrow_triangulations((w, h), params, constraints, tileable)
+    n = float(params.exponent)
+    alpha = np.float32(params.alpha)
+    out = np.empty((h, w), dtype=np.float32)
+    rows = max(1, min(h, _ROWS_TARGET // w))
+    xs = np.tile(np.arange(w, dtype=np.float32) + np.float32(0.5), rows)
+    total = len(tris) * h
+    for li, tri in enumerate(tris):
+        forms, inv_alt = _edge_forms(tri)
+        q27 = (27.0 * inv_alt[0].astype(np.float64) * inv_alt[1] * inv_alt[2])
+        q27 = np.minimum(q27, 1e30).astype(np.float32)
+        inv_alt = np.minimum(inv_alt, np.float32(1e6))
+        ids_img = triangle_id_image(tri, w, h)
+        if (ids_img < 0).any():  # not expected: fall back to a point location
+            miss = np.nonzero(ids_img.ravel() < 0)[0]
+            c = np.stack([miss % w + 0.5, miss // w + 0.5], axis=1)
+            ids_img.ravel()[miss] = np.maximum(tri.delaunay.find_simplex(c @ tri.metric.T), 0)
+        for r0 in range(0, h, rows):
+            r1 = min(h, r0 + rows)
+            cnt = (r1 - r0) * w
+            ids = ids_img[r0:r1].ravel()
+            x = xs[:cnt]
+            y = np.repeat(np.arange(r0, r1, dtype=np.float32) + np.float32(0.5), w)
+            f = _level_factor(ids, x, y, forms, inv_alt, q27, params.shape, n, antialias)
+            blk = out[r0:r1].reshape(-1)
+            if li == 0:
+                np.multiply(f, np.float32(params.ridge_height), out=blk)
+            else:  # eq. 3: H_r = H_{r-1} (1 - α (1 - f_r))
+                f *= alpha
+                f += np.float32(1.0) - alpha
+                blk *= f
+            if progress is not None:
+                progress((li * h + r1) / total)
+        del ids_img
+    np.clip(out, 0.0, np.float32(params.ridge_height), out=out)
+    return out
+
+
+def write_micro_texture(output: str, size: Size, *, levels: int = 2, cell_size: float = 32.0,
+                        level_ratio: float = 0.5, ridge_height: float = 1.0,
+                        exponent: float = 1.0, alpha: float = 0.5, min_angle: float = 20.0,
+                        anisotropy: float = 1.0, orientation: float = 0.0,
+                        shape: str = "product", seed: int = 0, tileable: bool = False,
+                        normal: str | None = None, preview: str | None = None,
+                        texel_size: float = 1.0,
+                        progress: Callable[[float], None] | None = None) -> np.ndarray:
+    """The ``usdskin-wrinkles micro`` command as a function: write the height map
+    ``output`` (float EXR, heights in the units of ``ridge_height``), optionally a
+    tangent-space ``normal`` map and a bump-shaded ``preview`` PNG. ``texel_size`` is the
+    world size of one texel (same units as ``ridge_height``) used for the slopes.
+    Returns the height ``(H, W)``. Raises ``ValueError`` on bad parameters before any work.
+    """
+    from . import textures  # OpenImageIO only when writing
+
+    params = MicroParams(levels=levels, cell_size=cell_size, level_ratio=level_ratio,
+                         ridge_height=ridge_height, exponent=exponent, alpha=alpha,
+                         min_angle=min_angle, anisotropy=anisotropy, orientation=orientation,
+                         seed=seed, shape=shape)
+    check_micro_params(params, size)
+    if not (isinstance(texel_size, (int, float)) and math.isfinite(texel_size)
+            and texel_size > 0):
+        raise ValueError(f"texel size must be > 0, got {texel_size!r}")
+    for path in (output, normal, preview):
+        if path is not None:
+            textures.check_writable(path)
+    hmap = micro_height(size, params, tileable=tileable, progress=progress)
+    textures.write_height(output, hmap)
+    if normal is not None:
+        textures.write_normal(normal, textures.height_to_normal(hmap, texel_size,
+                                                                wrap=tileable))
+    if preview is not None:
+        textures.write_preview(preview, textures.shade_preview(hmap, texel_size,
+                                                               wrap=tileable))
+    return hmap
