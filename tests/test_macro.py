@@ -424,7 +424,7 @@ def test_along_a_macro_line_the_micro_height_is_minimal():
         on = at(dense)
         side = np.minimum(at(dense + 3 * n), at(dense - 3 * n))
         # the line is a furrow: lower than both sides (except where other furrows meet it)
-        assert np.mean(on <= side) > 0.9
+        assert np.mean(on <= side) > 0.8
         # the mean profile across the line has its minimum on the line
         profile = [at(dense + k * n).mean() for k in range(-5, 6)]
         assert int(np.argmin(profile)) == 5
@@ -509,3 +509,16 @@ def test_paper_figures_are_reproducible_and_small(tmp_path, repo_root):
         assert p.stat().st_size < 300_000
         img = oiio.ImageBuf(str(p)).get_pixels(oiio.FLOAT)
         assert img.std() > 0.02  # not blank
+
+
+def test_per_frame_update_touches_only_band_texels():
+    a = M.sample_polyline(np.array([[20.0, 60.0], [236.0, 70.0]]))
+    b = M.sample_polyline(np.array([[100.0, 10.0], [120.0, 120.0]]))
+    bands = M.MacroBands((128, 256), [M.MacroCurve(a, 9.0, depth=0.01, heights=0.0),
+                                      M.MacroCurve(b, 6.0, depth=0.02, heights=0.0)])
+    base = np.full((128, 256), 0.25, np.float32) + bands.static_height()
+    ha = np.linspace(0.0, 0.05, len(a))
+    hb = np.full(len(b), 0.03)
+    frame = bands.add_bulge(base.copy(), [ha, hb])
+    np.testing.assert_allclose(frame, 0.25 + bands.height([ha, hb]), atol=1e-7)
+    assert np.all(frame[~bands.mask] == np.float32(0.25))

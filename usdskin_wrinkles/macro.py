@@ -946,42 +946,84 @@ def _check_heights(h: np.ndarray, n: int) -> np.ndarray:
 class MacroBands:
     """All curves of one tile: static furrow image once, bulges per frame.
 
+    Per frame only the texels inside some band are touched: :meth:`add_bulge` adds
+    the texel-wise max of the curves' bulges into an image that already holds the
+    static part (e.g. ``micro + static_height()``), at a cost proportional to the band
+    texels, not the image.
+
     Example::
 
         bands = MacroBands((512, 512), [MacroCurve(poly, 12.0, depth=0.02, heights=0.05)])
-        h0 = bands.height()                    # static heights
-        h1 = bands.height([new_heights])       # one (n,) array per curve, per frame
+        h0 = bands.height()                    # static heights, (H, W)
+        base = micro_h + bands.static_height() # once
+        frame = base.copy(); bands.add_bulge(frame, [new_heights])  # per frame
     """
 
     def __init__(self, shape: tuple[int, int], curves: Iterable[MacroCurve | dict]) -> None:
         self.shape = (int(shape[0]), int(shape[1]))
         self.geometries = [BandGeometry.build(c, self.shape) for c in curves]
-        furrow = np.zeros(self.shape[0] * self.shape[1], np.float32)
-        for g in self.geometries:
-            furrow[g.index] = np.maximum(furrow[g.index], g.furrow)
-        self.furrow = furrow
+        idx = [g.index for g in self.geometries]
+        #: sorted flat indices of every texel inside some band
+        self.union = np.unique(np.concatenate(idx)) if idx else np.zeros(0, np.int64)
+        self._pos = [np.searchsorted(self.union, i) for i in idx]
+        furrow = np.zeros(len(self.union), np.float32)
+        for g, pos in zip(self.geometries, self._pos, strict=True):
+            furrow[pos] = np.maximum(furrow[pos], g.furrow)
+        #: max furrow depth per union texel (static)
+        self.furrow_union = furrow
 
-    def bulge(self, heights: Sequence[float | np.ndarray | None] | None = None) -> np.ndarray:
-        """Texel-wise max of the curves' bulges, flat ``(H*W,)`` float32."""
+    def _check(self, heights: Sequence[float | np.ndarray | None] | None) -> None:
         if heights is not None and len(heights) != len(self.geometries):
             raise ValueError(f"need one heights entry per curve ({len(self.geometries)}), "
                              f"got {len(heights)}")
-        out = np.zeros(self.shape[0] * self.shape[1], np.float32)
-        for k, g in enumerate(self.geometries):
+
+    def bulge_union(self, heights: Sequence[float | np.ndarray | None] | None = None
+                    ) -> np.ndarray:
+        """Texel-wise max of the curves' bulges on :attr:`union` texels ``(U,)`` float32."""
+        self._check(heights)
+        out = np.zeros(len(self.union), np.float32)
+        for k, (g, pos) in enumerate(zip(self.geometries, self._pos, strict=True)):
             vals = g.bulge(None if heights is None else heights[k])
-            out[g.index] = np.maximum(out[g.index], vals)
+            out[pos] = np.maximum(out[pos], vals)
         return out
+
+    def bulge(self, heights: Sequence[float | np.ndarray | None] | None = None) -> np.ndarray:
+        """Texel-wise max of the curves' bulges, flat ``(H*W,)`` float32."""
+        out = np.zeros(self.shape[0] * self.shape[1], np.float32)
+        out[self.union] = self.bulge_union(heights)
+        return out
+
+    @property
+    def furrow(self) -> np.ndarray:
+        """Max furrow depth per texel, flat ``(H*W,)`` float32 (static)."""
+        out = np.zeros(self.shape[0] * self.shape[1], np.float32)
+        out[self.union] = self.furrow_union
+        return out
+
+    def static_height(self) -> np.ndarray:
+        """The frame-independent part ``-max furrow`` as ``(H, W)`` float32."""
+        return (-self.furrow).reshape(self.shape)
+
+    def add_bulge(self, image: np.ndarray,
+                  heights: Sequence[float | np.ndarray | None] | None = None) -> np.ndarray:
+        """Add the bulges (max over curves) into ``image`` ``(H, W)`` in place; returns it."""
+        if image.shape[:2] != self.shape:
+            raise ValueError(f"image shape {image.shape[:2]} does not match {self.shape}")
+        flat = image.reshape(-1)
+        flat[self.union] += self.bulge_union(heights)
+        return image
 
     def height(self, heights: Sequence[float | np.ndarray | None] | None = None) -> np.ndarray:
         """Macro height ``(H, W)`` float32 = max of bulges - max of furrow depths."""
-        return (self.bulge(heights) - self.furrow).reshape(self.shape)
+        out = np.zeros(self.shape[0] * self.shape[1], np.float32)
+        out[self.union] = self.bulge_union(heights) - self.furrow_union
+        return out.reshape(self.shape)
 
     @property
     def mask(self) -> np.ndarray:
         """``(H, W)`` bool: texels inside any band."""
         m = np.zeros(self.shape[0] * self.shape[1], bool)
-        for g in self.geometries:
-            m[g.index] = True
+        m[self.union] = True
         return m.reshape(self.shape)
 
 
