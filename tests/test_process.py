@@ -143,6 +143,10 @@ def test_static_bake_writes_one_height_and_normal_and_connects_material(tmp_path
     assert np.allclose(poly[-1], [0.85, 0.5], atol=1e-5)
     assert mesh.GetAttribute("skinWrinkles:heightMap").Get().path.endswith("height.exr")
     assert mesh.GetRelationship("skinWrinkles:material").GetTargets() == [mat.GetPath()]
+    guides = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/Patch_skinWrinkleGuides"))
+    gp = np.asarray(guides.GetPointsAttr().Get())
+    assert guides.GetPurposeAttr().Get() == "guide" and len(gp) == len(poly)
+    assert np.allclose(gp[:, 1], 2.0, atol=1e-4) and np.allclose(gp[:, 2], 0.0)  # on the line
 
 
 def test_static_heights_furrow_at_the_line_and_zero_outside_the_band(tmp_path):

@@ -898,9 +898,14 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
             for c in plan.curves:
                 layer.set_polyline(md.path, c.name, c.uv)
             mo.curve_names = [c.name for c in plan.curves]
-            if plan.curves and not static:
+            if plan.curves:
                 mo.guides_path = layer.define_guides(prim, mo.curve_names,
                                                      [len(c.uv) for c in plan.curves])
+                if static:  # guides on the rest surface
+                    mi_ = len(mouts)
+                    gp = np.concatenate([g.positions(deformers[mi_].rest_points())
+                                         for g in guides[mi_]])
+                    layer.set_guide_points(mo, _to_parent_space(deformers[mi_], gp, None))
             if not static:
                 layer.prepare_samples(mo, with_primvars=True, with_guides=True)
             mouts.append(mo)

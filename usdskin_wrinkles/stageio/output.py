@@ -255,6 +255,14 @@ class OutputLayer:
         curves.GetPrim().SetCustomDataByKey("skinWrinkles:curves", Vt.StringArray(list(names)))
         return str(path)
 
+    def set_guide_points(self, mo: MeshOutput, points: np.ndarray) -> None:
+        """Default (non-animated) points ``(N, 3)`` of the guide curves."""
+        from pxr import UsdGeom, Vt
+
+        curves = UsdGeom.BasisCurves(self.stage.GetPrimAtPath(mo.guides_path))
+        curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(
+            np.ascontiguousarray(points, np.float32)))
+
     def set_static_assets(self, mo: MeshOutput, height: str, normal: str) -> None:
         """Non-animated bake: one default ``inputs:file`` per texture and asset attr."""
         from pxr import Sdf
