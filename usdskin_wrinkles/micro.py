@@ -715,9 +715,12 @@ def _box_gain(d: np.ndarray, n: float) -> np.ndarray:
 
 
 def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarray,
-                  inv_alt: np.ndarray, q27: np.ndarray, shape: str, n: float,
-                  antialias: bool) -> np.ndarray:
-    """Anti-aliased eq. 2 ``f`` for texels at ``(x, y)`` in triangles ``ids`` (float32)."""
+                  inv_alt: np.ndarray, q27: np.ndarray, gpair: np.ndarray | None,
+                  shape: str, n: float, antialias: bool) -> np.ndarray:
+    """Anti-aliased eq. 2 ``f`` for texels at ``(x, y)`` in triangles ``ids`` (float32).
+
+    ``gpair[k]`` ``(3, T)``: per-texel gradient norm of ``b_{k+1} - b_{k+2}``, for the
+    ``min`` family's creases (where the two smallest barycentrics swap)."""
     d = [forms[k, 0][ids] * x + forms[k, 1][ids] * y + forms[k, 2][ids] for k in range(3)]
     for k in range(3):
         np.maximum(d[k], np.float32(1e-4), out=d[k])
@@ -726,9 +729,23 @@ def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarr
         kk *= d[2]
         kk *= q27[ids]
     else:
-        kk = np.minimum(np.minimum(d[0] * inv_alt[0][ids], d[1] * inv_alt[1][ids]),
-                        d[2] * inv_alt[2][ids])
-        kk *= np.float32(3.0)
+        b = [d[k] * inv_alt[k][ids] for k in range(3)]
+        bmin = np.minimum(np.minimum(b[0], b[1]), b[2])
+        if antialias:
+            # 3·min(b_i, b_j) = 1.5·((b_i + b_j) - |b_i - b_j|): box-filter the crease |·|
+            bmax = np.maximum(np.maximum(b[0], b[1]), b[2])
+            pair = b[0] + b[1]
+            pair += b[2]
+            pair -= bmax
+            diff = pair - 2 * bmin
+            g = np.where(b[0] >= bmax, gpair[0][ids],
+                         np.where(b[1] >= bmax, gpair[1][ids], gpair[2][ids]))
+            half = np.float32(0.5) * g + np.float32(1e-12)
+            filt = np.where(diff >= half, diff, (diff * diff + half * half) / (2 * half))
+            kk = np.float32(1.5) * (pair - filt)
+            np.maximum(kk, np.float32(0.0), out=kk)
+        else:
+            kk = np.float32(3.0) * bmin
     np.minimum(kk, np.float32(1.0), out=kk)
     f = kk if n == 1.0 else np.power(kk, np.float32(n))
     if antialias:
@@ -760,6 +777,11 @@ def micro_height(size: Size, params: MicroParams,
         q27 = (27.0 * inv_alt[0].astype(np.float64) * inv_alt[1] * inv_alt[2])
         q27 = np.minimum(q27, 1e30).astype(np.float32)
         inv_alt = np.minimum(inv_alt, np.float32(1e6))
+        gpair = None
+        if params.shape == "min":
+            gb = forms[:, :2] * inv_alt[:, None]                     # (3, 2, T)
+            gpair = np.stack([np.linalg.norm(gb[(k + 1) % 3] - gb[(k + 2) % 3], axis=0)
+                              for k in range(3)]).astype(np.float32)
         ids_img = triangle_id_image(tri, w, h)
         if (ids_img < 0).any():  # not expected: fall back to a point location
             miss = np.nonzero(ids_img.ravel() < 0)[0]
@@ -771,7 +793,8 @@ def micro_height(size: Size, params: MicroParams,
             ids = ids_img[r0:r1].ravel()
             x = xs[:cnt]
             y = np.repeat(np.arange(r0, r1, dtype=np.float32) + np.float32(0.5), w)
-            f = _level_factor(ids, x, y, forms, inv_alt, q27, params.shape, n, antialias)
+            f = _level_factor(ids, x, y, forms, inv_alt, q27, gpair, params.shape, n,
+                              antialias)
             blk = out[r0:r1].reshape(-1)
             if li == 0:
                 np.multiply(f, np.float32(params.ridge_height), out=blk)
