@@ -716,7 +716,8 @@ def _box_gain(d: np.ndarray, n: float) -> np.ndarray:
 
 def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarray,
                   inv_alt: np.ndarray, q27: np.ndarray, gpair: np.ndarray | None,
-                  shape: str, n: float, antialias: bool) -> np.ndarray:
+                  shape: str, n: float, antialias: bool,
+                  thin: np.ndarray | None = None) -> np.ndarray:
     """Anti-aliased eq. 2 ``f`` for texels at ``(x, y)`` in triangles ``ids`` (float32).
 
     ``gpair[k]`` ``(3, T)``: per-texel gradient norm of ``b_{k+1} - b_{k+2}``, for the
@@ -749,8 +750,13 @@ def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarr
     np.minimum(kk, np.float32(1.0), out=kk)
     f = kk if n == 1.0 else np.power(kk, np.float32(n))
     if antialias:
+        # the furrow profile model needs the triangle to be wider than the texel:
+        # sub-texel slivers (at constraint crossings) keep their point sample
         dmin = np.minimum(np.minimum(d[0], d[1]), d[2])
-        f *= _box_gain(dmin, n)
+        gain = _box_gain(dmin, n)
+        if thin is not None:
+            gain = np.where(thin[ids], np.float32(1.0), gain)
+        f *= gain
         np.minimum(f, np.float32(1.0), out=f)
     return f
 
@@ -777,6 +783,8 @@ def micro_height(size: Size, params: MicroParams,
         q27 = (27.0 * inv_alt[0].astype(np.float64) * inv_alt[1] * inv_alt[2])
         q27 = np.minimum(q27, 1e30).astype(np.float32)
         inv_alt = np.minimum(inv_alt, np.float32(1e6))
+        thin = inv_alt.max(axis=0) > 1 / 1.5                        # altitude < 1.5 texels
+        thin = thin if thin.any() else None
         gpair = None
         if params.shape == "min":
             gb = forms[:, :2] * inv_alt[:, None]                     # (3, 2, T)
@@ -794,7 +802,7 @@ def micro_height(size: Size, params: MicroParams,
             x = xs[:cnt]
             y = np.repeat(np.arange(r0, r1, dtype=np.float32) + np.float32(0.5), w)
             f = _level_factor(ids, x, y, forms, inv_alt, q27, gpair, params.shape, n,
-                              antialias)
+                              antialias, thin)
             blk = out[r0:r1].reshape(-1)
             if li == 0:
                 np.multiply(f, np.float32(params.ridge_height), out=blk)
