@@ -291,6 +291,11 @@ class TilePlan:
     window: tuple[int, int, int, int] | None  # y0, y1, x0, x1 of band texels + margin
     win_pad_dst: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     win_pad_src: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    base_padded: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    union: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    band_pos: list = field(default_factory=list)
+    upad_dst: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    upad_src: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
 @dataclass
@@ -310,39 +315,61 @@ class MeshPlan:
         return len(self.tiles) > 1 or (len(self.tiles) == 1 and self.tiles[0].tile != 1001)
 
 
-def _compose_height(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, None]:
-    """Padded height ``(H, W)`` of one tile: base + max of the curves' bulges (eq. 4)."""
-    res = tp.res
-    height = tp.base.copy()
+def _finish_plan(tp: TilePlan) -> None:
+    """Precompute the per-frame gathers of a tile (union of band texels, padding)."""
+    n = tp.res * tp.res
+    tp.base_padded = tp.base[tp.pad_src]
     if tp.bands:
-        acc: dict[int, np.ndarray] = {}
-        union = np.unique(np.concatenate([g.index for _, g in tp.bands]))
-        bulge = np.zeros(len(union), np.float32)
-        for ci, g in tp.bands:
-            pos = acc.get(id(g))
-            if pos is None:
-                pos = np.searchsorted(union, g.index)
-                acc[id(g)] = pos
+        tp.union = np.unique(np.concatenate([g.index for _, g in tp.bands]))
+        tp.band_pos = [np.searchsorted(tp.union, g.index) for _, g in tp.bands]
+        in_union = np.zeros(n, bool)
+        in_union[tp.union] = True
+        dst = np.flatnonzero((tp.pad_src != np.arange(n)) & in_union[tp.pad_src])
+        tp.upad_dst, tp.upad_src = dst, tp.pad_src[dst]
+
+
+def _compose_height(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, None]:
+    """Padded height ``(H, W)`` of one tile: base + max of the curves' bulges (eq. 4).
+
+    Only the band texels (and the padding texels fed by them) are recomputed.
+    """
+    res = tp.res
+    height = tp.base_padded.copy()
+    if tp.bands:
+        bulge = np.zeros(len(tp.union), np.float32)
+        for (ci, g), pos in zip(tp.bands, tp.band_pos, strict=True):
             bulge[pos] = np.maximum(bulge[pos], g.bulge(heights[ci]))
-        height[union] += bulge
-    return height[tp.pad_src].reshape(res, res), None
+        height[tp.union] = tp.base[tp.union] + bulge
+        if len(tp.upad_dst):
+            height[tp.upad_dst] = height[tp.upad_src]
+    return height.reshape(res, res), None
+
+
+def _window_normals(tp: TilePlan, height: np.ndarray) -> np.ndarray | None:
+    """Normals ``(y1-y0, x1-x0, 3)`` of the expressive bands' window for ``height``."""
+    if tp.window is None:
+        return None
+    res = tp.res
+    y0, y1, x0, x1 = tp.window
+    m = 4  # margin so that the stencil at the window border sees real neighbours
+    sy0, sy1, sx0, sx1 = max(y0 - m, 0), min(y1 + m, res), max(x0 - m, 0), min(x1 + m, res)
+    sub = _height_to_normal(height[sy0:sy1, sx0:sx1], tp.texel_size[sy0:sy1, sx0:sx1])
+    return sub[y0 - sy0:y1 - sy0, x0 - sx0:x1 - sx0]
 
 
 def _compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Height ``(H, W)`` and normal ``(H, W, 3)`` of one tile for per-curve heights.
 
     The normal is the precomputed base normal except inside the window of the
-    expressive bands, where it is recomputed from the frame's height.
+    expressive bands, where it is recomputed from the frame's height. Returns new
+    arrays (:func:`bake_frame` uses an in-place variant).
     """
-    res = tp.res
     height, _ = _compose_height(tp, heights)
     normal = tp.base_normal.copy()
-    if tp.window is not None:
+    win = _window_normals(tp, height)
+    if win is not None:
         y0, y1, x0, x1 = tp.window
-        m = 4
-        sy0, sy1, sx0, sx1 = max(y0 - m, 0), min(y1 + m, res), max(x0 - m, 0), min(x1 + m, res)
-        sub = _height_to_normal(height[sy0:sy1, sx0:sx1], tp.texel_size[sy0:sy1, sx0:sx1])
-        normal[y0:y1, x0:x1] = sub[y0 - sy0:y1 - sy0, x0 - sx0:x1 - sx0]
+        normal[y0:y1, x0:x1] = win
         if len(tp.win_pad_dst):
             nf = normal.reshape(-1, 3)
             nf[tp.win_pad_dst] = nf[tp.win_pad_src]
@@ -351,21 +378,44 @@ def _compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, 
 
 def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
                skip_existing: bool = False) -> tuple[str, str]:
-    """Compose and write one frame's textures of a mesh; returns the authored names."""
+    """Compose and write one frame's textures of a mesh; returns the authored names.
+
+    The normal image is patched in place inside the bands' window and restored
+    after writing (no full-image copy per frame). Only recomputed values are checked
+    for NaN/inf (the static base was checked when the plan was built).
+    """
     ext = plan.fmt
     hname = texture_name("height", t, ext, plan.udim)
     nname = texture_name("normal", t, ext, plan.udim)
+    frame = t if t is not None else 0.0
     for tp in plan.tiles:
         hp = Path(plan.tex_dir) / hname.replace("<UDIM>", str(tp.tile))
         np_ = Path(plan.tex_dir) / nname.replace("<UDIM>", str(tp.tile))
         if skip_existing and hp.exists() and np_.exists():
             continue
-        height, normal = _compose_tile(tp, heights)
-        if not (np.all(np.isfinite(height)) and np.all(np.isfinite(normal))):
+        height, _ = _compose_height(tp, heights)
+        win = _window_normals(tp, height)
+        if (len(tp.union) and not np.all(np.isfinite(height.reshape(-1)[tp.union]))) or (
+                win is not None and not np.all(np.isfinite(win))):
             raise WrinkleError("non-finite texture values (refusing to write NaN)",
-                               prim=plan.path, frame=t if t is not None else 0.0)
+                               prim=plan.path, frame=frame)
         _write_image(hp, height, "height", ext, plan.png_range)
-        _write_image(np_, normal, "normal", ext, plan.png_range)
+        normal = tp.base_normal
+        if win is None:
+            _write_image(np_, normal, "normal", ext, plan.png_range)
+            continue
+        y0, y1, x0, x1 = tp.window
+        nf = normal.reshape(-1, 3)
+        saved_win = normal[y0:y1, x0:x1].copy()
+        saved_pad = nf[tp.win_pad_dst].copy()
+        try:
+            normal[y0:y1, x0:x1] = win
+            if len(tp.win_pad_dst):
+                nf[tp.win_pad_dst] = nf[tp.win_pad_src]
+            _write_image(np_, normal, "normal", ext, plan.png_range)
+        finally:
+            normal[y0:y1, x0:x1] = saved_win
+            nf[tp.win_pad_dst] = saved_pad
     return hname, nname
 
 
@@ -662,10 +712,14 @@ def _build_plan(prim, md, rest: np.ndarray, res: int, fmt: str, tex_dir: Path,
             inwin = inwin.reshape(-1)
             dst = np.flatnonzero((pad_src != np.arange(res * res)) & inwin[pad_src])
             tp.win_pad_dst, tp.win_pad_src = dst, pad_src[dst]
+        _finish_plan(tp)
         # base normal: static curves at their static height, expressive at 0
         height, _ = _compose_height(tp, static_h)
         nrm_img = _height_to_normal(height, ts)
         tp.base_normal = nrm_img.reshape(-1, 3)[pad_src].reshape(res, res, 3)
+        if not (np.all(np.isfinite(height)) and np.all(np.isfinite(tp.base_normal))):
+            raise WrinkleError("non-finite static texture values (refusing to write NaN)",
+                               prim=md.path)
         tile_plans.append(tp)
     plan = MeshPlan(path=md.path, name=md.name, tex_dir=str(tex_dir), fmt=fmt,
                     tiles=tile_plans, curves=curves, png_range=max_range)
@@ -690,6 +744,9 @@ class ProcessSummary:
         validation_errors: UsdValidation errors the output adds (empty when clean).
         input_validation_errors: errors the input already had (reported only).
         meshes: processed mesh paths.
+        curve_heights: ``{(mesh, curve): (T,) largest height per frame}``.
+        timings: seconds spent in "plan" (static, once), "strain" (pass 1),
+            "bake" (textures) and "layer" (writing + validation).
     """
 
     output: Path | None
@@ -701,6 +758,7 @@ class ProcessSummary:
     input_validation_errors: list[str] = field(default_factory=list)
     meshes: list[str] = field(default_factory=list)
     curve_heights: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
 
 
 # ----------------------------------------------------------------------------------
@@ -841,6 +899,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     warned: set = set()
 
     # ---- static plans ----------------------------------------------------------
+    clock = _time.perf_counter()
     deformers, plans, mds, probes, analyzers, guides = [], [], [], [], [], []
     for prim in mesh_prims:
         d = Deformer(prim)
@@ -874,6 +933,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         summary.meshes.append(md.path)
 
     times = _frame_times(stage, deformers, frames, mds[0].path)
+    summary.timings["plan"] = _time.perf_counter() - clock
+    clock = _time.perf_counter()
     static = times == [None]
     summary.frames = list(times)
 
@@ -954,6 +1015,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
             summary.max_heights[key] = float(curve_h[mi][ci].max()) if n_frames else 0.0
             summary.curve_heights[key] = curve_h[mi][ci].max(axis=1).copy()
 
+    summary.timings["strain"] = _time.perf_counter() - clock
     # ---- pass 2: textures ---------------------------------------------------------
     names: list[list[tuple[str, str]]] = [[("", "")] * n_frames for _ in plans]
     work = [(fi, t, [[curve_h[mi][ci][fi] for ci in range(len(p.curves))]
@@ -1008,6 +1070,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                                            attr=str(p), frame=t if t is not None else 0.0)
                     summary.textures.append(p)
 
+    summary.timings["bake"] = _time.perf_counter() - t0
+    clock = _time.perf_counter()
     # ---- layer: asset paths, heights, save ------------------------------------------
     if layer is not None:
         out_dir = out_path.parent
@@ -1033,6 +1097,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                 log.warning("validation (already in the input): %s", line)
             for line in summary.validation_errors:
                 log.error("validation: %s", line)
+    summary.timings["layer"] = _time.perf_counter() - clock
     return summary
 
 

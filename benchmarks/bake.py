@@ -1,0 +1,78 @@
+"""Per-frame texture bake at 2048² and 4096², as a ratio to OpenImageIO writing the
+same images alone (issue #5, DESIGN §9: target ≤ 1.5).
+
+The per-frame bake is what ``process`` does for every frame after the static plan
+is built: compose height = base + bulge bands scaled by the frame's heights,
+recompute the normal map inside the bands' window, pad, and write the height
+(EXR float) and normal (EXR half) images atomically. The baseline writes the very
+same two arrays with the same OpenImageIO settings (zip EXR) and nothing else.
+
+Run: ``.venv/bin/python benchmarks/bake.py [SIZES...]`` (default 2048 4096).
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import usdskin_wrinkles  # noqa: F401  (schema plugin first)
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "examples"))
+
+
+def best(fn, repeats: int = 5) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main(sizes: list[int]) -> None:
+    import forehead
+    from pxr import Usd
+
+    from usdskin_wrinkles import process as proc
+    from usdskin_wrinkles.stageio.deform import Deformer
+    from usdskin_wrinkles.stageio.mesh_data import read_mesh
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        src = forehead.build(tmp / "in", frames=24, resolution=256)
+        stage = Usd.Stage.Open(str(src))
+        prim = stage.GetPrimAtPath("/Forehead/Skin")
+        prim.GetAttribute("skinWrinkles:micro:levels").Set(1)
+        d = Deformer(prim)
+        rest = d.rest_points()
+        md = read_mesh(prim, rest_points=rest)
+        for res in sizes:
+            out = tmp / f"tex{res}"
+            out.mkdir()
+            t0 = time.perf_counter()
+            plan, curves3 = proc._build_plan(prim, md, rest, res, "exr", out, set())
+            t_plan = time.perf_counter() - t0
+            rng = np.random.default_rng(0)
+            heights = [np.full(len(c.uv), 0.08) * (1 + 0.1 * rng.uniform(size=len(c.uv)))
+                       for c in plan.curves]
+            height, normal = proc._compose_tile(plan.tiles[0], heights)
+            t_bake = best(lambda: proc.bake_frame(plan, 12.0, heights))  # noqa: B023
+            t_compose = best(lambda: proc._compose_tile(plan.tiles[0], heights))  # noqa: B023
+
+            def write_only() -> None:
+                proc._write_image(out / "h.exr", height, "height", "exr", 1.0)  # noqa: B023
+                proc._write_image(out / "n.exr", normal, "normal", "exr", 1.0)  # noqa: B023
+
+            t_write = best(write_only)
+            print(f"{res}x{res}: plan (once) {t_plan:.2f} s; per frame: bake {t_bake*1e3:.0f} ms "
+                  f"(compose+normals {t_compose*1e3:.0f} ms), OIIO write alone "
+                  f"{t_write*1e3:.0f} ms -> ratio {t_bake / t_write:.2f} (target <= 1.5)")
+
+
+if __name__ == "__main__":
+    main([int(a) for a in sys.argv[1:]] or [2048, 4096])

@@ -1,0 +1,98 @@
+"""End-to-end wall time of ``process`` on CesiumMan's 48-frame UsdSkel walk at 1024²,
+with ``--jobs 1`` and ``--jobs 2`` (issue #5).
+
+CesiumMan comes from the real assets (``$SKIN_WRINKLES_TEST_ASSETS``, default
+``../shared/assets``). A wrapper layer sublayers the untouched ``CesiumMan.usdz``
+and applies ``SkinWrinklesAPI`` with an expressive curve behind the left knee (as in
+``tests/test_real_assets.py``).
+
+Run: ``.venv/bin/python benchmarks/cesiumman.py [RESOLUTION]``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import usdskin_wrinkles  # noqa: F401  (schema plugin first)
+
+REPO = Path(__file__).resolve().parent.parent
+MESH = "/CesiumMan/Geom/Z_UP/Armature/Skeleton_torso_joint_1_3/Cesium_Man_2"
+
+
+def wrapper(usdz: Path, out: Path) -> Path:
+    from pxr import Sdf, Usd, Vt
+
+    from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
+    from usdskin_wrinkles.stageio.deform import Deformer
+
+    layer = Sdf.Layer.CreateNew(str(out))
+    layer.subLayerPaths.append(str(usdz))
+    src = Sdf.Layer.FindOrOpen(str(usdz))
+    for key in ("upAxis", "metersPerUnit", "timeCodesPerSecond", "startTimeCode",
+                "endTimeCode", "defaultPrim"):
+        if src.pseudoRoot.HasInfo(key):
+            layer.pseudoRoot.SetInfo(key, src.pseudoRoot.GetInfo(key))
+    layer.Save()
+    stage = Usd.Stage.Open(layer)
+    prim = stage.GetPrimAtPath(MESH)
+    rest = Deformer(prim).rest_points()
+    ring = rest[(np.abs(rest[:, 2] - 0.352) < 0.02) & (np.abs(rest[:, 1] - 0.082) < 0.07)]
+    back = ring[ring[:, 0] < np.percentile(ring[:, 0], 25)]
+    pts = back[np.argsort(back[:, 1])][np.linspace(0, len(back) - 1, 4).astype(int)]
+    api = SkinWrinklesAPI.Apply(prim)
+    api.CreateMicroLevelsAttr(2)
+    api.CreateMicroCellSizeAttr(0.01)
+    api.CreateMicroRidgeHeightAttr(0.0005)
+    c = SkinWrinkleCurveAPI.Apply(prim, "kneeBack")
+    c.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    c.CreateTypeAttr("expressive")
+    c.CreateBandSizeAttr(0.03)
+    c.CreateDepthAttr(0.001)
+    c.CreateBulgeHeightAttr(0.01)
+    stage.GetRootLayer().Save()
+    return out
+
+
+def tree_digest(root: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.exr")):
+        h.update(p.relative_to(root).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def main(res: int) -> None:
+    from usdskin_wrinkles.process import process_stage
+
+    assets = Path(os.environ.get("SKIN_WRINKLES_TEST_ASSETS", REPO.parent / "shared" / "assets"))
+    usdz = assets / "CesiumMan_usdz" / "CesiumMan.usdz"
+    if not usdz.is_file():
+        print(f"skipped: {usdz} not found (set SKIN_WRINKLES_TEST_ASSETS)")
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        src = wrapper(usdz, tmp / "cesium.usda")
+        digests = []
+        for jobs in (1, 2):
+            out = tmp / f"jobs{jobs}"
+            out.mkdir()
+            t0 = time.perf_counter()
+            s = process_stage(src, out / "out.usda", resolution=res, jobs=jobs, validate=False)
+            wall = time.perf_counter() - t0
+            digests.append(tree_digest(out))
+            print(f"CesiumMan {len(s.frames)} frames at {res}x{res}, --jobs {jobs}: "
+                  f"{wall:.1f} s wall ({wall / len(s.frames) * 1e3:.0f} ms/frame), "
+                  f"max knee bulge {max(s.max_heights.values()):.4g} m; "
+                  + ", ".join(f"{k} {v:.1f} s" for k, v in s.timings.items()))
+        print("textures identical for --jobs 1 and 2:", digests[0] == digests[1])
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1024)
