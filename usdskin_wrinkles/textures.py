@@ -191,7 +191,9 @@ def _write(path: str | os.PathLike, pixels: np.ndarray, fmt: str,
     p = Path(path)
     check_writable(p)
     px = np.ascontiguousarray(pixels)
-    nch = 1 if px.ndim == 2 else px.shape[2]
+    if px.ndim == 2:  # OIIO's binding wants (H, W, C)
+        px = px.reshape(px.shape[0], px.shape[1], 1)
+    nch = px.shape[2]
     spec = oiio.ImageSpec(px.shape[1], px.shape[0], nch, fmt)
     if nch == 1:
         spec.channelnames = ("Y",)
