@@ -358,19 +358,23 @@ def test_jobs_give_byte_identical_outputs(tmp_path):
 
 
 def test_farm_chunks_then_merge_equal_one_run(tmp_path):
+    """Chunks (textures only) + a final --reuse-textures run == one run, with smoothing."""
     src = forehead.build(tmp_path / "in", frames=4, resolution=32)
     one = tmp_path / "one"
     one.mkdir()
-    process_stage(src, one / "out.usda", resolution=32, validate=False)
+    process_stage(src, one / "out.usda", resolution=32, validate=False, smooth=3)
     farm = tmp_path / "farm"
     farm.mkdir()
     tex = farm / "out_textures"
-    process_stage(src, None, textures_dir=tex, frames="0:1", resolution=32, write_layer=False)
-    process_stage(src, None, textures_dir=tex, frames="2:4", resolution=32, write_layer=False)
+    process_stage(src, None, textures_dir=tex, frames="0:1", resolution=32, write_layer=False,
+                  smooth=3)
+    process_stage(src, None, textures_dir=tex, frames="2:4", resolution=32, write_layer=False,
+                  smooth=3)
     assert not (farm / "out.usda").exists()
     stamp = {p: p.stat().st_mtime_ns for p in tex.rglob("*.exr")}
     assert len(stamp) == 10
-    process_stage(src, farm / "out.usda", resolution=32, reuse_textures=True, validate=False)
+    process_stage(src, farm / "out.usda", resolution=32, reuse_textures=True, validate=False,
+                  smooth=3)
     assert {p: p.stat().st_mtime_ns for p in tex.rglob("*.exr")} == stamp  # reused
     for p in (one / "out_textures").rglob("*.exr"):
         assert digest(p) == digest(tex / p.relative_to(one / "out_textures"))

@@ -833,6 +833,20 @@ def _frame_times(stage, deformers, frames_spec, prim_for_error: str) -> list:
     return [float(a + i * step) for i in range(n)]
 
 
+def _pass1_times(times: list, deformers, smooth: int) -> tuple[list, int]:
+    """Frames visited by pass 1 and the index of the first requested frame in them."""
+    if not smooth or smooth <= 1 or times == [None]:
+        return list(times), 0
+    animated = sorted({t for d in deformers for t in d.animated_times()})
+    lo, hi = animated[0], animated[-1]
+    step = (times[1] - times[0]) if len(times) > 1 else 1.0
+    half = smooth // 2
+    before = [times[0] - k * step for k in range(half, 0, -1) if times[0] - k * step >= lo - 1e-9]
+    after = [times[-1] + k * step for k in range(1, half + 1)
+             if times[-1] + k * step <= hi + 1e-9]
+    return before + list(times) + after, len(before)
+
+
 def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A002
                   resolution: int | None = None, fmt: str = "exr", prims=None,
                   jobs: int = 1, smooth: int = 0, write_layer: bool = True,
@@ -972,12 +986,18 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
             mouts.append(mo)
 
     # ---- pass 1: strains and curve heights over frames (streaming) ------------------
+    # With temporal smoothing, pass 1 also visits half a window of frames beyond the
+    # requested range (inside the animated range), so that farm chunks smooth exactly
+    # like one run over all frames.
+    ptimes, first_kept = _pass1_times(times, deformers, smooth)
+    n_pass = len(ptimes)
     n_frames = len(times)
-    curve_h = [[np.zeros((n_frames, len(c.uv)), np.float32) for c in p.curves] for p in plans]
-    curve_s = [[np.zeros((n_frames, len(c.uv)), np.float32) for c in p.curves] for p in plans]
-    prog1 = _Progress(n_frames, quiet, "strain")
+    kept = range(first_kept, first_kept + n_frames)
+    curve_h = [[np.zeros((n_pass, len(c.uv)), np.float32) for c in p.curves] for p in plans]
+    curve_s = [[np.zeros((n_pass, len(c.uv)), np.float32) for c in p.curves] for p in plans]
+    prog1 = _Progress(n_pass, quiet, "strain")
     for mi, (d, plan, md, an) in enumerate(zip(deformers, plans, mds, analyzers, strict=True)):
-        for fi, (t, pts) in enumerate(d.frames(times)):
+        for fi, (t, pts) in enumerate(d.frames(ptimes)):
             for ci, c in enumerate(plan.curves):
                 probe = probes[mi][ci]
                 if probe is None:
@@ -987,7 +1007,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                 curve_s[mi][ci][fi] = lam - 1.0
                 curve_h[mi][ci][fi] = bulge_height(lam, c.band_size, c.gain, c.threshold,
                                                    c.bulge_height)
-            if layer is not None and not static:
+            if layer is not None and not static and fi in kept:
                 res_ = an.analyze(pts)
                 area = an.area
                 strain_p = md.tri_to_face(res_.principal, area)
@@ -1011,6 +1031,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         for ci, c in enumerate(plan.curves):
             if smooth and smooth > 1 and c.kind == "expressive" and not static:
                 curve_h[mi][ci] = smooth_over_frames(curve_h[mi][ci], smooth).astype(np.float32)
+            curve_h[mi][ci] = curve_h[mi][ci][first_kept:first_kept + n_frames]
+            curve_s[mi][ci] = curve_s[mi][ci][first_kept:first_kept + n_frames]
             key = (plan.path, c.name)
             summary.max_heights[key] = float(curve_h[mi][ci].max()) if n_frames else 0.0
             summary.curve_heights[key] = curve_h[mi][ci].max(axis=1).copy()
