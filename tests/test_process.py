@@ -187,6 +187,14 @@ def test_png_normal_maps_get_scale_and_bias(tmp_path):
     assert tuple(ntex.GetInput("scale").Get()) == (2, 2, 2, 1)
     assert tuple(ntex.GetInput("bias").Get()) == (-1, -1, -1, 0)
     assert ntex.GetInput("sourceColorSpace").Get() == "raw"
+    htex = UsdShade.Shader(stage.GetPrimAtPath("/World/Looks/Mat/skinWrinkles_heightTex"))
+    sc, bi = htex.GetInput("scale").Get()[0], htex.GetInput("bias").Get()[0]
+    hp = read(tmp_path / "out_textures" / "Patch" / "height.png")[..., 0] * sc + bi
+    # the material's scale/bias decode the 16-bit PNG to the heights of an EXR bake
+    process_stage(src, tmp_path / "exr.usda", resolution=RES, validate=False)
+    he = read(tmp_path / "exr_textures" / "Patch" / "height.exr")[..., 0]
+    assert np.allclose(hp, he, atol=sc / 65535.0)
+    assert hp.min() < -0.01 and hp.max() > 0.04
     n = read(tmp_path / "out_textures" / "Patch" / "normal.png")
     assert n.shape == (RES, RES, 3)
     flat = n[2, 2] * 2 - 1  # far from the curve: (0, 0, 1)

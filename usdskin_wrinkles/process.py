@@ -961,7 +961,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         layer = OutputLayer(in_path, out_path, stage)
         taken: set[str] = set()
         for prim, md, plan in zip(mesh_prims, mds, plans, strict=True):
-            mo = layer.setup_material(prim, md.uv_primvar, fmt, taken)
+            mo = layer.setup_material(prim, md.uv_primvar, fmt, taken, plan.png_range)
             if md.projected:
                 from .stageio.mesh_data import project_uv
 

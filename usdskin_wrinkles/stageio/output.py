@@ -144,9 +144,13 @@ class OutputLayer:
         return spec
 
     # -- material --------------------------------------------------------------------
-    def setup_material(self, mesh_prim, uv_primvar: str, fmt: str, taken: set[str]
-                       ) -> MeshOutput:
-        """Connect (or create) the PreviewSurface material of a mesh; see module doc."""
+    def setup_material(self, mesh_prim, uv_primvar: str, fmt: str, taken: set[str],
+                       height_range: float = 1.0) -> MeshOutput:
+        """Connect (or create) the PreviewSurface material of a mesh; see module doc.
+
+        ``height_range`` A: 16-bit PNG heights store ``(h + A) / 2A``, undone by the
+        height texture's scale and bias.
+        """
         from pxr import Sdf, UsdShade
 
         out = MeshOutput(mesh_path=str(mesh_prim.GetPath()))
@@ -207,6 +211,11 @@ class OutputLayer:
             ntex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set((2.0, 2.0, 2.0, 1.0))
             ntex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set((-1.0, -1.0, -1.0, 0.0))
         ntex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+        if fmt == "png":
+            a = float(height_range)
+            htex = texs["height"]
+            htex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set((2 * a, 2 * a, 2 * a, 1.0))
+            htex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set((-a, -a, -a, 0.0))
         texs["height"].CreateOutput("r", Sdf.ValueTypeNames.Float)
         surface.CreateInput("normal", Sdf.ValueTypeNames.Normal3f).ConnectToSource(
             ntex.ConnectableAPI(), "rgb")
