@@ -533,7 +533,12 @@ def test_planar_projection_authors_uvs(tmp_path):
     no_errors(s)
     stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
     st = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath("/World/Patch")).GetPrimvar("st")
-    assert st and len(st.Get()) == 21 * 21
+    assert st and st.GetInterpolation() == "faceVarying" and len(st.Get()) == 20 * 20 * 4
+    # planar along z of the flat patch: s, t follow x, y with one uniform scale
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Patch"))
+    pts = np.asarray(mesh.GetPointsAttr().Get())[np.asarray(mesh.GetFaceVertexIndicesAttr().Get())]
+    uv = np.asarray(st.Get())
+    assert np.allclose(uv, (pts[:, :2] - pts[:, :2].min(0)) / 4.0, atol=1e-6)
     src_stage = Usd.Stage.Open(str(src))
     src_st = UsdGeom.PrimvarsAPI(src_stage.GetPrimAtPath("/World/Patch")).GetPrimvar("st")
     assert not src_st  # authored in the output layer only

@@ -308,3 +308,27 @@ def test_skinned_points_match_bake_skinning_pixar_assets(assets_dir, name):
     path = assets_dir / "OpenUSD_skel" / name
     stage = Usd.Stage.Open(str(path))
     _check_against_bake(stage)
+
+
+def test_cylindrical_projection_unwraps_the_seam():
+    stage = Usd.Stage.CreateInMemory()
+    n, m = 16, 4
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pts = np.array([[np.cos(a), np.sin(a), z] for z in np.linspace(0, 2, m) for a in ang])
+    counts, idx = [], []
+    for r in range(m - 1):
+        for k in range(n):
+            a, b = r * n + k, r * n + (k + 1) % n
+            counts.append(4)
+            idx += [a, b, b + n, a + n]
+    mesh = UsdGeom.Mesh.Define(stage, "/Cyl")
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(counts)
+    mesh.CreateFaceVertexIndicesAttr(idx)
+    md = read_mesh(mesh.GetPrim(), projection="cylindrical", projection_axis="z")
+    s = md.uv[..., 0]
+    assert np.all(s.max(1) - s.min(1) < 0.2)  # no triangle spans the seam
+    assert np.all((md.uv >= 0) & (md.uv <= 1))
+    # t follows the height along the axis
+    z = pts[md.tris][..., 2]
+    assert np.allclose(md.uv[..., 1], z / 2.0)

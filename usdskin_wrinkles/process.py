@@ -963,13 +963,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         for prim, md, plan in zip(mesh_prims, mds, plans, strict=True):
             mo = layer.setup_material(prim, md.uv_primvar, fmt, taken, plan.png_range)
             if md.projected:
-                from .stageio.mesh_data import project_uv
-
-                proj = str(_attr(prim, "skinWrinkles:projection", "planar"))
-                axis = str(_attr(prim, "skinWrinkles:projectionAxis", "z"))
-                layer.set_projected_uv(md.path, md.uv_primvar,
-                                       project_uv(deformers[mds.index(md)].rest_points(),
-                                                  proj, axis))
+                layer.set_projected_uv(md.path, md.uv_primvar, md.face_varying_uv())
             for c in plan.curves:
                 layer.set_polyline(md.path, c.name, c.uv)
             mo.curve_names = [c.name for c in plan.curves]

@@ -72,6 +72,12 @@ class MeshData:
         """Number of USD polygons."""
         return int(self.face_counts.shape[0])
 
+    def face_varying_uv(self) -> np.ndarray:
+        """``(N, 2)`` UV per face-vertex (USD corner order) from the per-triangle UVs."""
+        out = np.zeros((len(self.face_indices), 2))
+        out[self.tri_corner.reshape(-1)] = self.uv.reshape(-1, 2)
+        return out
+
     @property
     def welded_tris(self) -> np.ndarray:
         """``(F, 3)`` triangles over welded (representative) vertices."""
@@ -299,7 +305,16 @@ def read_mesh(prim, uv_primvar: str | None = None, projection: str | None = None
             )
     elif proj in ("planar", "cylindrical"):
         base = points if rest_points is None else np.asarray(rest_points, np.float64)
-        uv = project_uv(base, proj, axis)[tris]
+        try:
+            if proj == "cylindrical":
+                from ..macro import cylindrical_projection
+
+                # per corner, with the triangles that straddle the seam unwrapped
+                uv = np.asarray(cylindrical_projection(base, axis, faces=tris), np.float64)
+            else:
+                uv = project_uv(base, proj, axis)[tris]
+        except ValueError as exc:
+            raise WrinkleError(str(exc), prim=path, attr="skinWrinkles:projection") from None
         projected = True
     else:
         raise WrinkleError(f"unknown projection {proj!r}", prim=path,

@@ -229,14 +229,15 @@ class OutputLayer:
         return out
 
     # -- static opinions ---------------------------------------------------------------
-    def set_projected_uv(self, mesh_path: str, name: str, uv_per_vertex: np.ndarray) -> None:
-        """Author projected UVs ``(V, 2)`` as the vertex primvar ``primvars:<name>``."""
+    def set_projected_uv(self, mesh_path: str, name: str, uv_face_varying: np.ndarray) -> None:
+        """Author projected UVs ``(N, 2)`` (one per face-vertex) as the faceVarying
+        primvar ``primvars:<name>`` (faceVarying keeps a cylindrical seam split)."""
         from pxr import Sdf, UsdGeom, Vt
 
         prim = self.stage.GetPrimAtPath(mesh_path)
         pv = UsdGeom.PrimvarsAPI(prim).CreatePrimvar(name, Sdf.ValueTypeNames.TexCoord2fArray,
-                                                    UsdGeom.Tokens.vertex)
-        pv.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uv_per_vertex, np.float32)))
+                                                    UsdGeom.Tokens.faceVarying)
+        pv.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uv_face_varying, np.float32)))
 
     def set_polyline(self, mesh_path: str, curve: str, uv_polyline: np.ndarray) -> None:
         """Author ``skinWrinkles:curve:<curve>:polyline`` (texture space, once)."""
