@@ -409,11 +409,11 @@ def test_interrupted_run_leaves_no_layer(tmp_path, monkeypatch):
 
 
 def test_sigterm_mid_frames_never_leaves_a_dangling_layer(tmp_path):
-    src = forehead.build(tmp_path / "in", frames=24, resolution=128)
+    src = forehead.build(tmp_path / "in", frames=24, resolution=384)
     out = tmp_path / "out.usda"
     env = dict(os.environ)
     p = subprocess.Popen([sys.executable, "-m", "usdskin_wrinkles", "-q", "process", str(src),
-                          "-o", str(out), "--resolution", "128"], env=env,
+                          "-o", str(out)], env=env,
                          stderr=subprocess.PIPE)
     tdir = tmp_path / "out_textures" / "Skin"
     deadline = time.time() + 60
@@ -433,6 +433,7 @@ def test_sigterm_mid_frames_never_leaves_a_dangling_layer(tmp_path):
     else:
         assert p.returncode != 0
         assert not (tmp_path / "out.data.usdc").exists()
+        print("interrupted after", len(list(tdir.glob("height.*.exr"))), "frames")
 
 
 # ---------------------------------------------------------------------------------
