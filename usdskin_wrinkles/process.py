@@ -798,14 +798,14 @@ def _select_meshes(stage, prims) -> list:
             if p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
 
 
-def _check_texture_dir(tex_root: Path) -> None:
+def _check_texture_dir(tex_root: Path, what: str = "texture directory") -> None:
     try:
         tex_root.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".write-test.", dir=tex_root)
         os.close(fd)
         os.unlink(tmp)
     except OSError as exc:
-        raise WrinkleError(f"texture directory is not writable ({exc.strerror})",
+        raise WrinkleError(f"{what} is not writable ({exc.strerror})",
                            attr=str(tex_root)) from None
 
 
@@ -901,6 +901,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         textures_dir = out_path.with_name(out_path.stem + "_textures")
     tex_root = Path(textures_dir).resolve()
     _check_texture_dir(tex_root)
+    if out_path is not None and write_layer:
+        _check_texture_dir(out_path.parent, what="output folder")
 
     stage = Usd.Stage.Open(str(in_path))
     if stage is None:
