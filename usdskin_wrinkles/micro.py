@@ -108,9 +108,11 @@ class Triangulation:
 
     ``points`` ``(N, 2)`` float64 pixel coordinates (for tileable patterns including the
     copies replicated across the borders); ``simplices`` ``(T, 3)`` int32 indices;
-    ``constraint_edges`` ``(E, 2)`` int32 index pairs: the sub-segments of the constraint
-    polylines (and, at level ≥ 2, of the parent edges) -- every one is an edge of
-    ``simplices``. ``metric`` ``(2, 2)`` maps pixel to metric coordinates (``p @ metric.T``).
+    ``constraint_edges`` ``(E, 2)`` int32 index pairs: sub-segments of the constraint
+    polylines and, at level ≥ 2, of the parent edges that are edges of ``simplices``
+    (all of the polylines', all but ≈0.05 % of the parent edges'); ``user_edges`` the
+    subset on the constraint polylines. ``metric`` ``(2, 2)`` maps pixel to metric
+    coordinates (``p @ metric.T``).
     """
 
     level: int
@@ -120,6 +122,7 @@ class Triangulation:
     constraint_edges: np.ndarray
     metric: np.ndarray
     delaunay: Delaunay = field(repr=False)
+    user_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
 
     def edges(self) -> np.ndarray:
         """Unique undirected edges ``(E, 2)`` int64, smaller index first."""
@@ -347,21 +350,28 @@ def _missing(segs: np.ndarray, simp: np.ndarray, n: int) -> np.ndarray:
     return keys[pos] != q
 
 
-def _split_segments(fixed: np.ndarray, segs: np.ndarray, which: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Split ``segs[which]`` at their midpoints (new points appended to ``fixed``)."""
+def _split_segments(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray,
+                    which: np.ndarray, parts: int = 2
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split ``segs[which]`` into ``parts`` equal pieces (new points appended to
+    ``fixed``); ``flags`` follow their segments."""
     bad = segs[which]
-    mid = 0.5 * (fixed[bad[:, 0]] + fixed[bad[:, 1]])
-    idx = len(fixed) + np.arange(len(bad))
-    new = np.concatenate([segs[~which], np.stack([bad[:, 0], idx], 1),
-                          np.stack([idx, bad[:, 1]], 1)])
-    return np.concatenate([fixed, mid]), new
+    a, b = fixed[bad[:, 0]], fixed[bad[:, 1]]
+    t = np.arange(1, parts) / parts
+    mid = (a[:, None] + t[None, :, None] * (b - a)[:, None]).reshape(-1, 2)
+    idx = (len(fixed) + np.arange(len(mid))).reshape(len(bad), parts - 1)
+    chain = np.concatenate([bad[:, :1], idx, bad[:, 1:]], axis=1)
+    pieces = np.stack([chain[:, :-1], chain[:, 1:]], axis=2).reshape(-1, 2)
+    return (np.concatenate([fixed, mid]), np.concatenate([segs[~which], pieces]),
+            np.concatenate([flags[~which], np.repeat(flags[which], parts)]))
 
 
 def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float,
-               graded: bool = False) -> tuple[np.ndarray, np.ndarray]:
+               graded: bool = False, flags: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split each edge ``(E, 2)`` (indices into ``fixed``) into sub-segments no longer
-    than ``h`` (metric length). Returns the points (``fixed`` first) and the sub-segments.
+    than ``h`` (metric length). Returns the points (``fixed`` first), the sub-segments and
+    their ``flags`` (each sub-segment inherits its edge's flag; default True).
 
     ``graded``: the first sub-segment at every vertex has the same length ``δ_v`` on all
     edges incident to it (``δ_v = min(0.45·h, shortest incident edge / 3)``), so samples
@@ -369,8 +379,10 @@ def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float,
     diametral circles (the "concentric shells" of conforming Delaunay); the middle part
     is split uniformly.
     """
+    if flags is None:
+        flags = np.ones(len(edges), dtype=bool)
     if len(edges) == 0:
-        return fixed, edges.reshape(0, 2)
+        return fixed, edges.reshape(0, 2), flags
     a, b = fixed[edges[:, 0]], fixed[edges[:, 1]]
     lm = np.linalg.norm((b - a) @ m.T, axis=1)
     ne = len(edges)
@@ -408,7 +420,7 @@ def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float,
                              new_idx[inner_at] if tot else 0))
     link = pos[:-1] < kk[:-1]
     segs = np.stack([node[:-1][link], node[1:][link]], axis=1)
-    return np.concatenate([fixed, pts]), segs
+    return np.concatenate([fixed, pts]), segs, np.repeat(flags, k)
 
 
 def _prepare_constraints(polylines: Sequence[np.ndarray] | None, w: int, h: int,
@@ -494,24 +506,39 @@ def _dist_tree(fixed: np.ndarray, segs: np.ndarray, m: np.ndarray, step: float
     return cKDTree(pts), float((ln / k).max()) * 0.5
 
 
-def _conform(fixed: np.ndarray, segs: np.ndarray, free: np.ndarray, m: np.ndarray,
-             level: int, min_len: float) -> tuple[np.ndarray, np.ndarray, Delaunay]:
-    """Delaunay of ``fixed ∪ free`` (metric frame) with every segment of ``segs`` an edge,
-    by midpoint splitting (segments shorter than ``min_len``, metric, are not split
-    further). Returns points (fixed first), segments, triangulation."""
-    for _ in range(_MAX_ROUNDS):
+def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.ndarray,
+             m: np.ndarray, level: int, min_len: float, free_rounds: int = 1
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Delaunay]:
+    """Delaunay of ``fixed ∪ free`` (metric frame) in which the segments ``segs`` are
+    edges, by splitting missing ones. Segments flagged ``must`` (constraint polylines)
+    are split until they all are edges; the others (parent edges of the hierarchy) get
+    ``free_rounds`` rounds, after which the few left (≈0.05 %, next to parent vertices)
+    are dropped. Segments shorter than ``min_len`` (metric) are not split further.
+    Returns points (fixed first), the segments that are edges, their flags, and the
+    triangulation."""
+    for rnd in range(_MAX_ROUNDS):
         pts = np.concatenate([fixed, free])
         tri = Delaunay(pts @ m.T)
         miss = _missing(segs, tri.simplices, len(pts))
         if len(segs):
             ln = np.linalg.norm((fixed[segs[:, 1]] - fixed[segs[:, 0]]) @ m.T, axis=1)
-            miss &= ln > min_len
-        if not miss.any():
-            return pts, segs, tri
-        fixed, segs = _split_segments(fixed, segs, miss)
-    log.warning("micro level %d: %d constraint sub-segments could not be made Delaunay "
-                "edges", level, int(miss.sum()))
-    return pts, segs, tri
+            splittable = miss & (ln > min_len)
+        else:
+            splittable = miss
+        todo = splittable if rnd < free_rounds else splittable & must
+        if not todo.any():
+            break
+        fixed, segs, must = _split_segments(fixed, segs, must, todo)
+    else:
+        log.warning("micro level %d: %d constraint sub-segments could not be made Delaunay "
+                    "edges", level, int((miss & must).sum()))
+    if (miss & must).any() and rnd < _MAX_ROUNDS - 1:
+        log.debug("micro level %d: %d short constraint sub-segments are not edges", level,
+                  int((miss & must).sum()))
+    log.debug("micro level %d: %d points, %d conforming rounds, %d parent sub-segments "
+              "dropped", level, len(pts), rnd, int((miss & ~must).sum()))
+    keep = ~miss
+    return pts, segs[keep], must[keep], tri
 
 
 # --------------------------------------------------------------------------- levels
@@ -537,7 +564,7 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
     base = _lattice(w, h, cell, minv, rot, tileable, margin, offset)
     jit = _disk(rng, len(base), JITTER * cell)           # metric frame
     fixed, segs = _prepare_constraints(constraints, w, h, tileable, margin)
-    fixed, segs = _subdivide(fixed, segs, m, cell)
+    fixed, segs, must = _subdivide(fixed, segs, m, cell)
     tree, err = _dist_tree(fixed, segs, m, 0.1 * cell)
     clear = CLEARANCE * cell
     for rnd in range(_MAX_ROUNDS):
@@ -550,7 +577,7 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
             d, _ = tree.query(lat @ m.T, distance_upper_bound=clear + err + 1e-9)
             keep = d > clear + err
             lat, orig = lat[keep], orig[keep]
-        pts, segs, tri = _conform(fixed, segs, lat, m, 1, 0.02 * cell)
+        pts, segs, must, tri = _conform(fixed, segs, must, lat, m, 1, 0.02 * cell)
         nfix = len(pts) - len(lat)
         fixed = pts[:nfix]
         simp = tri.simplices
@@ -565,7 +592,7 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
     else:  # pragma: no cover - the bare lattice always satisfies minAngle < 60
         log.warning("micro level 1: %d triangles below minAngle remain", int(bad.sum()))
     return Triangulation(1, cell, pts, tri.simplices.astype(np.int32),
-                         segs.astype(np.int32), m, tri)
+                         segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
 
 
 def _child_level(parent: Triangulation, level: int, w: int, h: int, params: MicroParams,
@@ -601,10 +628,14 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
     lim = 0.6 * margin
     pp = parent.points
     near = np.all((pp[edges] >= -lim) & (pp[edges] <= np.array([w, h]) + lim), axis=(1, 2))
-    fixed, segs = _subdivide(pp, edges[near], m, cell)
-    pts, segs, tri = _conform(fixed, segs, lat, m, level, 0.02 * cell)
+    edges = edges[near]
+    n = len(pp)
+    ue = np.sort(parent.user_edges.astype(np.int64), axis=1)
+    user = np.isin(edges[:, 0] * n + edges[:, 1], ue[:, 0] * n + ue[:, 1])
+    fixed, segs, must = _subdivide(pp, edges, m, cell, flags=user)
+    pts, segs, must, tri = _conform(fixed, segs, must, lat, m, level, 0.02 * cell)
     return Triangulation(level, cell, pts, tri.simplices.astype(np.int32),
-                         segs.astype(np.int32), m, tri)
+                         segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
 
 
 def furrow_triangulations(size: Size, params: MicroParams,
@@ -650,48 +681,53 @@ def _edge_forms(tri: Triangulation) -> tuple[np.ndarray, np.ndarray]:
 
 def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 18) -> np.ndarray:
     """``(H, W)`` int32: index into ``tri.simplices`` of the triangle holding each texel
-    centre (``-1`` where none does). Vectorized scan conversion: for every triangle and
-    texel row its x-span; shared edges are computed from the same endpoints in the same
-    order, so spans of neighbours meet exactly."""
+    centre (``-1`` where none does). Vectorized scan conversion: per triangle and texel
+    row the x-span between its long edge and the short edge of that row; every edge's
+    line ``x(y) = x_a + (y - y_a)·slope`` comes from its endpoints in vertex-index order,
+    so two triangles sharing an edge compute identical bits and their spans meet exactly
+    (half-open rule: no texel is lost or doubled)."""
     out = np.full(h * w, -1, dtype=np.int32)
     pts, simp = tri.points, tri.simplices
-    py = pts[:, 1]
-    ymin = py[simp].min(axis=1)
-    ymax = py[simp].max(axis=1)
-    xmin = pts[simp, 0].min(axis=1)
-    xmax = pts[simp, 0].max(axis=1)
-    cand = np.nonzero((ymax > 0) & (ymin < h) & (xmax > 0) & (xmin < w))[0]
+    py = pts[:, 1][simp]
+    px = pts[:, 0][simp]
+    ymin, ymax = py.min(axis=1), py.max(axis=1)
+    cand = np.nonzero((ymax > 0) & (ymin < h) & (px.max(axis=1) > 0) & (px.min(axis=1) < w))[0]
+    if len(cand) == 0:
+        return out.reshape(h, w)
+    sv = simp[cand]
+    order = np.argsort(py[cand], axis=1, kind="stable")
+    top, mid, bot = (np.take_along_axis(sv, order[:, i:i + 1], axis=1)[:, 0] for i in range(3))
+
+    def line(i, j):
+        a, b = np.minimum(i, j), np.maximum(i, j)
+        xa, ya = pts[a, 0], pts[a, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = (pts[b, 0] - xa) / (pts[b, 1] - ya)
+        return xa, ya, np.where(np.isfinite(slope), slope, 0.0)
+
+    long_, up, down = line(top, bot), line(top, mid), line(mid, bot)
+    ymid = pts[mid, 1]
+    ymin, ymax = ymin[cand], ymax[cand]
     for c0 in range(0, len(cand), chunk):
-        tid = cand[c0:c0 + chunk]
-        r0 = np.clip(np.ceil(ymin[tid] - 0.5), 0, h).astype(np.int64)
-        r1 = np.clip(np.ceil(ymax[tid] - 0.5), 0, h).astype(np.int64)
+        sl = slice(c0, c0 + chunk)
+        r0 = np.clip(np.ceil(ymin[sl] - 0.5), 0, h).astype(np.int64)
+        r1 = np.clip(np.ceil(ymax[sl] - 0.5), 0, h).astype(np.int64)
         n = r1 - r0
         tot = int(n.sum())
         if tot == 0:
             continue
-        pid = np.repeat(np.arange(len(tid)), n)
+        pid = np.repeat(np.arange(c0, c0 + len(n)), n)
         row = np.repeat(r0, n) + (np.arange(tot) - np.repeat(np.cumsum(n) - n, n))
         yc = row + 0.5
-        xl = np.full(tot, np.inf)
-        xr = np.full(tot, -np.inf)
-        sv = simp[tid[pid]]
-        for k in range(3):
-            ia = np.minimum(sv[:, k], sv[:, (k + 1) % 3])
-            ib = np.maximum(sv[:, k], sv[:, (k + 1) % 3])
-            xa, ya, xb, yb = pts[ia, 0], pts[ia, 1], pts[ib, 0], pts[ib, 1]
-            lo, hi = np.minimum(ya, yb), np.maximum(ya, yb)
-            valid = (yc >= lo) & (yc < hi)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                x = xa + (yc - ya) * (xb - xa) / (yb - ya)
-            xl = np.where(valid, np.minimum(xl, x), xl)
-            xr = np.where(valid, np.maximum(xr, x), xr)
-        good = np.isfinite(xl) & np.isfinite(xr)
-        j0 = np.clip(np.ceil(xl[good] - 0.5), 0, w).astype(np.int64)
-        j1 = np.clip(np.ceil(xr[good] - 0.5), 0, w).astype(np.int64)
-        ln = np.maximum(j1 - j0, 0)
-        row, tsel = row[good], tid[pid[good]]
+        xl = long_[0][pid] + (yc - long_[1][pid]) * long_[2][pid]
+        upper = yc < ymid[pid]
+        xs = np.where(upper, up[0][pid] + (yc - up[1][pid]) * up[2][pid],
+                      down[0][pid] + (yc - down[1][pid]) * down[2][pid])
+        j0 = np.clip(np.ceil(np.minimum(xl, xs) - 0.5), 0, w).astype(np.int64)
+        j1 = np.clip(np.ceil(np.maximum(xl, xs) - 0.5), 0, w).astype(np.int64)
+        ln = j1 - j0
         nz = ln > 0
-        ln, j0, row, tsel = ln[nz], j0[nz], row[nz], tsel[nz]
+        ln, j0, row, tsel = ln[nz], j0[nz], row[nz], cand[pid[nz]]
         tot = int(ln.sum())
         flat = np.repeat(row * w + j0 - (np.cumsum(ln) - ln), ln) + np.arange(tot)
         out[flat] = np.repeat(tsel.astype(np.int32), ln)

@@ -1,0 +1,85 @@
+"""Micro-structure benchmark (issue #3).
+
+Prints, for 2048² and 4096² at levels 1-3, the time of ``micro_height`` (triangulation
+and evaluation) as a ratio to one ``scipy.spatial.Delaunay.find_simplex`` call locating
+every texel centre in the level-1 triangulation of the same size, and the peak resident
+memory of each run (each configuration runs in its own process).
+
+    .venv/bin/python benchmarks/micro.py [--sizes 2048 4096] [--cell-size 32]
+
+Target: 4096² with 3 levels ≤ 8 passes, peak memory < 4 GiB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+
+
+def _child(mode: str, size: int, levels: int, cell: float, ratio: float) -> None:
+    import numpy as np
+
+    from usdskin_wrinkles.micro import MicroParams, furrow_triangulations, micro_height
+
+    p = MicroParams(levels=levels, cell_size=cell, level_ratio=ratio, seed=1)
+    if mode == "baseline":
+        tri = furrow_triangulations(size, MicroParams(levels=1, cell_size=cell, seed=1))[0]
+        yy, xx = np.mgrid[0:size, 0:size]
+        pts = np.stack([xx.ravel() + 0.5, yy.ravel() + 0.5], axis=1) @ tri.metric.T
+        del xx, yy
+        t0 = time.perf_counter()
+        s = tri.delaunay.find_simplex(pts)
+        dt = time.perf_counter() - t0
+        assert (s >= 0).all()
+        extra = {}
+    else:
+        t0 = time.perf_counter()
+        tris = furrow_triangulations(size, p)
+        t1 = time.perf_counter()
+        h = micro_height(size, p, triangulations=tris)
+        dt = time.perf_counter() - t0
+        extra = {"triangulate_s": t1 - t0, "evaluate_s": dt - (t1 - t0),
+                 "points": [len(t.points) for t in tris]}
+        assert h.shape == (size, size)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(json.dumps({"seconds": dt, "peak_bytes": rss, **extra}))
+
+
+def _run(mode: str, size: int, levels: int, cell: float, ratio: float) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--child", mode, str(size), str(levels),
+                          str(cell), str(ratio)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[2048, 4096])
+    ap.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--cell-size", type=float, default=32.0)
+    ap.add_argument("--level-ratio", type=float, default=0.5)
+    ap.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.child:
+        m, s, lv, c, r = a.child
+        _child(m, int(s), int(lv), float(c), float(r))
+        return
+    print(f"micro benchmark: cell {a.cell_size:g} texels, level ratio {a.level_ratio:g}")
+    print(f"{'size':>6} {'levels':>6} {'time s':>8} {'triang s':>8} {'eval s':>7} "
+          f"{'× find_simplex':>15} {'peak MiB':>9}")
+    for size in a.sizes:
+        base = _run("baseline", size, 1, a.cell_size, a.level_ratio)
+        print(f"{size:>6} {'-':>6} {base['seconds']:8.2f} {'':>8} {'':>7} "
+              f"{'1.00 (baseline)':>15} {base['peak_bytes'] / 2**20:9.0f}")
+        for lv in a.levels:
+            r = _run("micro", size, lv, a.cell_size, a.level_ratio)
+            print(f"{size:>6} {lv:>6} {r['seconds']:8.2f} {r['triangulate_s']:8.2f} "
+                  f"{r['evaluate_s']:7.2f} {r['seconds'] / base['seconds']:15.2f} "
+                  f"{r['peak_bytes'] / 2**20:9.0f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
