@@ -595,3 +595,54 @@ def test_errors_are_wrinkle_errors(tmp_path):
     src = patch_stage(tmp_path / "in.usda")
     with pytest.raises(WrinkleError):
         process_stage(src, src)
+
+
+def test_blend_shape_animation_drives_wrinkles(tmp_path):
+    """A UsdSkel blend shape that squashes the sheet across the curve by s = 0.7 at full
+    weight: heights follow l0² = l² + d² with l = λ·l0, λ = 1 − 0.3·weight."""
+    from pxr import UsdSkel
+
+    path = patch_stage(tmp_path / "bs.usda", kind="expressive", band=0.4)
+    stage = Usd.Stage.Open(str(path))
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(2)
+    stage.SetTimeCodesPerSecond(24)
+    root = stage.GetPrimAtPath("/World")
+    root.SetTypeName("SkelRoot")
+    skel = UsdSkel.Skeleton.Define(stage, "/World/Skel")
+    skel.CreateJointsAttr(["root"])
+    skel.CreateBindTransformsAttr([Gf.Matrix4d(1)])
+    skel.CreateRestTransformsAttr([Gf.Matrix4d(1)])
+    anim = UsdSkel.Animation.Define(stage, "/World/Skel/Anim")
+    anim.CreateJointsAttr(["root"])
+    anim.CreateTranslationsAttr([Gf.Vec3f(0)])
+    anim.CreateRotationsAttr([Gf.Quatf(1)])
+    anim.CreateScalesAttr([Gf.Vec3h(1, 1, 1)])
+    anim.CreateBlendShapesAttr(["squash"])
+    for t, w in ((0, 0.0), (1, 0.5), (2, 1.0)):
+        anim.CreateBlendShapeWeightsAttr().Set(Vt.FloatArray([w]), t)
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+        [anim.GetPath()])
+    mesh = stage.GetPrimAtPath("/World/Patch")
+    pts = np.asarray(UsdGeom.Mesh(mesh).GetPointsAttr().Get(), np.float64)
+    binding = UsdSkel.BindingAPI.Apply(mesh)
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    shape = UsdSkel.BlendShape.Define(stage, "/World/Patch/squash")
+    off = np.zeros_like(pts)
+    off[:, 1] = (0.7 - 1.0) * (pts[:, 1] - 2.0)
+    shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off.astype(np.float32)))
+    shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(np.arange(len(pts), dtype=np.int32)))
+    binding.CreateBlendShapesAttr(["squash"])
+    binding.CreateBlendShapeTargetsRel().SetTargets([shape.GetPath()])
+    mesh.GetAttribute("skinWrinkles:curve:line:bulgeHeight").Set(1.0)  # no cap
+    stage.GetRootLayer().Save()
+    s = process_stage(path, tmp_path / "out.usda", resolution=RES)
+    no_errors(s)
+    assert s.frames == [0.0, 1.0, 2.0]
+    out = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    hs = out.GetPrimAtPath("/World/Patch").GetAttribute("skinWrinkles:curve:line:heights")
+    for t, w in ((0, 0.0), (1, 0.5), (2, 1.0)):
+        lam = 1.0 - 0.3 * w
+        assert np.allclose(np.asarray(hs.Get(t)), 0.4 * np.sqrt(1 - lam**2), atol=1e-5)

@@ -230,7 +230,7 @@ def _check_against_bake(stage):
         if not d.skin:
             continue
         bp = baked.GetPrimAtPath(prim.GetPath())
-        for t in d.animated_times()[::3]:
+        for t in d.animated_times()[::3] or [stage.GetStartTimeCode()]:  # static pose too
             ours = _world(prim, d.points(t), t)
             ref = _world(bp, np.asarray(UsdGeom.Mesh(bp).GetPointsAttr().Get(t), float), t)
             assert np.allclose(ours, ref, atol=1e-4), (prim.GetPath(), t)
@@ -303,7 +303,9 @@ def test_skinned_points_match_bake_skinning_small_stage():
 
 @pytest.mark.parametrize("name", ["testUsdSkelBakeSkinning__lbs.usda",
                                   "testUsdSkelBakeSkinning__blendshapes.usda",
-                                  "testUsdImagingGLUsdSkel__arm.usda"])
+                                  "testUsdImagingGLUsdSkel__arm.usda",
+                                  "testUsdImagingGLUsdSkel__twoBends.usda",
+                                  "testUsdImagingGLSkelBlendShapes__blendshapes.usda"])
 def test_skinned_points_match_bake_skinning_pixar_assets(assets_dir, name):
     path = assets_dir / "OpenUSD_skel" / name
     stage = Usd.Stage.Open(str(path))
