@@ -1,0 +1,299 @@
+"""``simulate``: drive a skin mesh by its muscles and write time-sampled points (paper §3.2.1).
+
+For every Mesh with at least one ``SkinMuscleAPI`` instance the stage is read
+through the schema classes (:mod:`usdskin_wrinkles.schema`):
+
+- rest pose: the DESIGN §5 order (``skinWrinkles:restPoints``, ``primvars:rest``,
+  default ``points`` ...) via :class:`usdskin_wrinkles.stageio.deform.Deformer`;
+- topology: ``faceVertexCounts``/``faceVertexIndices``, fan-triangulated;
+- material: ``skinWrinkles:youngsModulus``/``poissonRatio``;
+- muscles: ``skinWrinkles:muscle:<name>:path/radius/falloff/maxStrain`` and the
+  time-sampled ``contraction``;
+- attachment: ``primvars:skinWrinkles:attachment`` (vertex/varying, or constant).
+
+Each frame is solved with :class:`usdskin_wrinkles.biomech.SkinSimulator`
+(warm-started from the previous frame). The result goes into a NEW layer OUTPUT
+that sublayers INPUT by a relative path and copies its ``defaultPrim``,
+``timeCodesPerSecond``, ``framesPerSecond``, start/end time codes, ``upAxis`` and
+``metersPerUnit`` (shared :class:`usdskin_wrinkles.stageio.output.OutputLayer`):
+time-sampled ``points`` and ``extent`` per frame, and ``skinWrinkles:restPoints``
+(the rest pose used) when the input did not author it, so ``process`` measures
+strain against the same rest pose. The topology is untouched. When OUTPUT ends
+in ``.usda`` the samples go into ``<stem>.data.usdc`` beside it. INPUT is never
+written; layers are saved atomically (temporary file + ``os.replace``).
+
+Frames: ``frames="A:B[:STEP]"``; default the stage's time range when authored,
+else the range of the contraction samples.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import _register_plugin  # noqa: F401  (schema plugin before any pxr use)
+from .biomech import Muscle, SkinSimulator
+from .errors import WrinkleError
+
+__all__ = ["simulate_stage", "SimulationSummary", "read_skin_model"]
+
+log = logging.getLogger("usdskin_wrinkles.simulate")
+
+ATTACHMENT = "primvars:skinWrinkles:attachment"
+
+
+@dataclass
+class SkinModel:
+    """Everything the simulator needs from one mesh prim."""
+
+    path: str
+    rest: np.ndarray
+    faces: np.ndarray
+    attachment: np.ndarray
+    muscles: list[Muscle]
+    contraction_attrs: list
+    youngs_modulus: float
+    poisson_ratio: float
+    rest_authored: bool
+    sample_times: list[float] = field(default_factory=list)
+
+
+@dataclass
+class SimulationSummary:
+    """What a run did: written files, frames and per-frame solver statistics."""
+
+    written: list[Path]
+    frames: list[float]
+    meshes: list[str]
+    iterations: dict[str, list[int]] = field(default_factory=dict)
+    residuals: dict[str, list[float]] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+def _value(prim, name: str, fallback):
+    a = prim.GetAttribute(name)
+    if a:
+        v = a.Get()
+        if v is not None:
+            return v
+    return fallback
+
+
+def _attachment(prim, n_points: int) -> np.ndarray:
+    from pxr import UsdGeom
+
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("skinWrinkles:attachment")
+    path = str(prim.GetPath())
+    if not pv or not pv.HasValue():
+        raise WrinkleError("no attachment primvar: no vertex is attached to the bone, so the "
+                           "skin's rigid motion is undetermined", prim=path, attr=ATTACHMENT)
+    vals = pv.ComputeFlattened()
+    arr = np.asarray(vals if vals is not None else [], dtype=np.float64).reshape(-1)
+    interp = pv.GetInterpolation()
+    if interp == UsdGeom.Tokens.constant and arr.size >= 1:
+        arr = np.full(n_points, arr[0])
+    elif interp not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+        raise WrinkleError(f"interpolation {interp!r} is not supported (use vertex)",
+                           prim=path, attr=ATTACHMENT)
+    if arr.size != n_points:
+        raise WrinkleError(f"has {arr.size} values for {n_points} points", prim=path,
+                           attr=ATTACHMENT)
+    return arr
+
+
+def read_skin_model(prim) -> SkinModel:
+    """Read rest pose, topology, material, muscles and attachment of a mesh prim.
+
+    Raises:
+        WrinkleError: bad muscles (path < 2 points, radius ≤ 0 ...), missing or bad
+            attachment, contraction samples outside [0, 1].
+    """
+    from pxr import Usd, UsdGeom
+
+    from .schema import SkinMuscleAPI
+    from .stageio.deform import Deformer
+    from .stageio.mesh_data import triangulate
+
+    path = str(prim.GetPath())
+    mesh = UsdGeom.Mesh(prim)
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int64)
+    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int64)
+    deformer = Deformer(prim, use_skel=False)
+    rest = deformer.rest_points()
+    if len(counts) == 0 or counts.sum() != len(indices):
+        raise WrinkleError("faceVertexCounts/faceVertexIndices are empty or inconsistent",
+                           prim=path, attr="faceVertexIndices")
+    if indices.min() < 0 or indices.max() >= len(rest):
+        raise WrinkleError("face vertex index out of range of points", prim=path,
+                           attr="faceVertexIndices")
+    faces, _, _ = triangulate(counts, indices)
+    attachment = _attachment(prim, len(rest))
+    muscles, attrs, times = [], [], set()
+    for api in SkinMuscleAPI.GetAll(prim):
+        name = api.GetName()
+        pfx = f"skinWrinkles:muscle:{name}:"
+        mpath = api.GetPathAttr().Get()
+        muscles.append(Muscle(
+            name=name,
+            path=np.asarray(mpath if mpath is not None else [], dtype=np.float64).reshape(-1, 3),
+            radius=float(_value(prim, pfx + "radius", 1.0)),
+            falloff=float(_value(prim, pfx + "falloff", 0.5)),
+            max_strain=float(_value(prim, pfx + "maxStrain", 0.3)),
+        ))
+        attr = api.GetContractionAttr()
+        attrs.append(attr)
+        samples = list(attr.GetTimeSamples())
+        times.update(samples)
+        for t in samples + [None]:
+            v = attr.Get(Usd.TimeCode.Default() if t is None else t)
+            if v is None:
+                continue
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise WrinkleError(f"contraction must be in [0, 1], got {v:g}", prim=path,
+                                   attr=pfx + "contraction", frame=t)
+    rest_attr = prim.GetAttribute("skinWrinkles:restPoints")
+    return SkinModel(
+        path=path, rest=rest, faces=faces, attachment=attachment, muscles=muscles,
+        contraction_attrs=attrs,
+        youngs_modulus=float(_value(prim, "skinWrinkles:youngsModulus", 1.0e5)),
+        poisson_ratio=float(_value(prim, "skinWrinkles:poissonRatio", 0.45)),
+        rest_authored=bool(rest_attr and rest_attr.HasAuthoredValue()),
+        sample_times=sorted(times),
+    )
+
+
+def _frame_list(stage, models: list[SkinModel], frames) -> list[float]:
+    from .process import parse_frames
+
+    spec = parse_frames(frames) if (frames is None or isinstance(frames, str)) else frames
+    if spec is None:
+        if stage.HasAuthoredTimeCodeRange():
+            a, b, step = stage.GetStartTimeCode(), stage.GetEndTimeCode(), 1.0
+        else:
+            times = sorted({t for m in models for t in m.sample_times})
+            if not times:
+                raise WrinkleError("no frames to simulate: the stage has no time range and "
+                                   "no contraction is time-sampled (use --frames A:B)",
+                                   prim=models[0].path)
+            a, b, step = times[0], times[-1], 1.0
+    else:
+        a, b, step = spec
+    n = int(math.floor((b - a) / step + 1e-9)) + 1
+    out = [a + i * step for i in range(max(n, 0))]
+    if not out:
+        raise WrinkleError(f"--frames {frames!r} selects no frame")
+    return out
+
+
+def _progress(enabled: bool, text: str) -> None:
+    if enabled:
+        sys.stderr.write("\r" + text)
+        sys.stderr.flush()
+
+
+def simulate_stage(input_path: str | os.PathLike, output_path: str | os.PathLike,
+                   frames: str | tuple[float, float, float] | None = None,
+                   prims: list[str] | None = None, quiet: bool = False) -> SimulationSummary:
+    """Simulate every muscle-driven mesh of INPUT and write OUTPUT.
+
+    Args:
+        input_path: input stage (never written).
+        output_path: new layer (``.usdc`` recommended; ``.usda`` gets a ``.data.usdc``).
+        frames: ``"A:B[:STEP]"`` or ``(A, B, STEP)``; default see module docstring.
+        prims: restrict to these mesh paths.
+        quiet: no progress on stderr.
+
+    Returns:
+        :class:`SimulationSummary`.
+
+    Raises:
+        WrinkleError: unreadable input, OUTPUT equal to INPUT, no muscle-driven
+            mesh, bad muscle/attachment data, a solve that does not converge.
+    """
+    from pxr import Sdf, Usd, Vt
+
+    from .schema import SkinMuscleAPI
+    from .stageio.output import OutputLayer
+
+    t0 = _time.perf_counter()
+    in_path = Path(input_path)
+    if not in_path.is_file():
+        raise WrinkleError("input stage not found", attr=str(input_path))
+    if Path(output_path).resolve() == in_path.resolve():
+        raise WrinkleError("OUTPUT must differ from INPUT (the input is never written)",
+                           attr=str(output_path))
+    stage = Usd.Stage.Open(str(in_path))
+    if stage is None:
+        raise WrinkleError("USD could not open the stage", attr=str(input_path))
+    if not Path(output_path).resolve().parent.is_dir():
+        raise WrinkleError("output folder does not exist", attr=str(output_path))
+    wanted = set(prims or [])
+    models = []
+    for prim in stage.Traverse():
+        if not prim.IsA(_mesh_type()) or not SkinMuscleAPI.GetAll(prim):
+            continue
+        if wanted and str(prim.GetPath()) not in wanted:
+            continue
+        models.append(read_skin_model(prim))
+    if not models:
+        raise WrinkleError("no Mesh with SkinMuscleAPI found" + (
+            f" among {sorted(wanted)}" if wanted else ""), attr=str(input_path))
+    frame_list = _frame_list(stage, models, frames)
+
+    out = OutputLayer(in_path, output_path, stage)
+    out.root.comment = "Written by usdskin-wrinkles simulate; sublayers the input."
+    if not stage.HasAuthoredTimeCodeRange():
+        out.root.startTimeCode = frame_list[0]
+        out.root.endTimeCode = frame_list[-1]
+    tn = Sdf.ValueTypeNames
+    summary = SimulationSummary(written=[], frames=frame_list, meshes=[m.path for m in models])
+    show = (not quiet) and sys.stderr.isatty()
+    for model in models:
+        sim = SkinSimulator(model.rest, model.faces, model.attachment, model.muscles,
+                            youngs_modulus=model.youngs_modulus,
+                            poisson_ratio=model.poisson_ratio, prim=model.path)
+        pts_spec = out.attr_spec(out.data, model.path, "points", tn.Point3fArray)
+        ext_spec = out.attr_spec(out.data, model.path, "extent", tn.Float3Array)
+        if not model.rest_authored:
+            rp = out.attr_spec(out.data, model.path, "skinWrinkles:restPoints", tn.Point3fArray)
+            rp.default = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(model.rest, np.float32))
+        its, res = [], []
+        for k, t in enumerate(frame_list):
+            c = [float(a.Get(t)) if a.Get(t) is not None else 0.0
+                 for a in model.contraction_attrs]
+            result = sim.solve(c, frame=t)
+            pts = result.points.astype(np.float32)
+            if not np.isfinite(pts).all():  # pragma: no cover - solve() already checks
+                raise WrinkleError("solve produced NaN", prim=model.path, attr="points",
+                                   frame=t)
+            with Sdf.ChangeBlock():
+                out.data.SetTimeSample(pts_spec.path, float(t), Vt.Vec3fArray.FromNumpy(pts))
+                ext = np.stack([pts.min(0), pts.max(0)])
+                out.data.SetTimeSample(ext_spec.path, float(t), Vt.Vec3fArray.FromNumpy(ext))
+            its.append(result.iterations)
+            res.append(result.residual)
+            log.debug("%s frame %g: %d iterations, residual %.2g", model.path, t,
+                      result.iterations, result.residual)
+            _progress(show, f"simulate {model.path}: frame {t:g} ({k + 1}/{len(frame_list)})")
+        _progress(show, "\n")
+        summary.iterations[model.path] = its
+        summary.residuals[model.path] = res
+        log.info("%s: %d frames, %d-%d iterations per frame, max residual %.2g", model.path,
+                 len(frame_list), min(its), max(its), max(res))
+    summary.written = out.save()
+    summary.seconds = _time.perf_counter() - t0
+    log.info("wrote %s", ", ".join(str(p) for p in summary.written))
+    return summary
+
+
+def _mesh_type():
+    from pxr import UsdGeom
+
+    return UsdGeom.Mesh
