@@ -598,9 +598,10 @@ def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
         if cell_tx * ratio ** (r - 1) >= 2.0:
             usable = r
     if usable < levels and md.path not in warned:
+        baked = f"baking levels 1-{usable} only" if usable else "no micro structure baked"
         log.warning("%s: micro level %d (cell %.3g texels) is finer than 2 texels at "
-                    "resolution %d; baking levels 1-%d only", md.path, usable + 1,
-                    cell_tx * ratio ** usable, res, usable)
+                    "resolution %d; %s", md.path, usable + 1, cell_tx * ratio ** usable,
+                    res, baked)
         warned.add(md.path)
     if usable == 0:
         return np.zeros((res, res), np.float32)
