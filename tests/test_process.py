@@ -646,3 +646,36 @@ def test_blend_shape_animation_drives_wrinkles(tmp_path):
     for t, w in ((0, 0.0), (1, 0.5), (2, 1.0)):
         lam = 1.0 - 0.3 * w
         assert np.allclose(np.asarray(hs.Get(t)), 0.4 * np.sqrt(1 - lam**2), atol=1e-5)
+
+
+def test_two_meshes_sharing_a_name_and_a_material(tmp_path):
+    """Same-named meshes get separate texture folders; a material bound to both is kept
+    for the first and inherited (every input kept) by a per-mesh copy for the second."""
+    def extra(stage, mesh):
+        from pxr import Sdf as _Sdf
+
+        UsdGeom.Xform.Define(stage, "/World/B")
+        _Sdf.CopySpec(stage.GetRootLayer(), "/World/Patch", stage.GetRootLayer(),
+                      "/World/B/Patch")
+        stage.GetPrimAtPath("/World/B/Patch").GetAttribute("points").Set(
+            Vt.Vec3fArray.FromNumpy((np.asarray(mesh.GetPointsAttr().Get()) + [5, 0, 0])
+                                    .astype(np.float32)))
+    src = patch_stage(tmp_path / "in.usda", extra=extra)
+    s = process_stage(src, tmp_path / "out.usda", resolution=RES)
+    no_errors(s)
+    folders = sorted(p.name for p in (tmp_path / "out_textures").iterdir())
+    assert folders == ["World_B_Patch", "World_Patch"]
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    mats = {}
+    for path in ("/World/Patch", "/World/B/Patch"):
+        mat, _ = UsdShade.MaterialBindingAPI(stage.GetPrimAtPath(path)).ComputeBoundMaterial()
+        mats[path] = mat
+        surf = mat.ComputeSurfaceSource()[0]
+        assert surf.GetInput("roughness").Get() == pytest.approx(0.42)
+        ntex = surf.GetInput("normal").GetConnectedSources()[0][0].source.GetPrim()
+        f = ntex.GetAttribute("inputs:file").Get().path
+        assert (tmp_path / f).is_file()
+        assert Path(f).parent.name == ("World_Patch" if path == "/World/Patch"
+                                       else "World_B_Patch")
+    assert mats["/World/Patch"].GetPath() == "/World/Looks/Mat"
+    assert mats["/World/B/Patch"].GetPath() != "/World/Looks/Mat"

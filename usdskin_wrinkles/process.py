@@ -799,6 +799,14 @@ def _select_meshes(stage, prims) -> list:
             if p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
 
 
+def _texture_folder(md, mesh_prims) -> str:
+    """``<mesh name>``, or the prim path joined by ``_`` when two meshes share a name."""
+    same = [p for p in mesh_prims if p.GetName() == md.name]
+    if len(same) <= 1:
+        return md.name
+    return str(md.path).strip("/").replace("/", "_")
+
+
 def _check_texture_dir(tex_root: Path, what: str = "texture directory") -> None:
     try:
         tex_root.mkdir(parents=True, exist_ok=True)
@@ -929,7 +937,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         if res < 8:
             raise WrinkleError(f"resolution must be >= 8, got {res}", prim=md.path,
                                attr="skinWrinkles:resolution")
-        mtex = tex_root / md.name
+        mtex = tex_root / _texture_folder(md, mesh_prims)
         mtex.mkdir(parents=True, exist_ok=True)
         plan, curves3 = _build_plan(prim, md, rest, res, fmt, mtex, warned)
         an = StrainAnalyzer(rest, md.weld[md.tris],
