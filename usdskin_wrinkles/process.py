@@ -1001,6 +1001,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     curve_h = [[np.zeros((n_pass, len(c.uv)), np.float32) for c in p.curves] for p in plans]
     curve_s = [[np.zeros((n_pass, len(c.uv)), np.float32) for c in p.curves] for p in plans]
     prog1 = _Progress(n_pass, quiet, "strain")
+    big_tri = [md.largest_triangle(an.area) for md, an in zip(mds, analyzers, strict=True)]
     for mi, (d, plan, md, an) in enumerate(zip(deformers, plans, mds, analyzers, strict=True)):
         for fi, (t, pts) in enumerate(d.frames(ptimes)):
             for ci, c in enumerate(plan.curves):
@@ -1014,13 +1015,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                                                    c.bulge_height)
             if layer is not None and not static and fi in kept:
                 res_ = an.analyze(pts)
-                area = an.area
-                strain_p = md.tri_to_face(res_.principal, area)
-                order = np.lexsort((-area, md.tri_face))
-                first = np.ones(len(order), bool)
-                first[1:] = md.tri_face[order][1:] != md.tri_face[order][:-1]
-                dir_p = np.zeros((md.n_faces, 3))
-                dir_p[md.tri_face[order[first]]] = res_.direction[order[first]]
+                strain_p = md.tri_to_face(res_.principal, an.area)
+                dir_p = res_.direction[big_tri[mi]]
                 comp = an.vertex_average(np.clip(-res_.principal[:, 1], 0.0, None))
                 comp = np.clip(np.asarray(comp, np.float64)[md.weld], 0.0, None)
                 vals = {"strain": strain_p, "strainDirection": dir_p, "compression": comp}

@@ -93,16 +93,27 @@ class MeshData:
         values = np.asarray(values, dtype=np.float64)
         w = np.ones(len(self.tri_face)) if weights is None else np.asarray(weights, np.float64)
         flat = values.reshape(len(values), -1)
-        num = np.zeros((self.n_faces, flat.shape[1]))
-        np.add.at(num, self.tri_face, flat * w[:, None])
-        den = np.bincount(self.tri_face, weights=w, minlength=self.n_faces)
-        cnt = np.bincount(self.tri_face, minlength=self.n_faces).astype(np.float64)
-        plain = np.zeros_like(num)
-        np.add.at(plain, self.tri_face, flat)
+        n, f = self.n_faces, self.tri_face
+        num = np.stack([np.bincount(f, weights=flat[:, k] * w, minlength=n)
+                        for k in range(flat.shape[1])], axis=1)
+        den = np.bincount(f, weights=w, minlength=n)
         safe = den > 0
-        out = np.where(safe[:, None], num / np.where(safe, den, 1.0)[:, None],
-                       plain / np.maximum(cnt, 1.0)[:, None])
-        return out.reshape((self.n_faces,) + values.shape[1:])
+        out = num / np.where(safe, den, 1.0)[:, None]
+        if not safe.all():
+            cnt = np.maximum(np.bincount(f, minlength=n), 1).astype(np.float64)
+            plain = np.stack([np.bincount(f, weights=flat[:, k], minlength=n)
+                              for k in range(flat.shape[1])], axis=1) / cnt[:, None]
+            out = np.where(safe[:, None], out, plain)
+        return out.reshape((n,) + values.shape[1:])
+
+    def largest_triangle(self, area: np.ndarray) -> np.ndarray:
+        """``(P,)`` index of the largest-area triangle of each polygon (``area (F,)``)."""
+        order = np.lexsort((-np.asarray(area), self.tri_face))
+        first = np.ones(len(order), bool)
+        first[1:] = self.tri_face[order][1:] != self.tri_face[order][:-1]
+        out = np.zeros(self.n_faces, np.int64)
+        out[self.tri_face[order[first]]] = order[first]
+        return out
 
 
 def triangulate(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray,
