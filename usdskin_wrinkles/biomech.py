@@ -488,7 +488,8 @@ class SkinSimulator:
         p1 = fe0 * s01
         p1 += fe1 * s11
         b00, b01, b10, b11 = self._soa(b)
-        corner = np.empty((3, 3, self.faces.shape[0]))
+        nf = self.faces.shape[0]
+        corner = np.empty((3, 3, nf))  # (corner, xyz, face)
         g0, g1 = corner[1], corner[2]
         np.multiply(p0, b00, out=g0)
         g0 += p1 * b01
@@ -496,9 +497,10 @@ class SkinSimulator:
         g1 += p1 * b11
         np.add(g0, g1, out=corner[0])
         np.negative(corner[0], out=corner[0])
-        # (corner, xyz, face) -> rows ordered corner-major like the scatter matrix
-        flat = np.ascontiguousarray(corner.transpose(0, 2, 1).reshape(-1, 3))
-        gvec = self._scatter @ flat
+        # scatter corners to vertices: one sparse product per coordinate, each on a
+        # contiguous (corner, face) slab ordered like the scatter matrix columns
+        slab = np.ascontiguousarray(corner.transpose(1, 0, 2)).reshape(3, 3 * nf)
+        gvec = (self._scatter @ slab.T)
         gvec += self._k_att[:, None] * dx
         return energy, gvec
 
