@@ -91,89 +91,8 @@ def texture_name(kind: str, t: float | None, ext: str, udim: bool) -> str:
 
 
 # ----------------------------------------------------------------------------------
-# texture space (uses texspace.py when present; minimal versions here otherwise)
+# image helpers (padding index, normals, deterministic atomic writes)
 # ----------------------------------------------------------------------------------
-
-
-def _tile_of(uv: np.ndarray) -> np.ndarray:
-    """UDIM tile number ``1001 + floor(s) + 10*floor(t)`` of ``(..., 2)`` uv."""
-    fl = np.floor(uv).astype(np.int64)
-    return 1001 + fl[..., 0] + 10 * fl[..., 1]
-
-
-def _raster_tile(tri_uv: np.ndarray, tile: int, res: int, valid: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Rasterise UV triangles into one tile: face id per texel and barycentrics.
-
-    Args:
-        tri_uv: ``(F, 3, 2)`` per-corner (s, t).
-        tile: UDIM tile number.
-        res: tile resolution (square).
-        valid: ``(F,)`` bool usable triangles.
-
-    Returns:
-        ``face (res, res)`` int32 (-1 outside) and ``bary (res, res, 3)`` float32.
-    """
-    u0, v0 = (tile - 1001) % 10, (tile - 1001) // 10
-    px = np.empty_like(tri_uv)
-    px[..., 0] = (tri_uv[..., 0] - u0) * res
-    px[..., 1] = (1.0 - (tri_uv[..., 1] - v0)) * res
-    face = np.full((res, res), -1, np.int32)
-    bary_img = np.zeros((res, res, 3), np.float32)
-    ids = np.flatnonzero(valid & (_tile_of(tri_uv.mean(axis=1)) == tile))
-    if len(ids) == 0:
-        return face, bary_img
-    p = px[ids]
-    x0 = np.clip(np.floor(p[..., 0].min(1) - 0.5).astype(np.int64), 0, res)
-    x1 = np.clip(np.ceil(p[..., 0].max(1) - 0.5).astype(np.int64) + 1, 0, res)
-    y0 = np.clip(np.floor(p[..., 1].min(1) - 0.5).astype(np.int64), 0, res)
-    y1 = np.clip(np.ceil(p[..., 1].max(1) - 0.5).astype(np.int64) + 1, 0, res)
-    nx, ny = np.maximum(x1 - x0, 0), np.maximum(y1 - y0, 0)
-    counts = nx * ny
-    chunk = 4_000_000
-    csum = np.cumsum(counts)
-    start = 0
-    best = np.full(res * res, -np.inf, np.float32)
-    while start < len(ids):
-        base = csum[start - 1] if start else 0
-        stop = max(int(np.searchsorted(csum, base + chunk, side="right")), start + 1)
-        sel = np.arange(start, stop)
-        start = stop
-        cnt = counts[sel]
-        total = int(cnt.sum())
-        if total == 0:
-            continue
-        qi = np.repeat(sel, cnt)
-        local = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        xs = x0[qi] + local % nx[qi]
-        ys = y0[qi] + local // nx[qi]
-        a, b, c = p[qi, 0], p[qi, 1], p[qi, 2]
-        pt = np.stack([xs + 0.5, ys + 0.5], axis=1)
-        v0v, v1v, v2v = b - a, c - a, pt - a
-        den = v0v[:, 0] * v1v[:, 1] - v1v[:, 0] * v0v[:, 1]
-        den = np.where(np.abs(den) > 1e-30, den, np.inf)
-        bv = (v2v[:, 0] * v1v[:, 1] - v1v[:, 0] * v2v[:, 1]) / den
-        bw = (v0v[:, 0] * v2v[:, 1] - v2v[:, 0] * v0v[:, 1]) / den
-        bu = 1.0 - bv - bw
-        score = np.minimum(np.minimum(bu, bv), bw).astype(np.float32)
-        ok = score >= -1e-6
-        flat = (ys * res + xs)[ok]
-        sc = score[ok]
-        # keep the triangle in which the texel lies deepest (deterministic)
-        order = np.lexsort((-sc, flat))
-        flat_o = flat[order]
-        first = np.ones(len(order), bool)
-        first[1:] = flat_o[1:] != flat_o[:-1]
-        pick = order[first]
-        fl = flat[pick]
-        better = sc[pick] > best[fl]
-        fl = fl[better]
-        pick = pick[better]
-        best[fl] = sc[pick]
-        sel_ok = np.flatnonzero(ok)[pick]
-        face.reshape(-1)[fl] = ids[qi[sel_ok]]
-        bary_img.reshape(-1, 3)[fl] = np.stack([bu[sel_ok], bv[sel_ok], bw[sel_ok]], 1)
-    return face, bary_img
 
 
 def _padding_source(mask: np.ndarray) -> np.ndarray:
@@ -187,28 +106,11 @@ def _padding_source(mask: np.ndarray) -> np.ndarray:
 
 
 def _height_to_normal(height: np.ndarray, texel_size: np.ndarray) -> np.ndarray:
-    """Tangent-space normals (architecture.md convention), ``(H, W, 3)`` float32.
+    """Tangent-space normals ``(H, W, 3)`` float32 (``textures.height_to_normal``):
+    ``n = normalize(-∂h/∂s_world, -∂h/∂t_world, 1)`` with the per-texel world size."""
+    from .textures import height_to_normal
 
-    Uses ``textures.height_to_normal`` when available; otherwise central
-    differences: ``n = normalize(-∂h/∂s_world, -∂h/∂t_world, 1)``, ∂/∂t = −∂/∂y.
-    """
-    try:
-        from .textures import height_to_normal
-
-        return np.asarray(height_to_normal(height, texel_size), dtype=np.float32)
-    except ImportError:
-        pass
-    h = np.asarray(height, dtype=np.float32)
-    dx = np.gradient(h, axis=1)
-    dy = np.gradient(h, axis=0)
-    ts = np.asarray(texel_size, dtype=np.float32)
-    ss = ts[..., 0] if ts.ndim == 3 else (ts[0] if ts.ndim == 1 else ts)
-    st = ts[..., 1] if ts.ndim == 3 else (ts[1] if ts.ndim == 1 else ts)
-    gx = dx / ss
-    gy = -dy / st
-    n = np.stack([-gx, -gy, np.ones_like(h)], axis=-1)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    return n.astype(np.float32)
+    return np.asarray(height_to_normal(height, texel_size), dtype=np.float32)
 
 
 def _write_image(path: Path, img: np.ndarray, kind: str, fmt: str, png_range: float) -> None:
