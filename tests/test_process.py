@@ -679,3 +679,29 @@ def test_two_meshes_sharing_a_name_and_a_material(tmp_path):
                                        else "World_B_Patch")
     assert mats["/World/Patch"].GetPath() == "/World/Looks/Mat"
     assert mats["/World/B/Patch"].GetPath() != "/World/Looks/Mat"
+
+
+def test_windowed_normals_equal_a_full_recompute(tmp_path):
+    """The per-frame bake recomputes normals only in the bands' window; the result
+    equals recomputing the whole normal map from the frame's height (then padding)."""
+    from usdskin_wrinkles.stageio.deform import Deformer
+    from usdskin_wrinkles.stageio.mesh_data import read_mesh
+
+    src = forehead.build(tmp_path, frames=4, resolution=RES)
+    stage = Usd.Stage.Open(str(src))
+    prim = stage.GetPrimAtPath("/Forehead/Skin")
+    rest = Deformer(prim).rest_points()
+    md = read_mesh(prim, rest_points=rest)
+    plan, _ = proc._build_plan(prim, md, rest, RES, "exr", tmp_path, set())
+    tp = plan.tiles[0]
+    assert tp.window is not None
+    heights = [np.linspace(0.0, 0.1, len(c.uv)) for c in plan.curves]
+    height, normal = proc._compose_tile(tp, heights)
+    full = proc._height_to_normal(height, tp.texel_size).reshape(-1, 3)[tp.pad_src]
+    assert np.allclose(normal, full.reshape(normal.shape), atol=1e-6)
+    # and bake_frame writes exactly that (restoring its in-place patch afterwards)
+    before = tp.base_normal.copy()
+    proc.bake_frame(plan, 2.0, heights)
+    assert np.array_equal(tp.base_normal, before)
+    written = read(tmp_path / "normal.0002.exr")
+    assert np.allclose(written, normal, atol=1e-3)  # half float
