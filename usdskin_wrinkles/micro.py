@@ -34,11 +34,16 @@ Method (all in pixel coordinates ``x = s·W``, ``y = (1-t)·H``, see docs/archit
 * **Constraints / hierarchy (conforming Delaunay).** scipy has no constrained Delaunay, so
   constraint polylines (and, at levels ≥ 2, every parent edge) are split into
   sub-segments no longer than the level's cell, lattice points closer than
-  ``0.55·cell`` to a constraint are removed, and any sub-segment that Delaunay still does
-  not produce (a neighbouring constraint point inside its diametral circle) is split at
-  its midpoint, repeatedly, until every sub-segment is an edge. Each polyline vertex is a
-  triangulation vertex and each of its segments is a chain of collinear edges at every
-  level, so the constraint lines are furrows (height 0, the minimum) everywhere.
+  ``0.55·cell`` to a constraint are removed, and at every parent corner where the first
+  sample of one edge would lie in the diametral circle of the other edge's first
+  sub-segment, that sub-segment is split to make the pair isosceles (concentric shells).
+  A constraint-polyline sub-segment that Delaunay still does not produce is split at its
+  midpoint, repeatedly, until every one is an edge: each polyline vertex is a
+  triangulation vertex and each of its segments a chain of collinear edges at every
+  level, so the constraint lines are furrows (height 0, the minimum) everywhere. Parent
+  edges get no such extra rounds (each costs a full Delaunay): ≈0.1 % of their
+  sub-segments, next to parent vertices, are not child edges; eq. 3 still makes the
+  height vanish on every parent furrow.
 * **Tiling.** With ``tileable=True`` the lattice is made periodic (its basis is rounded so
   that the tile periods are lattice vectors) and points are replicated across the borders,
   so the pattern wraps seamlessly.
@@ -110,7 +115,7 @@ class Triangulation:
     copies replicated across the borders); ``simplices`` ``(T, 3)`` int32 indices;
     ``constraint_edges`` ``(E, 2)`` int32 index pairs: sub-segments of the constraint
     polylines and, at level ≥ 2, of the parent edges that are edges of ``simplices``
-    (all of the polylines', all but ≈0.05 % of the parent edges'); ``user_edges`` the
+    (all of the polylines', all but ≈0.1 % of the parent edges'); ``user_edges`` the
     subset on the constraint polylines. ``metric`` ``(2, 2)`` maps pixel to metric
     coordinates (``p @ metric.T``).
     """
@@ -423,6 +428,80 @@ def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float,
     return np.concatenate([fixed, pts]), segs, np.repeat(flags, k)
 
 
+def _split_at(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray, sid: np.ndarray,
+              t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split segments ``segs[sid]`` at fractions ``t`` (from ``segs[sid, 0]``); several
+    fractions per segment allowed."""
+    if len(sid) == 0:
+        return fixed, segs, flags
+    key = np.unique(np.stack([sid, np.round(t, 9)], axis=1), axis=0)
+    sid, t = key[:, 0].astype(np.int64), key[:, 1]
+    a, b = fixed[segs[sid, 0]], fixed[segs[sid, 1]]
+    newp = a + t[:, None] * (b - a)
+    idx = len(fixed) + np.arange(len(sid))
+    # chains: start, sorted new points, end (key is sorted by sid then t)
+    touched = np.unique(sid)
+    first = np.searchsorted(sid, touched)
+    last = np.searchsorted(sid, touched, side="right") - 1
+    pieces = [np.stack([segs[touched, 0], idx[first]], 1),
+              np.stack([idx[last], segs[touched, 1]], 1)]
+    inner = sid[1:] == sid[:-1]
+    pieces.append(np.stack([idx[:-1][inner], idx[1:][inner]], 1))
+    pf = [flags[touched], flags[touched], flags[sid[1:][inner]]]
+    keep = np.ones(len(segs), bool)
+    keep[touched] = False
+    return (np.concatenate([fixed, newp]), np.concatenate([segs[keep]] + pieces),
+            np.concatenate([flags[keep]] + pf))
+
+
+def _fix_corners(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray,
+                 edges: np.ndarray, simplices: np.ndarray, m: np.ndarray, h: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pre-empt encroachment at parent corners (after a uniform :func:`_subdivide` of
+    ``edges`` with ``h``): where the first sample ``Q`` on one edge of a corner ``V`` lies
+    inside the diametral circle of the first sub-segment ``VP`` of the other edge
+    (``|VQ| < |VP|·cos θ``), split ``VP`` at ``|VQ|`` from ``V``, which makes the pair
+    isosceles ("concentric shells"). Saves most conforming rounds."""
+    n = len(fixed)
+    fm = fixed @ m.T
+    lm = np.linalg.norm(fm[edges[:, 1]] - fm[edges[:, 0]], axis=1)
+    k = np.maximum(np.ceil(lm / h - 1e-9).astype(np.int64), 1)
+    piece_len = lm / k
+    fp = np.cumsum(k) - k
+    lp = np.cumsum(k) - 1
+    keys = edges[:, 0].astype(np.int64) * n + edges[:, 1]
+    order = np.argsort(keys)
+    skeys = keys[order]
+
+    def edge_id(i, j):
+        q = np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j)
+        pos = np.minimum(np.searchsorted(skeys, q), len(skeys) - 1)
+        return np.where(skeys[pos] == q, order[pos], -1)
+
+    req_sid, req_t = [], []
+    for c in range(3):
+        v = simplices[:, c]
+        p, q = simplices[:, (c + 1) % 3], simplices[:, (c + 2) % 3]
+        e1, e2 = edge_id(v, p), edge_id(v, q)
+        ok = (e1 >= 0) & (e2 >= 0)
+        v, p, q, e1, e2 = v[ok], p[ok], q[ok], e1[ok], e2[ok]
+        d1, d2 = fm[p] - fm[v], fm[q] - fm[v]
+        cos = (d1 * d2).sum(1) / (np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1))
+        a, b = piece_len[e1], piece_len[e2]
+        for ea, la, lb in ((e1, a, b), (e2, b, a)):
+            bad = lb < la * cos
+            e = ea[bad]
+            at_start = edges[e, 0] == v[bad]
+            sid = np.where(at_start, fp[e], lp[e])
+            frac = lb[bad] / la[bad]
+            req_sid.append(sid)
+            req_t.append(np.where(at_start, frac, 1.0 - frac))
+    sid = np.concatenate(req_sid)
+    if len(sid) == 0:
+        return fixed, segs, flags
+    return _split_at(fixed, segs, flags, sid, np.concatenate(req_t))
+
+
 def _prepare_constraints(polylines: Sequence[np.ndarray] | None, w: int, h: int,
                          tileable: bool, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """Constraint points ``(Nc, 2)`` and segments ``(E, 2)``: the polylines' vertices
@@ -507,13 +586,14 @@ def _dist_tree(fixed: np.ndarray, segs: np.ndarray, m: np.ndarray, step: float
 
 
 def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.ndarray,
-             m: np.ndarray, level: int, min_len: float, free_rounds: int = 1
+             m: np.ndarray, level: int, min_len: float, free_rounds: int = 0
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Delaunay]:
     """Delaunay of ``fixed ∪ free`` (metric frame) in which the segments ``segs`` are
     edges, by splitting missing ones. Segments flagged ``must`` (constraint polylines)
     are split until they all are edges; the others (parent edges of the hierarchy) get
-    ``free_rounds`` rounds, after which the few left (≈0.05 %, next to parent vertices)
-    are dropped. Segments shorter than ``min_len`` (metric) are not split further.
+    ``free_rounds`` rounds (default none: after :func:`_fix_corners` only ≈0.1 % are
+    missing, next to parent vertices, and each round costs a full Delaunay), after which
+    those left are dropped. Segments shorter than ``min_len`` (metric) are not split further.
     Returns points (fixed first), the segments that are edges, their flags, and the
     triangulation."""
     for rnd in range(_MAX_ROUNDS):
@@ -525,6 +605,8 @@ def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.nda
             splittable = miss & (ln > min_len)
         else:
             splittable = miss
+        log.debug("micro level %d round %d: %d of %d sub-segments missing", level, rnd,
+                  int(miss.sum()), len(segs))
         todo = splittable if rnd < free_rounds else splittable & must
         if not todo.any():
             break
@@ -633,6 +715,7 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
     ue = np.sort(parent.user_edges.astype(np.int64), axis=1)
     user = np.isin(edges[:, 0] * n + edges[:, 1], ue[:, 0] * n + ue[:, 1])
     fixed, segs, must = _subdivide(pp, edges, m, cell, flags=user)
+    fixed, segs, must = _fix_corners(fixed, segs, must, edges, parent.simplices, m, cell)
     pts, segs, must, tri = _conform(fixed, segs, must, lat, m, level, 0.02 * cell)
     return Triangulation(level, cell, pts, tri.simplices.astype(np.int32),
                          segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
