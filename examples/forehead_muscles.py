@@ -199,7 +199,9 @@ def compression_image(points: np.ndarray, scale: int = 6) -> np.ndarray:
     res = an.analyze(points, direction=False)
     stretch_y = np.sqrt(np.maximum(1.0 + 2.0 * res.tensor[:, 1], 0.0))
     comp = an.vertex_average(np.maximum(0.0, 1.0 - stretch_y)).reshape(NY, NX)
-    img = np.kron(comp[::-1], np.ones((scale, scale)))
+    from scipy.ndimage import zoom
+
+    img = np.clip(zoom(comp[::-1], scale, order=1), 0.0, None)
     a = np.clip(img / 0.3, 0.0, 1.0)[..., None]
     rgb = (1 - a) * np.array([1.0, 1.0, 1.0]) + a * np.array([0.7, 0.05, 0.05])
     h, w = rgb.shape[:2]
