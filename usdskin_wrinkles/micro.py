@@ -833,23 +833,41 @@ def _box_gain(d: np.ndarray, n: float) -> np.ndarray:
     return out
 
 
-def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarray,
-                  inv_alt: np.ndarray, q27: np.ndarray, gpair: np.ndarray | None,
-                  shape: str, n: float, antialias: bool,
-                  thin: np.ndarray | None = None) -> np.ndarray:
-    """Anti-aliased eq. 2 ``f`` for texels at ``(x, y)`` in triangles ``ids`` (float32).
+def _level_table(tri: Triangulation, shape: str) -> np.ndarray:
+    """Per-triangle float32 rows gathered once per texel block (one ``np.take`` is far
+    cheaper than one gather per coefficient): columns 0-8 the edge-distance forms
+    ``(a_x, a_y, c)`` of edges 0-2 (texels), 9 the sliver flag (altitude < 1.5 texels),
+    then ``27/(h0·h1·h2)`` (product) or ``1/h0..1/h2`` and the crease gradients (min)."""
+    forms, inv_alt = _edge_forms(tri)
+    inv_alt = np.minimum(inv_alt.astype(np.float64), 1e6)
+    cols = [forms[k, j] for k in range(3) for j in range(3)]
+    cols.append((inv_alt.max(axis=0) > 1 / 1.5).astype(np.float32))
+    if shape == "product":
+        cols.append(np.minimum(27.0 * inv_alt[0] * inv_alt[1] * inv_alt[2], 1e30))
+    else:
+        gb = forms[:, :2] * inv_alt[:, None]                         # (3, 2, T)
+        cols += [inv_alt[k] for k in range(3)]
+        cols += [np.linalg.norm(gb[(k + 1) % 3] - gb[(k + 2) % 3], axis=0) for k in range(3)]
+    return np.ascontiguousarray(np.stack(cols, axis=1), dtype=np.float32)
 
-    ``gpair[k]`` ``(3, T)``: per-texel gradient norm of ``b_{k+1} - b_{k+2}``, for the
-    ``min`` family's creases (where the two smallest barycentrics swap)."""
-    d = [forms[k, 0][ids] * x + forms[k, 1][ids] * y + forms[k, 2][ids] for k in range(3)]
+
+def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: float,
+                  antialias: bool) -> np.ndarray:
+    """Anti-aliased eq. 2 ``f`` (float32 ``(N,)``) for texels at ``(x, y)`` whose
+    triangles' :func:`_level_table` rows are ``g`` ``(N, C)``."""
+    d = []
     for k in range(3):
-        np.maximum(d[k], np.float32(1e-4), out=d[k])
+        dk = g[:, 3 * k] * x
+        dk += g[:, 3 * k + 1] * y
+        dk += g[:, 3 * k + 2]
+        np.maximum(dk, np.float32(1e-4), out=dk)
+        d.append(dk)
     if shape == "product":
         kk = d[0] * d[1]
         kk *= d[2]
-        kk *= q27[ids]
+        kk *= g[:, 10]
     else:
-        b = [d[k] * inv_alt[k][ids] for k in range(3)]
+        b = [d[k] * g[:, 10 + k] for k in range(3)]
         bmin = np.minimum(np.minimum(b[0], b[1]), b[2])
         if antialias:
             # 3·min(b_i, b_j) = 1.5·((b_i + b_j) - |b_i - b_j|): box-filter the crease |·|
@@ -858,9 +876,8 @@ def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarr
             pair += b[2]
             pair -= bmax
             diff = pair - 2 * bmin
-            g = np.where(b[0] >= bmax, gpair[0][ids],
-                         np.where(b[1] >= bmax, gpair[1][ids], gpair[2][ids]))
-            half = np.float32(0.5) * g + np.float32(1e-12)
+            gp = np.where(b[0] >= bmax, g[:, 13], np.where(b[1] >= bmax, g[:, 14], g[:, 15]))
+            half = np.float32(0.5) * gp + np.float32(1e-12)
             filt = np.where(diff >= half, diff, (diff * diff + half * half) / (2 * half))
             kk = np.float32(1.5) * (pair - filt)
             np.maximum(kk, np.float32(0.0), out=kk)
@@ -873,8 +890,7 @@ def _level_factor(ids: np.ndarray, x: np.ndarray, y: np.ndarray, forms: np.ndarr
         # sub-texel slivers (at constraint crossings) keep their point sample
         dmin = np.minimum(np.minimum(d[0], d[1]), d[2])
         gain = _box_gain(dmin, n)
-        if thin is not None:
-            gain = np.where(thin[ids], np.float32(1.0), gain)
+        gain = np.where(g[:, 9] > 0, np.float32(1.0), gain)
         f *= gain
         np.minimum(f, np.float32(1.0), out=f)
     return f
@@ -898,17 +914,7 @@ def micro_height(size: Size, params: MicroParams,
     xs = np.tile(np.arange(w, dtype=np.float32) + np.float32(0.5), rows)
     total = len(tris) * h
     for li, tri in enumerate(tris):
-        forms, inv_alt = _edge_forms(tri)
-        q27 = (27.0 * inv_alt[0].astype(np.float64) * inv_alt[1] * inv_alt[2])
-        q27 = np.minimum(q27, 1e30).astype(np.float32)
-        inv_alt = np.minimum(inv_alt, np.float32(1e6))
-        thin = inv_alt.max(axis=0) > 1 / 1.5                        # altitude < 1.5 texels
-        thin = thin if thin.any() else None
-        gpair = None
-        if params.shape == "min":
-            gb = forms[:, :2] * inv_alt[:, None]                     # (3, 2, T)
-            gpair = np.stack([np.linalg.norm(gb[(k + 1) % 3] - gb[(k + 2) % 3], axis=0)
-                              for k in range(3)]).astype(np.float32)
+        table = _level_table(tri, params.shape)
         ids_img = triangle_id_image(tri, w, h)
         if (ids_img < 0).any():  # not expected: fall back to a point location
             miss = np.nonzero(ids_img.ravel() < 0)[0]
@@ -920,8 +926,7 @@ def micro_height(size: Size, params: MicroParams,
             ids = ids_img[r0:r1].ravel()
             x = xs[:cnt]
             y = np.repeat(np.arange(r0, r1, dtype=np.float32) + np.float32(0.5), w)
-            f = _level_factor(ids, x, y, forms, inv_alt, q27, gpair, params.shape, n,
-                              antialias, thin)
+            f = _level_factor(np.take(table, ids, axis=0), x, y, params.shape, n, antialias)
             blk = out[r0:r1].reshape(-1)
             if li == 0:
                 np.multiply(f, np.float32(params.ridge_height), out=blk)
