@@ -128,6 +128,9 @@ def test_simulate_writes_a_new_layer_with_time_sampled_points(tmp_path):
     assert np.allclose(restp, rest, atol=1e-6)
     ext = np.asarray(mesh.GetExtentAttr().Get(3))
     assert np.allclose(ext, [p3.min(0), p3.max(0)], atol=1e-5)
+    from usdskin_wrinkles.validation import validate_file
+
+    assert [i for i in validate_file(out) if i.severity == "error"] == []
 
 
 def test_usda_output_gets_a_crate_data_layer_and_frames_option(tmp_path):
