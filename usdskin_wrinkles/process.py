@@ -324,12 +324,20 @@ def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
 # -- worker side -----------------------------------------------------------------------
 
 _WORKER_PLANS: list[MeshPlan] | None = None
+#: "spawn": every worker starts a fresh interpreter (no inherited pxr state or threads).
+_MP_CONTEXT = "spawn"
 
 
-def _worker_init(plans: list[MeshPlan]) -> None:
+def _worker_init(plans: list[MeshPlan], threads: int) -> None:
     global _WORKER_PLANS
     _WORKER_PLANS = plans
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import OpenImageIO as oiio
+
+    # N workers share the cores: one OpenImageIO/OpenEXR thread pool each would
+    # oversubscribe them (the bytes written do not depend on the thread count)
+    oiio.attribute("threads", int(threads))
+    oiio.attribute("exr_threads", int(threads))
 
 
 def _worker_bake(args: tuple) -> int:
@@ -969,8 +977,10 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         else:
             import multiprocessing as mp
 
-            ctx = mp.get_context("spawn")
-            pool = ctx.Pool(min(jobs, n_frames), initializer=_worker_init, initargs=(plans,))
+            ctx = mp.get_context(_MP_CONTEXT)
+            n_workers = min(jobs, n_frames)
+            per_worker = max(1, (os.cpu_count() or 1) // n_workers)
+            pool = ctx.Pool(n_workers, initializer=_worker_init, initargs=(plans, per_worker))
             try:
                 for _ in pool.imap_unordered(_worker_bake, work, chunksize=1):
                     prog2.step()
