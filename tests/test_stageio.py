@@ -231,14 +231,15 @@ def _check_against_bake(stage):
             continue
         bp = baked.GetPrimAtPath(prim.GetPath())
         for t in d.animated_times()[::3] or [stage.GetStartTimeCode()]:  # static pose too
-            ours = _world(prim, d.points(t), t)
+            m = d.to_world(t)
+            ours = d.points(t) @ m[:3, :3] + m[3, :3]
             ref = _world(bp, np.asarray(UsdGeom.Mesh(bp).GetPointsAttr().Get(t), float), t)
             assert np.allclose(ours, ref, atol=1e-4), (prim.GetPath(), t)
             checked += 1
     assert checked > 0
 
 
-def _small_skel_stage():
+def _small_skel_stage(geom_bind=None):
     """A 2-joint bending strip with a blend shape, built here."""
     stage = Usd.Stage.CreateInMemory()
     stage.SetStartTimeCode(0)
@@ -278,7 +279,7 @@ def _small_skel_stage():
     binding.CreateJointIndicesPrimvar(False, 2).Set(Vt.IntArray([j for _ in pts for j in (0, 1)]))
     binding.CreateJointWeightsPrimvar(False, 2).Set(
         Vt.FloatArray([v for wi in w for v in (1 - wi, wi)]))
-    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1))
+    binding.CreateGeomBindTransformAttr(geom_bind or Gf.Matrix4d(1))
     shape = UsdSkel.BlendShape.Define(stage, "/Root/Strip/raise")
     shape.CreateOffsetsAttr([Gf.Vec3f(0, 0, 0.3)] * 3)
     shape.CreatePointIndicesAttr([3, 4, 5])
@@ -334,3 +335,17 @@ def test_cylindrical_projection_unwraps_the_seam():
     # t follows the height along the axis
     z = pts[md.tris][..., 2]
     assert np.allclose(md.uv[..., 1], z / 2.0)
+
+
+def test_skinned_points_live_in_the_bind_space_of_the_points():
+    """With a scaling, moving geomBindTransform, the rest pose is the mesh's points
+    and a frame at the bind pose gives back exactly those points (no spurious strain)."""
+    gb = Gf.Matrix4d().SetScale(Gf.Vec3d(2.0, 2.0, 2.0)) * Gf.Matrix4d().SetTranslate(
+        Gf.Vec3d(1.0, -3.0, 0.5))
+    stage = _small_skel_stage(gb)
+    prim = stage.GetPrimAtPath("/Root/Strip")
+    d = Deformer(prim)
+    pts = np.asarray(UsdGeom.Mesh(prim).GetPointsAttr().Get(), float)
+    assert np.allclose(d.rest_points(), pts)
+    assert np.allclose(d.points(0.0), pts, atol=1e-5)  # t = 0: bind pose, weight 0
+    _check_against_bake(stage)

@@ -1041,7 +1041,7 @@ def _to_parent_space(d, local_pts: np.ndarray, t) -> np.ndarray:
     from pxr import Usd, UsdGeom
 
     tc = Usd.TimeCode.Default() if t is None else Usd.TimeCode(t)
-    m = np.array(UsdGeom.Xformable(d.prim).ComputeLocalToWorldTransform(tc), np.float64)
+    m = d.to_world(t)
     world = local_pts @ m[:3, :3] + m[3, :3]
     parent = d.prim.GetParent()
     if parent and not parent.IsPseudoRoot():

@@ -7,9 +7,12 @@ stage). The rest pose is, in order: ``skinWrinkles:restPoints``,
 ``primvars:rest``, the skinned bind pose, the default value of ``points``, the
 earliest time sample; the chosen source is logged at INFO.
 
-All points returned are ``(V, 3)`` float64 in the mesh's local space (scene
-units). Frames are produced by a generator, so memory is flat in the number of
-frames.
+All points returned are ``(V, 3)`` float64 in the space of the mesh's ``points``
+(scene units): for a skinned mesh that is its bind space (skinned points are
+taken back from skeleton space by the inverse geomBindTransform), so the rest pose,
+the deformed points and the curves' control points share one space;
+:meth:`Deformer.to_world` places them in the world. Frames are produced by a
+generator, so memory is flat in the number of frames.
 """
 
 from __future__ import annotations
@@ -129,6 +132,10 @@ class _Skin:
             return self.bind_points(np.asarray(pts))
         return np.asarray(pts, dtype=np.float64)
 
+    def geom_bind(self) -> np.ndarray:
+        """The mesh's geomBindTransform (mesh bind space → skeleton space)."""
+        return _mat(self.skin_query.GetGeomBindTransform())
+
     def skel_to_world(self, time) -> np.ndarray:
         from pxr import UsdGeom
 
@@ -192,13 +199,11 @@ class Deformer:
                 if v is not None and len(v):
                     rest, source = np.asarray(v, np.float64), "primvars:rest"
         if rest is None and self.skin:
+            # UsdSkel: the mesh's points are its bind pose, in the mesh's own space
+            # (geomBindTransform takes them to skeleton space at bind time)
             base = self._base_points(Usd.TimeCode.Default())
             if base is not None:
-                t0 = Usd.TimeCode.EarliestTime()
-                skel_pts = self.skin.bind_points(base)
-                world = _xform(skel_pts, self.skin.skel_to_world(t0))
-                rest = _xform(world, np.linalg.inv(self._mesh_to_world(t0)))
-                source = "skinned bind pose"
+                rest, source = base, "skinned bind pose"
         if rest is None:
             v = self.points_attr.Get(Usd.TimeCode.Default())
             if v is not None and len(v):
@@ -219,6 +224,19 @@ class Deformer:
         log.info("%s: rest pose from %s", self.path, source)
         self._rest, self.rest_source = rest, source
         return rest
+
+    def to_world(self, time: float | None) -> np.ndarray:
+        """``(4, 4)`` row-vector matrix from the space of :meth:`points` to world.
+
+        Skinned meshes: geomBindTransform · skeleton local-to-world (the mesh's own
+        transform does not apply to skinned points); others: the mesh's local-to-world.
+        """
+        from pxr import Usd
+
+        tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+        if self.skin:
+            return self.skin.geom_bind() @ self.skin.skel_to_world(tc)
+        return self._mesh_to_world(tc)
 
     # -- frames --------------------------------------------------------------------
     def animated_times(self) -> list[float]:
@@ -241,8 +259,9 @@ class Deformer:
                 raise WrinkleError("skinned mesh has no points", prim=self.path,
                                    attr="points", frame=time)
             skel_pts = self.skin.skinned(base.astype(np.float32), tc)
-            world = _xform(skel_pts, self.skin.skel_to_world(tc))
-            return _xform(world, np.linalg.inv(self._mesh_to_world(tc)))
+            # back to the bind space of the points (the space of the rest pose and of
+            # the curves' control points): skeleton space · geomBindTransform⁻¹
+            return _xform(skel_pts, np.linalg.inv(self.skin.geom_bind()))
         v = self.points_attr.Get(tc)
         if v is None:
             return self.rest_points()
