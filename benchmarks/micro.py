@@ -7,7 +7,8 @@ memory of each run (each configuration runs in its own process).
 
     .venv/bin/python benchmarks/micro.py [--sizes 2048 4096] [--cell-size 32]
 
-Target: 4096² with 3 levels ≤ 8 passes, peak memory < 4 GiB.
+Target: 4096² with 3 levels ≤ 8 passes, peak memory < 4 GiB. The baseline excludes
+scipy's one-off lazy set-up of its barycentric transforms (printed as "warm-up").
 """
 
 from __future__ import annotations
@@ -31,11 +32,16 @@ def _child(mode: str, size: int, levels: int, cell: float, ratio: float) -> None
         yy, xx = np.mgrid[0:size, 0:size]
         pts = np.stack([xx.ravel() + 0.5, yy.ravel() + 0.5], axis=1) @ tri.metric.T
         del xx, yy
+        # scipy builds its barycentric transforms lazily on the first call (one LAPACK
+        # solve per simplex, seconds on a busy machine): warm up, then time the locate
+        t0 = time.perf_counter()
+        tri.delaunay.find_simplex(pts[:1])
+        warm = time.perf_counter() - t0
         t0 = time.perf_counter()
         s = tri.delaunay.find_simplex(pts)
         dt = time.perf_counter() - t0
         assert (s >= 0).all()
-        extra = {}
+        extra = {"warmup_s": warm}
     else:
         t0 = time.perf_counter()
         tris = furrow_triangulations(size, p)
@@ -73,7 +79,8 @@ def main() -> None:
     for size in a.sizes:
         base = _run("baseline", size, 1, a.cell_size, a.level_ratio)
         print(f"{size:>6} {'-':>6} {base['seconds']:8.2f} {'':>8} {'':>7} "
-              f"{'1.00 (baseline)':>15} {base['peak_bytes'] / 2**20:9.0f}")
+              f"{'1.00 (baseline)':>15} {base['peak_bytes'] / 2**20:9.0f}"
+              f"   (find_simplex; warm-up {base['warmup_s']:.2f} s not counted)")
         for lv in a.levels:
             r = _run("micro", size, lv, a.cell_size, a.level_ratio)
             print(f"{size:>6} {lv:>6} {r['seconds']:8.2f} {r['triangulate_s']:8.2f} "

@@ -585,6 +585,34 @@ def _dist_tree(fixed: np.ndarray, segs: np.ndarray, m: np.ndarray, step: float
     return cKDTree(pts), float((ln / k).max()) * 0.5
 
 
+def _barycentric_transform(tri: Delaunay) -> np.ndarray:
+    """``tri.transform`` computed vectorized in numpy and cached on ``tri``.
+
+    scipy computes it lazily, one small LAPACK solve per simplex, which on a busy
+    machine (threaded BLAS) can cost seconds; same layout: ``[:, :2]`` the inverse of
+    ``[p0 - p2, p1 - p2]``, ``[:, 2]`` the vertex ``p2``; NaN for degenerate simplices."""
+    p = tri.points[tri.simplices]
+    r = p[:, 2]
+    a = p[:, 0] - r
+    b = p[:, 1] - r
+    det = a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]
+    scale = np.maximum(np.abs(a).max(axis=1), np.abs(b).max(axis=1)) ** 2
+    bad = np.abs(det) <= 1e3 * np.finfo(float).eps * np.maximum(scale, 1e-300)
+    det = np.where(bad, np.nan, det)
+    t = np.empty((len(p), 3, 2))
+    t[:, 0, 0] = b[:, 1] / det
+    t[:, 0, 1] = -b[:, 0] / det
+    t[:, 1, 0] = -a[:, 1] / det
+    t[:, 1, 1] = a[:, 0] / det
+    t[:, 2] = r
+    if getattr(tri, "_transform", None) is None:
+        try:
+            tri._transform = t  # what scipy's lazy ``transform`` property caches
+        except AttributeError:  # pragma: no cover - other scipy layouts
+            pass
+    return t
+
+
 def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.ndarray,
              m: np.ndarray, level: int, min_len: float, free_rounds: int = 0
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Delaunay]:
@@ -692,11 +720,12 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
         lat, _ = _replicate(lat, w, h, margin)
     # keep lattice points inside the parent hull and clear of every parent edge
     ptri = parent.delaunay
+    transform = _barycentric_transform(ptri)
     pm = lat @ m.T
     s = ptri.find_simplex(pm)
     ok = s >= 0
     pm, lat, s = pm[ok], lat[ok], s[ok]
-    tr = ptri.transform[s]
+    tr = transform[s]
     b01 = np.einsum("nij,nj->ni", tr[:, :2], pm - tr[:, 2])
     g0, g1 = tr[:, 0], tr[:, 1]
     g2 = -(g0 + g1)
@@ -919,6 +948,7 @@ def micro_height(size: Size, params: MicroParams,
         if (ids_img < 0).any():  # not expected: fall back to a point location
             miss = np.nonzero(ids_img.ravel() < 0)[0]
             c = np.stack([miss % w + 0.5, miss // w + 0.5], axis=1)
+            _barycentric_transform(tri.delaunay)
             ids_img.ravel()[miss] = np.maximum(tri.delaunay.find_simplex(c @ tri.metric.T), 0)
         for r0 in range(0, h, rows):
             r1 = min(h, r0 + rows)
