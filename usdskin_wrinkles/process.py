@@ -701,12 +701,21 @@ def _select_meshes(stage, prims) -> list:
             prim = stage.GetPrimAtPath(str(p))
             if not prim or not prim.IsA(UsdGeom.Mesh):
                 raise WrinkleError("--prim does not name a Mesh on the stage", prim=str(p))
+            if prim.IsInstanceProxy():
+                raise WrinkleError("--prim names a mesh inside an instance (an output layer "
+                                   "cannot author opinions there)", prim=str(p))
             out.append(prim)
         return out
     from pxr import Usd
 
-    return [p for p in stage.Traverse(Usd.TraverseInstanceProxies())
-            if p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
+    found = [p for p in stage.Traverse(Usd.TraverseInstanceProxies())
+             if p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
+    proxies = [p for p in found if p.IsInstanceProxy()]
+    if proxies:
+        log.warning("%d instanced mesh(es) skipped (an output layer cannot author opinions "
+                    "inside instances), e.g. %s: make them uninstanceable to bake them",
+                    len(proxies), proxies[0].GetPath())
+    return [p for p in found if not p.IsInstanceProxy()]
 
 
 def _texture_folder(md, mesh_prims) -> str:
