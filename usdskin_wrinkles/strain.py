@@ -68,6 +68,7 @@ __all__ = [
     "line_strains",
     "rosette_strain",
     "strain_from_deformation_gradient",
+    "principal_axes",
     "principal_strains",
     "plane_stress",
     "principal_stresses",
@@ -231,8 +232,17 @@ def strain_from_deformation_gradient(frames: RestFrames, points: np.ndarray,
     return out
 
 
-def _principal_gl(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Principal values ``e1 ≥ e2`` and the unit eigenvector ``(u, v)`` of ``e2``."""
+def principal_axes(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Principal values and the unit eigenvector of the smaller one.
+
+    Args:
+        tensor: ``(F, 3)`` = ``(ε_x, ε_y, γ_xy)`` (γ engineering shear).
+
+    Returns:
+        ``e1, e2, u, v``: ``(F,)`` each; ``e1 ≥ e2`` and ``(u, v)`` the unit
+        eigenvector of ``e2`` in the local ``(X, Y)`` frame (``(v, −u)`` is that
+        of ``e1``).
+    """
     ex, ey, g = tensor[:, 0], tensor[:, 1], tensor[:, 2]
     half_diff = 0.5 * (ex - ey)
     exy = 0.5 * g
@@ -269,7 +279,7 @@ def principal_strains(tensor: np.ndarray, frames: RestFrames | None = None,
         ``direction (F, 3)`` (or None).
     """
     tensor = np.asarray(tensor, dtype=np.float64)
-    e1, e2, u, v = _principal_gl(tensor)
+    e1, e2, u, v = principal_axes(tensor)
     principal = np.stack([_engineering(e1), _engineering(e2)], axis=1)
     if frames is None or points is None or faces is None:
         return principal, None
@@ -590,7 +600,7 @@ class StrainAnalyzer:
         rd3 = None
         if rest_direction:
             t64 = tensor.T.astype(np.float64)
-            _, _, u, v = _principal_gl(t64)
+            _, _, u, v = principal_axes(t64)
             fr = self.frames
             rd3 = fr.x_axis * u[:, None] + fr.y_axis * v[:, None]
             rd3[~self.valid] = 0.0
