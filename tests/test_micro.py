@@ -293,11 +293,12 @@ def constraint_lines(size: int) -> list[np.ndarray]:
     return [horizontal, diagonal, vertical, curve]
 
 
-def test_constraint_polylines_are_edges_at_every_level():
+@pytest.mark.parametrize("aniso,tileable", [(1.0, False), (3.0, True)])
+def test_constraint_polylines_are_edges_at_every_level(aniso, tileable):
     size = 128
     lines = constraint_lines(size)
-    p = MicroParams(levels=3, cell_size=24, seed=6)
-    tris = furrow_triangulations(size, p, constraints=lines)
+    p = MicroParams(levels=3, cell_size=24, seed=6, anisotropy=aniso, orientation=20.0)
+    tris = furrow_triangulations(size, p, constraints=lines, tileable=tileable)
     u = np.linspace(0.02, 0.98, 23)
     for tri in tris:
         for line in lines:

@@ -788,7 +788,7 @@ def _edge_forms(tri: Triangulation) -> tuple[np.ndarray, np.ndarray]:
         forms[k, 1] = e[:, 0] / ln * sgn
         forms[k, 2] = (e[:, 1] * pa[:, 0] - e[:, 0] * pa[:, 1]) / ln * sgn
         inv_alt[k] = ln / np.maximum(np.abs(a2), 1e-300)
-    return forms.astype(np.float32), inv_alt.astype(np.float32)
+    return forms.astype(np.float32), np.minimum(inv_alt, 1e30).astype(np.float32)
 
 
 def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 18) -> np.ndarray:
