@@ -207,6 +207,17 @@ def test_vertex_average_is_area_weighted():
     assert np.allclose(two, [1.0, 2.0])
 
 
+def test_smoothing_keeps_constants_and_damps_noise():
+    rest, faces = grid(9, 7, jitter=0.3, seed=3)
+    an = S.StrainAnalyzer(rest, faces)
+    assert np.allclose(an.smooth(np.full(len(faces), 0.25), 3), 0.25)
+    noise = np.random.default_rng(0).normal(size=len(faces))
+    smoothed = an.smooth(noise, 2)
+    assert smoothed.std() < 0.6 * noise.std()
+    # the area-weighted mean is (nearly) preserved on a closed-ish patch
+    assert abs(an.area @ smoothed / an.area.sum() - an.area @ noise / an.area.sum()) < 0.1
+
+
 def test_nodal_forces_balance_and_match_energy_gradient():
     rest, faces = grid(3, 2)
     an = S.StrainAnalyzer(rest, faces, youngs_modulus=10.0, poisson_ratio=0.3)

@@ -76,6 +76,7 @@ __all__ = [
     "nodal_forces",
     "vertex_average_matrix",
     "vertex_average",
+    "smooth_faces",
 ]
 
 log = logging.getLogger("usdskin_wrinkles.strain")
@@ -368,6 +369,21 @@ def vertex_average(values: np.ndarray, matrix: sp.csr_matrix) -> np.ndarray:
     return matrix @ np.asarray(values)
 
 
+def smooth_faces(values: np.ndarray, matrix: sp.csr_matrix, faces: np.ndarray,
+                 iterations: int = 1) -> np.ndarray:
+    """Area-weighted smoothing of per-face values ``(F,)``/``(F, k)``.
+
+    Each iteration averages to the vertices (:func:`vertex_average`) and back to
+    the faces (mean of the three corners). A constant field is unchanged.
+    """
+    out = np.asarray(values, dtype=np.float64)
+    faces = np.asarray(faces)
+    for _ in range(int(iterations)):
+        v = matrix @ out
+        out = (v[faces[:, 0]] + v[faces[:, 1]] + v[faces[:, 2]]) / 3.0
+    return out
+
+
 @dataclass
 class StrainResult:
     """Per-frame strain of every face.
@@ -617,6 +633,13 @@ class StrainAnalyzer:
 
     def vertex_average(self, values: np.ndarray) -> np.ndarray:
         """Area-weighted per-vertex average of per-face values (matrix built once)."""
+        return vertex_average(values, self._average_matrix())
+
+    def smooth(self, values: np.ndarray, iterations: int = 1) -> np.ndarray:
+        """Area-weighted smoothing of per-face values (see :func:`smooth_faces`)."""
+        return smooth_faces(values, self._average_matrix(), self.faces, iterations)
+
+    def _average_matrix(self) -> sp.csr_matrix:
         if self._avg is None:
             self._avg = vertex_average_matrix(self.n_points, self.faces, self.frames.area)
-        return vertex_average(values, self._avg)
+        return self._avg
