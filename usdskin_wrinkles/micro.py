@@ -117,7 +117,9 @@ class Triangulation:
     polylines and, at level ≥ 2, of the parent edges that are edges of ``simplices``
     (all of the polylines', all but ≈0.1 % of the parent edges'); ``user_edges`` the
     subset on the constraint polylines. ``metric`` ``(2, 2)`` maps pixel to metric
-    coordinates (``p @ metric.T``).
+    coordinates (``p @ metric.T``). ``delaunay`` is scipy's triangulation of the metric
+    points (in another point order): its simplex ``k`` is ``simplices[k]``, so
+    ``delaunay.find_simplex(q @ metric.T)`` indexes ``simplices``.
     """
 
     level: int
@@ -131,10 +133,12 @@ class Triangulation:
 
     def edges(self) -> np.ndarray:
         """Unique undirected edges ``(E, 2)`` int64, smaller index first."""
-        s = self.simplices
-        e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [2, 0]]])
-        e.sort(axis=1)
-        return np.unique(e, axis=0)
+        s = self.simplices.astype(np.int64)
+        a = np.concatenate([s[:, 0], s[:, 1], s[:, 2]])
+        b = np.concatenate([s[:, 1], s[:, 2], s[:, 0]])
+        n = max(len(self.points), 1)
+        key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+        return np.stack([key // n, key % n], axis=1)
 
 
 # --------------------------------------------------------------------------- checks
@@ -622,12 +626,18 @@ def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.nda
     ``free_rounds`` rounds (default none: after :func:`_fix_corners` only ≈0.1 % are
     missing, next to parent vertices, and each round costs a full Delaunay), after which
     those left are dropped. Segments shorter than ``min_len`` (metric) are not split further.
-    Returns points (fixed first), the segments that are edges, their flags, and the
-    triangulation."""
+    Returns points (fixed first), the segments that are edges, their flags, the scipy
+    triangulation (of the points reordered) and its simplices in ``pts`` indices."""
     for rnd in range(_MAX_ROUNDS):
         pts = np.concatenate([fixed, free])
-        tri = Delaunay(pts @ m.T)
-        miss = _missing(segs, tri.simplices, len(pts))
+        pm = pts @ m.T
+        # qhull runs ~25 % faster on spatially coherent input: triangulate in row-band
+        # order and map the simplices back (same simplex order as ``tri.simplices``)
+        band = max(float(np.ptp(pm[:, 1])) / 256.0, 1e-9) if len(pm) else 1.0
+        order = np.lexsort((pm[:, 0], np.floor(pm[:, 1] / band)))
+        tri = Delaunay(pm[order])
+        simp = order[tri.simplices]
+        miss = _missing(segs, simp, len(pts))
         if len(segs):
             ln = np.linalg.norm((fixed[segs[:, 1]] - fixed[segs[:, 0]]) @ m.T, axis=1)
             splittable = miss & (ln > min_len)
@@ -648,7 +658,7 @@ def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.nda
     log.debug("micro level %d: %d points, %d conforming rounds, %d parent sub-segments "
               "dropped", level, len(pts), rnd, int((miss & ~must).sum()))
     keep = ~miss
-    return pts, segs[keep], must[keep], tri
+    return pts, segs[keep], must[keep], tri, simp
 
 
 # --------------------------------------------------------------------------- levels
@@ -687,21 +697,20 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
             d, _ = tree.query(lat @ m.T, distance_upper_bound=clear + err + 1e-9)
             keep = d > clear + err
             lat, orig = lat[keep], orig[keep]
-        pts, segs, must, tri = _conform(fixed, segs, must, lat, m, 1, 0.02 * cell)
+        pts, segs, must, tri, simp = _conform(fixed, segs, must, lat, m, 1, 0.02 * cell)
         nfix = len(pts) - len(lat)
         fixed = pts[:nfix]
-        simp = tri.simplices
         cen = pts[simp].mean(axis=1)
         inside = (cen[:, 0] >= 0) & (cen[:, 0] <= w) & (cen[:, 1] >= 0) & (cen[:, 1] <= h)
         free_tri = np.all(simp >= nfix, axis=1)
-        bad = inside & free_tri & (_min_angles(tri.points, simp) < params.min_angle)
+        bad = inside & free_tri & (_min_angles(pts @ m.T, simp) < params.min_angle)
         if not bad.any():
             break
         verts = orig[np.unique(simp[bad]) - nfix]
         jit[verts] *= 0.0 if rnd >= 6 else 0.5
     else:  # pragma: no cover - the bare lattice always satisfies minAngle < 60
         log.warning("micro level 1: %d triangles below minAngle remain", int(bad.sum()))
-    return Triangulation(1, cell, pts, tri.simplices.astype(np.int32),
+    return Triangulation(1, cell, pts, simp.astype(np.int32),
                          segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
 
 
@@ -745,8 +754,8 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
     user = np.isin(edges[:, 0] * n + edges[:, 1], ue[:, 0] * n + ue[:, 1])
     fixed, segs, must = _subdivide(pp, edges, m, cell, flags=user)
     fixed, segs, must = _fix_corners(fixed, segs, must, edges, parent.simplices, m, cell)
-    pts, segs, must, tri = _conform(fixed, segs, must, lat, m, level, 0.02 * cell)
-    return Triangulation(level, cell, pts, tri.simplices.astype(np.int32),
+    pts, segs, must, tri, simp = _conform(fixed, segs, must, lat, m, level, 0.02 * cell)
+    return Triangulation(level, cell, pts, simp.astype(np.int32),
                          segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
 
 
