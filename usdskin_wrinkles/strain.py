@@ -481,8 +481,8 @@ class StrainAnalyzer:
         if not self._ws or self._ws["g0"].shape[1] < n:
             dt = self.dtype
             shapes = {"g0": (3, n), "g1": (3, n), "g2": (3, n), "c": (3, n), "t3": (3, n),
-                      "t9": (3, 3, n), "mhx": (3, n), "sq": (2, n), "rad": (n,),
-                      "wv": (2, n), "t4": (2, 2, n), "cab": (2, n)}
+                      "mhx": (3, n), "sq": (2, n), "rad": (n,),
+                      "wv": (2, n), "cab": (2, n)}
             self._ws = {k: np.empty(v, dtype=dt) for k, v in shapes.items()}
             self._ws["bb"] = np.empty((2, n), dtype=bool)
         return self._ws
@@ -537,16 +537,11 @@ class StrainAnalyzer:
             ea, eb = g1, g2
             c = w["c"][:, :n]  # (c00, c11, c01)
             t3 = w["t3"][:, :n]
-            np.multiply(ea, ea, out=t3)
-            np.add.reduce(t3, axis=0, out=c[0])
-            np.multiply(eb, eb, out=t3)
-            np.add.reduce(t3, axis=0, out=c[1])
-            np.multiply(ea, eb, out=t3)
-            np.add.reduce(t3, axis=0, out=c[2])
-            t9 = w["t9"][:, :, :n]
-            np.multiply(bmat[:, :, s:e], c[None], out=t9)
-            mhx = w["mhx"][:, :n]  # (m, hd, exy)
-            np.add.reduce(t9, axis=1, out=mhx)
+            np.einsum("kn,kn->n", ea, ea, out=c[0])
+            np.einsum("kn,kn->n", eb, eb, out=c[1])
+            np.einsum("kn,kn->n", ea, eb, out=c[2])
+            mhx = w["mhx"][:, :n]  # (m, hd, exy): the rosette solve, see __init__
+            np.einsum("ijn,jn->in", bmat[:, :, s:e], c, out=mhx)
             m, hd, exy = mhx[0], mhx[1], mhx[2]  # m still holds m + ½
             sq = w["sq"][:, :n]
             np.multiply(mhx[1:], mhx[1:], out=sq)
@@ -591,17 +586,14 @@ class StrainAnalyzer:
             wv[1] += sq[0]
             wv[1] += tiny
             np.negative(wv[1], out=wv[1])
-            t4 = w["t4"][:, :, :n]
-            np.multiply(dmat[:, :, s:e], wv[None], out=t4)
             cab = w["cab"][:, :n]
-            np.add.reduce(t4, axis=1, out=cab)
+            np.einsum("ijn,jn->in", dmat[:, :, s:e], wv, out=cab)
             dv = d3[:, s:e]
             np.multiply(ea, cab[0], out=dv)
             np.multiply(eb, cab[1], out=t3)
             dv += t3
-            np.multiply(dv, dv, out=t3)
             nn = w["rad"][:n]
-            np.add.reduce(t3, axis=0, out=nn)
+            np.einsum("kn,kn->n", dv, dv, out=nn)
             nn += tiny2
             np.sqrt(nn, out=nn)
             np.divide(1.0, nn, out=nn)
