@@ -14,6 +14,12 @@ Unknowns: the deformed positions ``x`` (N, 3). Each rest triangle ``f`` has the
 local frame of :func:`usdskin_wrinkles.strain.rest_frames` (shared code) and the
 rest edge matrix ``D_m`` (2×2, columns ``X1 − X0``, ``X2 − X0`` in that frame).
 
+The paper puts Y along the muscle and X along the potential wrinkle. The
+material is isotropic, so the in-plane frame does not change the result; each
+muscle carries its own fibre direction ``a_m`` instead (the paper's Y), and
+the strain analysis (:class:`usdskin_wrinkles.strain.StrainAnalyzer` with
+``x_axis`` along the wrinkle) reports strains in the paper's frame.
+
 *Active fibre strain (muscles).* A muscle ``m`` with unit fibre direction
 ``a_m`` (the tangent of its ``path`` at the closest point, projected into the
 face plane), weight ``w_m(d)`` (1 within ``radius`` of the path, a smoothstep
@@ -157,6 +163,7 @@ class SolveResult:
         residual: final residual ρ (force imbalance as a strain).
         energy: total energy Π (units of E × area).
         frame: the frame (time code) or None.
+        history: residual ρ after every iteration (the first entry is the start).
     """
 
     points: np.ndarray
@@ -414,9 +421,9 @@ class SkinSimulator:
         return self.dm_inv @ ginv
 
     def active_stretch(self, contractions: Sequence[float]) -> np.ndarray:
-        """Natural fibre stretch ``(F,)`` of each face (1 = no muscle), first muscle wins.
+        """Natural fibre stretch ``(F,)`` of each face (1 = no muscle), for inspection.
 
-        For inspection: ``1 − Σ c·maxStrain·w`` clamped at 0.05.
+        ``1 − Σ_m c_m · maxStrain_m · w_m`` clamped at 0.05 (directions ignored).
         """
         c = self.check_contractions(contractions)
         s = np.ones(self.faces.shape[0])
