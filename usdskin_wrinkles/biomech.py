@@ -304,11 +304,8 @@ class SkinSimulator:
         self.h_mean = float(np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1).mean())
         self._check_attached(n, edges, att, prim, att_name)
 
-        # scatter matrix: corner gradients (3F) -> vertices (N)
-        nf = faces.shape[0]
         self._faces_t = np.ascontiguousarray(faces.T)
-        self._scatter = sp.csr_matrix(
-            (np.ones(3 * nf), (faces.T.ravel(), np.arange(3 * nf))), shape=(n, 3 * nf))
+        self._corner_vertex = self._faces_t.ravel()  # vertex of each (corner, face)
         # fibre geometry per face (rest): direction in the local frame and weight
         centroid = rest[faces].mean(axis=1)
         self._fibres = []
@@ -496,18 +493,20 @@ class SkinSimulator:
         p1 += fe1 * s11
         b00, b01, b10, b11 = self._soa(b)
         nf = self.faces.shape[0]
-        corner = np.empty((3, 3, nf))  # (corner, xyz, face)
-        g0, g1 = corner[1], corner[2]
+        corner = np.empty((3, 3, nf))  # (xyz, corner, face)
+        g0, g1 = corner[:, 1], corner[:, 2]
         np.multiply(p0, b00, out=g0)
         g0 += p1 * b01
         np.multiply(p0, b10, out=g1)
         g1 += p1 * b11
-        np.add(g0, g1, out=corner[0])
-        np.negative(corner[0], out=corner[0])
-        # scatter corners to vertices: one sparse product per coordinate, each on a
-        # contiguous (corner, face) slab ordered like the scatter matrix columns
-        slab = np.ascontiguousarray(corner.transpose(1, 0, 2)).reshape(3, 3 * nf)
-        gvec = (self._scatter @ slab.T)
+        np.add(g0, g1, out=corner[:, 0])
+        np.negative(corner[:, 0], out=corner[:, 0])
+        # scatter the corners to the vertices, one coordinate at a time
+        n = x.shape[0]
+        gvec = np.empty((n, 3))
+        for k in range(3):
+            gvec[:, k] = np.bincount(self._corner_vertex, weights=corner[k].ravel(),
+                                     minlength=n)
         gvec += self._k_att[:, None] * dx
         return energy, gvec
 
