@@ -41,19 +41,23 @@ def main() -> None:
     t0 = time.perf_counter()
     sim = SkinSimulator(rest, faces, fm.attachment(rest), muscles)
     setup = time.perf_counter() - t0
-    times, iters = [], []
+    times, cpu, iters = [], [], []
     for f in range(args.frames + 1):
         c = fm.contraction(f, args.frames)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = sim.solve([c, c], frame=f)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         iters.append(r.iterations)
     t = np.array(times[1:])  # frame 0 is the rest pose (no iterations)
+    tc = np.array(cpu[1:])
     print(f"biomech benchmark: {len(faces)} triangles, {len(rest)} points, "
           f"{args.frames} frames (+ rest frame)")
     print(f"  setup (frames, factorisation) {setup:.3f} s")
     print(f"  per frame: mean {t.mean():.3f} s, median {np.median(t):.3f} s, "
           f"max {t.max():.3f} s (target <= 0.5 s)")
+    print(f"  CPU time per frame (less sensitive to other load on a shared machine): "
+          f"mean {tc.mean():.3f} s, median {np.median(tc):.3f} s")
     print(f"  iterations per frame: mean {np.mean(iters[1:]):.0f}, "
           f"min {min(iters[1:])}, max {max(iters[1:])}; tolerance {sim.tol:g}")
 
