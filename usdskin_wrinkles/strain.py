@@ -434,15 +434,16 @@ class StrainAnalyzer:
             Poisson ratio the tension-field state is decided on the plane-stress
             principal stresses, otherwise on the principal strains.
         block: faces per block of the per-frame kernel.
+        warn: log the number of zero-area rest faces (``n_invalid``) as a warning.
     """
 
     def __init__(self, rest_points: np.ndarray, faces: np.ndarray,
                  x_axis: np.ndarray | None = None, dtype: type = np.float64,
                  youngs_modulus: float = 1.0, poisson_ratio: float | None = None,
-                 block: int = 32768) -> None:
+                 block: int = 32768, warn: bool = True) -> None:
         self.faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
         self.n_points = int(np.asarray(rest_points).shape[0])
-        self.frames = rest_frames(rest_points, self.faces, x_axis)
+        self.frames = rest_frames(rest_points, self.faces, x_axis, warn=warn)
         self.valid = self.frames.valid
         self.n_invalid = int((~self.valid).sum())
         self.dtype = np.dtype(dtype)
