@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -71,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/demo", help="output folder")
     parser.add_argument("--resolution", type=int, default=512)
+    parser.add_argument("--docs-images", metavar="DIR",
+                        help="also copy the Storm previews the README shows into DIR "
+                        "(docs/images)")
     args = parser.parse_args(argv)
     configure_logging()
     out = Path(args.out).resolve()
@@ -86,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     pick = [frames[0], frames[len(frames) // 2]] if frames else [None]
     previews = _render(result, out / "forehead" / "preview", pick, "forehead")
     _report("forehead (time-sampled points)", summary, previews, t0)
+    docs = {"storm_forehead_relaxed.png": previews[0] if previews else None,
+            "storm_forehead_compressed.png": previews[-1] if len(previews) > 1 else None}
 
     # 2. muscle-driven forehead (biomechanical simulator)
     if (HERE / "forehead_muscles.py").exists():
@@ -108,6 +114,15 @@ def main(argv: list[str] | None = None) -> int:
         summary = process_stage(src, result, resolution=args.resolution, quiet=False)
         previews = _render(result, out / "palm" / "preview", [None], "palm")
         _report("palm lines (static bake)", summary, previews, t0)
+        docs["storm_palm.png"] = previews[0] if previews else None
+
+    if args.docs_images:
+        target = Path(args.docs_images)
+        target.mkdir(parents=True, exist_ok=True)
+        for name, src_png in docs.items():
+            if src_png is not None:
+                shutil.copyfile(src_png, target / name)
+                print(f"  docs image   : {target / name}")
 
     print(f"\nAll demo outputs are under {out}")
     print("Open them in usdview with PXR_PLUGINPATH_NAME="
