@@ -363,6 +363,13 @@ def test_jobs_give_byte_identical_outputs(tmp_path):
     assert files1 == files2 and len(files1) == 2 + 2 * 5
     for rel in files1:
         assert digest(outs[0] / rel) == digest(outs[1] / rel), rel
+    # textures (workers or not) and layers get a new file's ordinary permissions,
+    # not the 0600 of the temporary files they are renamed from
+    umask = os.umask(0o022)
+    os.umask(umask)
+    for out in outs:
+        for rel in files1:
+            assert os.stat(out / rel).st_mode & 0o777 == 0o666 & ~umask, rel
 
 
 def test_farm_chunks_then_merge_equal_one_run(tmp_path):

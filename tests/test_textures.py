@@ -155,3 +155,43 @@ def test_dilate_fills_nearest_within_radius():
     assert np.array_equal(textures.dilate(rgb, mask, index=idx)[..., 1], out)
     full = textures.dilate(img, mask)                    # no radius: everything filled
     assert np.all(full[~mask] > 0)
+
+
+def test_images_carry_no_timestamp_so_equal_pixels_give_equal_bytes(tmp_path):
+    """OpenImageIO stamps EXR files with the current time unless told not to; a bake
+    must be a pure function of its pixels (process --jobs, farm merges)."""
+    h = np.random.default_rng(2).random((8, 8)).astype(np.float32)
+    textures.write_height(tmp_path / "a.exr", h, compression="zip")
+    textures.write_normal(tmp_path / "n.exr", textures.height_to_normal(h, 1.0))
+    for name in ("a.exr", "n.exr"):
+        stamp = oiio.ImageInput.open(str(tmp_path / name)).spec().getattribute("DateTime")
+        assert not stamp, (name, stamp)
+    os.utime(tmp_path / "a.exr", (0, 0))
+    textures.write_height(tmp_path / "b.exr", h, compression="zip")
+    assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+
+
+def test_signed_16bit_png_height_stores_h_plus_a_over_2a(tmp_path):
+    a = 0.25
+    h = np.array([[-a, -a / 2, 0.0, a / 2, a, 2 * a]], np.float32)
+    textures.write_height(tmp_path / "h.png", h, height_range=a, signed=True)
+    buf = oiio.ImageBuf(str(tmp_path / "h.png"))
+    assert buf.spec().format == oiio.UINT16
+    raw = buf.get_pixels(oiio.UINT16)[..., 0].astype(np.float64)
+    expect = np.clip((h.astype(np.float64) + a) / (2 * a), 0, 1) * 65535
+    assert np.all(np.abs(raw - expect) <= 0.5 + 1e-9)
+    # the material's scale 2A, bias -A give the height back
+    assert np.allclose(raw[0, :5] / 65535 * 2 * a - a, h[0, :5], atol=a / 65535 + 1e-7)
+
+
+def test_every_writer_gives_ordinary_permissions(tmp_path):
+    """mkstemp creates 0600 files; a baked texture must be readable like any new file."""
+    umask = os.umask(0o027)
+    os.umask(umask)
+    expect = 0o666 & ~umask
+    h = np.zeros((4, 4), np.float32)
+    textures.write_height(tmp_path / "h.exr", h)
+    textures.write_height(tmp_path / "h.png", h, height_range=1.0, signed=True)
+    textures.write_normal(tmp_path / "n.png", textures.height_to_normal(h), bits=16)
+    for p in tmp_path.iterdir():
+        assert os.stat(p).st_mode & 0o777 == expect, p.name

@@ -114,48 +114,20 @@ def _height_to_normal(height: np.ndarray, texel_size: np.ndarray) -> np.ndarray:
 
 
 def _write_image(path: Path, img: np.ndarray, kind: str, fmt: str, png_range: float) -> None:
-    """Atomic write of a height ``(H, W)`` or normal ``(H, W, 3)`` image.
+    """Atomic write of a height ``(H, W)`` or normal ``(H, W, 3)`` image (textures.py).
 
-    EXR: height float32, normal half in [-1, 1]. PNG: 16-bit; height stored as
+    EXR (zip): height float32, normal half in [-1, 1]. PNG: 16-bit; height stored as
     ``(h + A) / 2A`` (A = ``png_range``), normal as ``n * 0.5 + 0.5``. No timestamp
     is written, so equal pixels give equal bytes (``--jobs`` and farm merges rely
     on it).
     """
-    import OpenImageIO as oiio
+    from .textures import write_height, write_normal
 
-    arr = np.ascontiguousarray(img, dtype=np.float32)
-    if arr.ndim == 2:
-        arr = arr[..., None]
-    if fmt == "png":
-        if kind == "height":
-            arr = (arr + png_range) / (2.0 * png_range)
-        else:
-            arr = arr * 0.5 + 0.5
-        arr = np.clip(np.round(arr * 65535.0), 0, 65535).astype(np.uint16)
-        dtype = oiio.UINT16
+    comp = "zip" if fmt == "exr" else None
+    if kind == "height":
+        write_height(path, img, height_range=png_range, compression=comp, signed=True)
     else:
-        dtype = oiio.HALF if kind == "normal" else oiio.FLOAT
-    h, w, c = arr.shape
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None:
-            raise WrinkleError(f"cannot write image: {oiio.geterror()}", attr=str(path))
-        spec = oiio.ImageSpec(w, h, c, dtype)
-        spec.attribute("DateTime", "")  # no timestamp: identical bytes for identical pixels
-        if fmt == "exr":
-            spec.attribute("compression", "zip")
-        if not out.open(tmp, spec) or not out.write_image(arr):
-            msg = out.geterror()
-            out.close()
-            raise WrinkleError(f"cannot write image: {msg}", attr=str(path))
-        out.close()
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        write_normal(path, img, bits=16, compression=comp)
 
 
 # ----------------------------------------------------------------------------------

@@ -12,25 +12,16 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_path
 from .errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.textures")
 
 _FLOAT_EXT = {".exr"}
-
-
-def _file_mode() -> int:
-    old = os.umask(0)
-    os.umask(old)
-    return 0o666 & ~old
-
-
-_MODE = _file_mode()
 _INT_EXT = {".png", ".tif", ".tiff"}
 
 
@@ -185,7 +176,12 @@ def check_writable(path: str | os.PathLike) -> None:
 def _write(path: str | os.PathLike, pixels: np.ndarray, fmt: str,
            compression: str | None = None) -> None:
     """Atomic OpenImageIO write of ``pixels`` ``(H, W[, C])`` in ``fmt`` ('half',
-    'float', 'uint8', 'uint16')."""
+    'float', 'uint8', 'uint16').
+
+    No ``DateTime`` is stamped (OpenImageIO's EXR writer adds the current time by
+    default), so identical pixels give identical bytes: ``process --jobs N`` and farm
+    merges rely on it. The file gets ``0o666 & ~umask`` (:mod:`.atomic`).
+    """
     import OpenImageIO as oiio
 
     p = Path(path)
@@ -197,12 +193,10 @@ def _write(path: str | os.PathLike, pixels: np.ndarray, fmt: str,
     spec = oiio.ImageSpec(px.shape[1], px.shape[0], nch, fmt)
     if nch == 1:
         spec.channelnames = ("Y",)
+    spec.attribute("DateTime", "")  # no timestamp: equal pixels, equal bytes
     if compression:
         spec.attribute("compression", compression)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=p.parent or ".")
-    os.close(fd)
-    try:
-        os.chmod(tmp, _MODE)
+    with atomic_path(p) as tmp:
         out = oiio.ImageOutput.create(tmp)
         if out is None:
             raise WrinkleError(f"cannot write: {oiio.geterror()}", attr=str(p))
@@ -213,18 +207,20 @@ def _write(path: str | os.PathLike, pixels: np.ndarray, fmt: str,
                 raise WrinkleError(f"cannot write: {out.geterror()}", attr=str(p))
         finally:
             out.close()
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     log.debug("wrote %s (%dx%d, %d channel(s), %s)", p, px.shape[1], px.shape[0], nch, fmt)
 
 
 def write_height(path: str | os.PathLike, height: np.ndarray,
-                 height_range: float | None = None, compression: str | None = None) -> None:
-    """Write a height map ``(H, W)``: float32 EXR in scene units; for PNG/TIFF 16-bit,
-    ``height / height_range`` clipped to [0, 1] (``height_range`` defaults to the max)."""
+                 height_range: float | None = None, compression: str | None = None,
+                 signed: bool = False) -> None:
+    """Write a height map ``(H, W)`` (scene units).
+
+    EXR: float32, the heights themselves. PNG/TIFF: 16-bit, ``height / A`` clipped to
+    [0, 1], or with ``signed`` (heights in [-A, A], e.g. furrows below a bulge)
+    ``(height + A) / 2A``, where ``A = height_range`` (default: the largest ``|h|``).
+    A material undoes it with ``scale = A`` (``2A`` when signed) and ``bias = 0``
+    (``-A``).
+    """
     h = np.asarray(height, dtype=np.float32)
     if h.ndim != 2:
         raise ValueError(f"height must be (H, W), got shape {h.shape}")
@@ -233,8 +229,15 @@ def write_height(path: str | os.PathLike, height: np.ndarray,
         _write(path, h, "float", compression)
         return
     rng = float(height_range) if height_range else float(max(np.abs(h).max(), 1e-30))
-    q = np.clip(h * np.float32(65535.0 / rng) + np.float32(0.5), 0, 65535).astype(np.uint16)
-    _write(path, q, "uint16", compression)
+    if not (rng > 0 and np.isfinite(rng)):
+        raise ValueError(f"height_range must be finite and > 0, got {height_range!r}")
+    if signed:
+        q = (h + np.float32(rng)) * np.float32(65535.0 / (2.0 * rng))
+    else:
+        q = h * np.float32(65535.0 / rng)
+    q += np.float32(0.5)
+    np.clip(q, 0, 65535, out=q)
+    _write(path, q.astype(np.uint16), "uint16", compression)
 
 
 def write_normal(path: str | os.PathLike, normal: np.ndarray, bits: int = 8,

@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.stageio.output")
@@ -50,18 +50,12 @@ def relpath(target: str | os.PathLike, start_dir: str | os.PathLike) -> str:
 
 
 def atomic_export(layer, path: Path) -> None:
-    """Export an Sdf layer to ``path`` atomically (temp file in the folder + os.replace)."""
+    """Export an Sdf layer to ``path`` atomically (:func:`..atomic.atomic_path`: temp file
+    in the folder, ordinary permissions, ``os.replace``)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         if not layer.Export(tmp):
             raise WrinkleError("USD could not write the layer", attr=str(path))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 @dataclass

@@ -1,0 +1,57 @@
+"""Atomic file writes (docs/architecture.md: "Writes are atomic").
+
+One helper for every file the package writes (textures, layers): the content goes to a
+temporary file in the destination folder, gets the ordinary permissions of a new file
+(``0o666 & ~umask``, not ``mkstemp``'s ``0o600``) and is moved into place with
+``os.replace``, so a reader never sees a half-written file and an interrupted write
+leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+__all__ = ["atomic_path", "new_file_mode"]
+
+
+def _read_umask() -> int:
+    old = os.umask(0)
+    os.umask(old)
+    return old
+
+
+#: the process umask when the package was imported (reading it means setting it, which
+#: is not thread-safe, so it is read once)
+_UMASK = _read_umask()
+
+
+def new_file_mode() -> int:
+    """Permission bits of a newly created file: ``0o666 & ~umask`` (0o644 for 022)."""
+    return 0o666 & ~_UMASK
+
+
+@contextmanager
+def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
+    """Yield a temporary path beside ``dest``; on success it replaces ``dest``.
+
+    The caller writes the whole file to the yielded path (any writer that takes a file
+    name: OpenImageIO, ``Sdf.Layer.Export``). On normal exit the temporary file gets
+    :func:`new_file_mode` and is renamed to ``dest`` with ``os.replace``; on any
+    exception (KeyboardInterrupt included) it is removed and the exception propagates.
+    """
+    p = Path(dest)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=p.parent or ".")
+    os.close(fd)
+    try:
+        yield tmp
+        # after the write: some writers replace the file themselves (own mode)
+        os.chmod(tmp, new_file_mode())
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
