@@ -458,6 +458,9 @@ def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
                  scene_per_texel: float, warned: set) -> np.ndarray:
     """Micro height ``(res, res)`` (paper §3.1.1) with macro polylines as constraints.
 
+    ``constraints``: ``(M, 2)`` band polylines in pixels (resampled here with
+    ``macro.constraint_polyline``).
+
     ``micro:cellSize`` (scene units) becomes texels with the local UV scale; levels
     finer than 2 texels are dropped with one warning per mesh (not an error).
     """
@@ -488,9 +491,15 @@ def _static_base(prim, md, res: int, tile: int, constraints: list[np.ndarray],
     if usable == 0:
         return np.zeros((res, res), np.float32)
     try:
+        from .macro import constraint_polyline
+
         params = _micro_params(prim, cell_tx, usable, tile - 1001)
         micro.check_micro_params(params, res)
-        h = micro.micro_height(res, params, constraints=constraints or None)
+        # the band polylines have one vertex per texel; every constraint vertex is a
+        # triangulation vertex, so resample them at half a level-1 cell (vertices stay
+        # on the polyline: the macro lines are still micro furrows, Fig. 7)
+        coarse = [constraint_polyline(c, cell_tx) for c in constraints]
+        h = micro.micro_height(res, params, constraints=coarse or None)
     except ValueError as exc:
         raise WrinkleError(f"micro structure: {exc}", prim=md.path,
                            attr="skinWrinkles:micro") from None
