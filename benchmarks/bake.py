@@ -38,7 +38,8 @@ def main(sizes: list[int]) -> None:
     import forehead
     from pxr import Usd
 
-    from usdskin_wrinkles import process as proc
+    from usdskin_wrinkles.bake import bake_frame, compose_tile, write_texture
+    from usdskin_wrinkles.plan import build_plan
     from usdskin_wrinkles.stageio.deform import Deformer
     from usdskin_wrinkles.stageio.mesh_data import read_mesh
 
@@ -55,18 +56,18 @@ def main(sizes: list[int]) -> None:
             out = tmp / f"tex{res}"
             out.mkdir()
             t0 = time.perf_counter()
-            plan, curves3 = proc._build_plan(prim, md, rest, res, "exr", out, set())
+            plan, curves3 = build_plan(prim, md, rest, res, "exr", out, set())
             t_plan = time.perf_counter() - t0
             rng = np.random.default_rng(0)
             heights = [np.full(len(c.uv), 0.08) * (1 + 0.1 * rng.uniform(size=len(c.uv)))
                        for c in plan.curves]
-            height, normal = proc._compose_tile(plan.tiles[0], heights)
-            t_bake = best(lambda: proc.bake_frame(plan, 12.0, heights))  # noqa: B023
-            t_compose = best(lambda: proc._compose_tile(plan.tiles[0], heights))  # noqa: B023
+            height, normal = compose_tile(plan.tiles[0], heights)
+            t_bake = best(lambda: bake_frame(plan, 12.0, heights))  # noqa: B023
+            t_compose = best(lambda: compose_tile(plan.tiles[0], heights))  # noqa: B023
 
             def write_only() -> None:
-                proc._write_image(out / "h.exr", height, "height", "exr", 1.0)  # noqa: B023
-                proc._write_image(out / "n.exr", normal, "normal", "exr", 1.0)  # noqa: B023
+                write_texture(out / "h.exr", height, "height", "exr", 1.0)  # noqa: B023
+                write_texture(out / "n.exr", normal, "normal", "exr", 1.0)  # noqa: B023
 
             t_write = best(write_only)
             print(f"{res}x{res}: plan (once) {t_plan:.2f} s; per frame: bake {t_bake*1e3:.0f} ms "

@@ -17,7 +17,8 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 import usdskin_wrinkles  # noqa: F401
-from usdskin_wrinkles import process as proc
+from usdskin_wrinkles import bake, textures, workers
+from usdskin_wrinkles import plan as plan_mod
 from usdskin_wrinkles.cli import main as cli_main
 from usdskin_wrinkles.errors import WrinkleError
 from usdskin_wrinkles.process import process_stage
@@ -399,7 +400,7 @@ def test_farm_chunks_then_merge_equal_one_run(tmp_path):
 def test_interrupted_run_leaves_no_layer(tmp_path, monkeypatch):
     src = forehead.build(tmp_path / "in", frames=6, resolution=32)
     calls = {"n": 0}
-    real = proc.bake_frame
+    real = workers.bake_frame
 
     def flaky(*a, **k):
         calls["n"] += 1
@@ -407,7 +408,7 @@ def test_interrupted_run_leaves_no_layer(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(*a, **k)
 
-    monkeypatch.setattr(proc, "bake_frame", flaky)
+    monkeypatch.setattr(workers, "bake_frame", flaky)
     with pytest.raises(KeyboardInterrupt):
         process_stage(src, tmp_path / "out.usda", resolution=32)
     assert not (tmp_path / "out.usda").exists()
@@ -699,16 +700,16 @@ def test_windowed_normals_equal_a_full_recompute(tmp_path):
     prim = stage.GetPrimAtPath("/Forehead/Skin")
     rest = Deformer(prim).rest_points()
     md = read_mesh(prim, rest_points=rest)
-    plan, _ = proc._build_plan(prim, md, rest, RES, "exr", tmp_path, set())
+    plan, _ = plan_mod.build_plan(prim, md, rest, RES, "exr", tmp_path, set())
     tp = plan.tiles[0]
     assert tp.window is not None
     heights = [np.linspace(0.0, 0.1, len(c.uv)) for c in plan.curves]
-    height, normal = proc._compose_tile(tp, heights)
-    full = proc._height_to_normal(height, tp.texel_size).reshape(-1, 3)[tp.pad_src]
+    height, normal = bake.compose_tile(tp, heights)
+    full = textures.height_to_normal(height, tp.texel_size).reshape(-1, 3)[tp.pad_src]
     assert np.allclose(normal, full.reshape(normal.shape), atol=1e-6)
     # and bake_frame writes exactly that (restoring its in-place patch afterwards)
     before = tp.base_normal.copy()
-    proc.bake_frame(plan, 2.0, heights)
+    bake.bake_frame(plan, 2.0, heights)
     assert np.array_equal(tp.base_normal, before)
     written = read(tmp_path / "normal.0002.exr")
     assert np.allclose(written, normal, atol=1e-3)  # half float

@@ -1,0 +1,135 @@
+"""Wrinkle curves of a mesh, fitted in texture space (paper §3.1.2, DESIGN §5).
+
+:func:`read_curves` reads every ``SkinWrinkleCurveAPI`` instance of a mesh: a
+B-spline through ``points`` (projected on the rest surface, then sampled at about
+one sample per texel of 3D length) or through ``uvPoints`` (in pixels), the seeded
+deviation, and the parameters of the band (eq. 4) and of the bulge (l0² = l² + d²).
+Bad values raise :class:`WrinkleError` naming the prim and the curve attribute.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import WrinkleError
+from .stageio.attrs import attr_value
+
+__all__ = ["CurveInfo", "FittedCurve", "read_curves"]
+
+
+@dataclass
+class CurveInfo:
+    """One wrinkle curve after fitting (texture space)."""
+
+    name: str
+    kind: str  # static | expressive
+    uv: np.ndarray  # (M, 2) polyline in (s, t)
+    band_size: float
+    depth: float
+    bulge_height: float
+    gain: float
+    threshold: float
+    shape: str
+    static_heights: np.ndarray  # (M,)
+
+
+@dataclass
+class FittedCurve:
+    """A fitted curve before baking: texture-space samples and per-sample faces."""
+
+    info: CurveInfo
+    faces: np.ndarray  # (M,) triangle of each sample
+    samples3: np.ndarray | None  # (M, 3) rest-space samples for 3D curves
+
+
+def _deviate3(samples: np.ndarray, normals3: np.ndarray, amplitude: float, seed: int
+              ) -> np.ndarray:
+    """Smooth seeded deviation of a 3D polyline across itself, within the surface."""
+    from . import macro
+
+    seg = np.linalg.norm(np.diff(samples, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    if arc[-1] <= 0 or amplitude <= 0:
+        return samples
+    flat = np.stack([arc, np.zeros_like(arc)], axis=1)
+    offset = macro.add_deviation(flat, amplitude, seed)[:, 1]  # left normal of +x is +y
+    tan = np.gradient(samples, axis=0)
+    side = np.cross(normals3, tan)
+    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-300)
+    return samples + offset[:, None] * side
+
+
+def read_curves(prim, md, rest: np.ndarray, rasters: dict, res: int,
+                 scene_per_texel: float) -> list[FittedCurve]:
+    """Fit every SkinWrinkleCurveAPI instance of ``prim`` (paper §3.1.2)."""
+    from . import macro, texspace
+    from .dynamic import locate_samples
+    from .schema import SkinWrinkleCurveAPI
+
+    path = str(prim.GetPath())
+    out = []
+    for api in SkinWrinkleCurveAPI.GetAll(prim):
+        name = api.GetName()
+        pre = f"skinWrinkles:curve:{name}:"
+
+        def get(base, default, pre=pre):
+            return attr_value(prim, pre + base, default)
+
+        band = float(get("bandSize", 0.5))
+        if not (band > 0 and math.isfinite(band)):
+            raise WrinkleError(f"bandSize must be > 0, got {band:g}", prim=path,
+                               attr=pre + "bandSize")
+        pts3 = get("points", None)
+        uvp = get("uvPoints", None)
+        has3 = pts3 is not None and len(pts3) > 0
+        hasuv = uvp is not None and len(uvp) > 0
+        if has3 and hasuv:
+            raise WrinkleError("both points and uvPoints are authored (use one)", prim=path,
+                               attr=pre + "points")
+        if not has3 and not hasuv:
+            raise WrinkleError("a curve needs at least 2 points (neither points nor "
+                               "uvPoints is authored)", prim=path, attr=pre + "points")
+        attr = pre + ("points" if has3 else "uvPoints")
+        control = np.asarray(pts3 if has3 else uvp, np.float64)
+        if len(control) < 2:
+            raise WrinkleError(f"a curve needs at least 2 points, got {len(control)}",
+                               prim=path, attr=attr)
+        fit = str(get("fit", "interpolate"))
+        degree = int(get("degree", 3))
+        dev = float(get("deviation", 0.0))
+        seed = int(get("seed", 0))
+        samples3 = None
+        try:
+            if has3:
+                macro.project_to_surface(control, rest, md.tris, md.uv)  # tolerance check
+                dense = macro.fit_curve(control, fit, degree, spacing=scene_per_texel)
+                _, face, bary, _ = macro.closest_point_on_mesh(dense, rest, md.tris)
+                if dev > 0:
+                    p = rest[md.tris[face]]
+                    nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+                    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+                    dense = _deviate3(dense, nrm, dev, seed)
+                    _, face, bary, _ = macro.closest_point_on_mesh(dense, rest, md.tris)
+                samples3 = dense
+                uv = np.einsum("mk,mkd->md", bary, md.uv[face])
+            else:
+                texspace.check_uv_points(control, rasters)
+                dense = macro.fit_curve(control * res, fit, degree, spacing=1.0)
+                if dev > 0:
+                    dense = macro.add_deviation(dense, dev / scene_per_texel, seed)
+                uv = dense / res
+                face, _ = locate_samples(uv, md.uv)
+        except ValueError as exc:
+            raise WrinkleError(str(exc), prim=path, attr=attr) from None
+        kind = str(get("type", "expressive"))
+        bh = float(get("bulgeHeight", 0.05))
+        info = CurveInfo(
+            name=name, kind=kind, uv=uv, band_size=band, depth=float(get("depth", 0.02)),
+            bulge_height=bh, gain=float(get("gain", 1.0)),
+            threshold=float(get("threshold", 0.0)), shape=str(get("bulgeShape", "cosine")),
+            static_heights=np.full(len(uv), bh if kind == "static" else 0.0))
+        out.append(FittedCurve(info=info, faces=np.asarray(face), samples3=samples3))
+    return out

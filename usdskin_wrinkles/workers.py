@@ -1,0 +1,81 @@
+"""The texture pass over frames, in this process or in ``jobs`` worker processes.
+
+A frame's textures depend only on the static plans and that frame's per-curve
+heights (:func:`.bake.bake_frame`), so frames are independent and the bytes are the
+same whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+from collections.abc import Callable, Sequence
+
+from .bake import bake_frame
+
+__all__ = ["bake_frames"]
+
+#: "spawn": every worker starts a fresh interpreter (no inherited pxr state or threads).
+MP_CONTEXT = "spawn"
+
+_WORKER_PLANS: list | None = None
+
+
+def _worker_init(plans: list, threads: int) -> None:
+    global _WORKER_PLANS
+    _WORKER_PLANS = plans
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import OpenImageIO as oiio
+
+    # N workers share the cores: one OpenImageIO/OpenEXR thread pool each would
+    # oversubscribe them (the bytes written do not depend on the thread count)
+    oiio.attribute("threads", int(threads))
+    oiio.attribute("exr_threads", int(threads))
+
+
+def _worker_bake(args: tuple) -> int:
+    index, t, heights_per_mesh, skip = args
+    for plan, heights in zip(_WORKER_PLANS, heights_per_mesh, strict=True):
+        bake_frame(plan, t, heights, skip)
+    return index
+
+
+def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Sequence]],
+                jobs: int = 1, skip_existing: bool = False,
+                step: Callable[[], None] | None = None) -> None:
+    """Bake every frame of every mesh.
+
+    Args:
+        plans: static plans (:class:`.plan.MeshPlan`), one per mesh.
+        times: the frames' time codes (``[None]`` for a static bake).
+        heights: ``heights[frame][mesh][curve]`` ``(M_c,)`` bulge heights (scene units)
+            at the curve's polyline samples.
+        jobs: worker processes (1: in this process).
+        skip_existing: leave frames whose files exist (farm merges).
+        step: called once per finished frame (progress).
+    """
+    work = [(fi, t, heights[fi], skip_existing) for fi, t in enumerate(times)]
+    n_frames = len(work)
+    if jobs <= 1 or n_frames <= 1:
+        for _, t, hs, skip in work:
+            for plan, h in zip(plans, hs, strict=True):
+                bake_frame(plan, t, h, skip)
+            if step:
+                step()
+        return
+    import multiprocessing as mp
+
+    ctx = mp.get_context(MP_CONTEXT)
+    n_workers = min(jobs, n_frames)
+    per_worker = max(1, (os.cpu_count() or 1) // n_workers)
+    pool = ctx.Pool(n_workers, initializer=_worker_init, initargs=(list(plans), per_worker))
+    try:
+        for _ in pool.imap_unordered(_worker_bake, work, chunksize=1):
+            if step:
+                step()
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
