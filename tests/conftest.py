@@ -28,3 +28,15 @@ def assets_dir() -> Path:
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return REPO
+
+
+@pytest.fixture(autouse=True)
+def _reset_package_logger():
+    """``cli.configure_logging`` installs a handler on the package logger; undo it after
+    each test so log capture (caplog) and levels never leak from one test to the next."""
+    import logging
+
+    logger = logging.getLogger("usdskin_wrinkles")
+    saved = (list(logger.handlers), logger.level, logger.propagate)
+    yield
+    logger.handlers[:], logger.level, logger.propagate = saved
