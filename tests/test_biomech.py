@@ -224,7 +224,8 @@ def test_wrinkles_are_transverse_to_the_muscle():
     across_horizontal = np.sqrt(1 + 2 * t[:, 1]) - 1  # stretch along Y
     across_vertical = np.sqrt(1 + 2 * t[:, 0]) - 1  # stretch along X
     assert across_horizontal.mean() < -0.1
-    assert across_horizontal.mean() < 2 * across_vertical.mean()
+    # magnitudes: a wrong orientation (compression along X) fails this
+    assert abs(across_horizontal.mean()) > 2 * abs(across_vertical.mean())
 
 
 def test_forces_are_the_energy_gradient():

@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial import ConvexHull
 
 from usdskin_wrinkles import macro as M
+from usdskin_wrinkles import micro
 from usdskin_wrinkles import texspace as T
 
 # Closed forms of the shape functions S(x) on [-1, 1], written out here independently
@@ -365,13 +366,6 @@ def test_unknown_shape_and_bad_fit_raise():
 
 # ------------------------------------------------- macro lines as micro furrows (Fig. 7)
 
-def _micro():
-    micro = pytest.importorskip("usdskin_wrinkles.micro")
-    if "constraints" not in micro.furrow_triangulations.__code__.co_varnames:
-        pytest.xfail("micro.furrow_triangulations has no constraints support yet")
-    return micro
-
-
 MACRO_CTRL = np.array([[10.0, 100.0], [80.0, 60.0], [150.0, 140.0], [246.0, 90.0]])
 
 
@@ -383,7 +377,6 @@ def _constraint_lines():
 
 
 def test_every_macro_segment_is_an_edge_of_the_micro_triangulation():
-    micro = _micro()
     lines = _constraint_lines()
     params = micro.MicroParams(levels=2, cell_size=24.0, ridge_height=1.0, seed=3)
     for tri in micro.furrow_triangulations((256, 256), params, constraints=lines):
@@ -408,7 +401,6 @@ def test_every_macro_segment_is_an_edge_of_the_micro_triangulation():
 
 
 def test_along_a_macro_line_the_micro_height_is_minimal():
-    micro = _micro()
     from scipy.ndimage import map_coordinates
 
     lines = _constraint_lines()
@@ -491,7 +483,6 @@ def test_constraint_polyline_lies_on_the_band_polyline():
 
 
 def test_paper_figures_are_reproducible_and_small(tmp_path, repo_root):
-    pytest.importorskip("usdskin_wrinkles.micro")
     import importlib.util
 
     import OpenImageIO as oiio

@@ -131,8 +131,7 @@ def test_docs_schema_md_is_in_sync(repo_root):
 def test_readme_schema_reference_is_in_sync(repo_root):
     text = (repo_root / "README.md").read_text(encoding="utf-8")
     current = schemadoc.section(text)
-    if current is None:
-        pytest.skip("README.md has no schema-reference markers")
+    assert current is not None, "README.md lost its schema-reference markers (issue #2)"
     assert current == schemadoc.generate_reference(), (
         "README.md schema reference is stale: run python -m usdskin_wrinkles.tools.schemadoc")
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,7 +154,6 @@ def test_usda_output_gets_a_crate_data_layer_and_frames_option(tmp_path):
 
 def test_process_on_the_simulated_stage_gives_wrinkles_transverse_to_the_muscle(tmp_path):
     """Horizontal curves (across the vertical fibres) bulge; the vertical one barely."""
-    pytest.importorskip("usdskin_wrinkles.process")
     from usdskin_wrinkles.process import process_stage
 
     src, _ = build_stage(tmp_path / "in.usda", frames=4)
@@ -187,6 +188,68 @@ def test_cli_simulate(tmp_path, capsys):
     assert main(["-q", "simulate", str(src), "-o", str(src)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "OUTPUT must differ from INPUT" in err[0]
+
+
+def test_unparseable_input_is_one_clean_line(tmp_path, capsys):
+    broken = tmp_path / "broken.usda"
+    broken.write_text('#usda 1.0\ndef Mesh "Skin" {{{\n')
+    code = main(["simulate", str(broken), "-o", str(tmp_path / "o.usdc")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0
+    assert len(err) == 1, err
+    assert "cannot open stage" in err[0] and "broken.usda" in err[0]
+    # USD's C++ origin ("Error in 'pxrInternal...' at line N in file ...") is stripped
+    assert "pxrInternal" not in err[0] and ".cpp" not in err[0] and ".h " not in err[0]
+    assert not (tmp_path / "o.usdc").exists()
+
+
+def _unwritable_folders(tmp_path):
+    """Folders whose files cannot be created, as root too: under a regular file
+    (ENOTDIR), a missing folder, and /proc (a pseudo file system)."""
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    return {"under_a_file": plain / "o.usdc", "missing": tmp_path / "nope" / "o.usdc",
+            "proc": Path("/proc") / "usdskin_wrinkles_o.usdc"}
+
+
+@pytest.mark.parametrize("case", ["under_a_file", "missing", "proc", "read_only"])
+def test_unwritable_output_fails_before_the_solve(tmp_path, capsys, monkeypatch, case):
+    import usdskin_wrinkles.biomech as biomech
+
+    if case == "read_only":
+        if os.geteuid() == 0:
+            pytest.skip("root ignores permission bits (the other cases run as root)")
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+        out = ro / "o.usdc"
+    else:
+        out = _unwritable_folders(tmp_path)[case]
+        if case == "proc" and not Path("/proc").is_dir():
+            pytest.skip("no /proc on this system")
+    src, _ = build_stage(tmp_path / "in.usda", frames=2)
+
+    def no_solve(self, *a, **kw):
+        raise AssertionError("solved although OUTPUT cannot be written")
+
+    monkeypatch.setattr(biomech.SkinSimulator, "solve", no_solve)
+    code = main(["simulate", str(src), "-o", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1
+    assert len(err) == 1, err
+    assert str(out) in err[0] and "output folder" in err[0]
+    assert any(w in err[0] for w in ("not writable", "does not exist", "not a folder"))
+    assert not out.exists()
+    with pytest.raises(WrinkleError, match="output folder"):
+        simulate_stage(src, out)
+
+
+def test_output_that_is_a_folder_fails_before_the_solve(tmp_path, capsys):
+    src, _ = build_stage(tmp_path / "in.usda", frames=2)
+    folder = tmp_path / "o.usdc"
+    folder.mkdir()
+    with pytest.raises(WrinkleError, match="is a folder"):
+        simulate_stage(src, folder)
 
 
 def _cli_error(tmp_path, capsys, **kw):
@@ -264,7 +327,9 @@ def test_forehead_example_builds_and_wrinkles_are_horizontal(tmp_path, repo_root
         across = np.sqrt(1 + 2 * res.tensor[near, 1]) - 1  # vertical stretch − 1
         along = np.sqrt(1 + 2 * res.tensor[near, 0]) - 1
         assert across.mean() < -0.1  # compressed across the horizontal curve
-        assert across.mean() < 2 * along.mean()
+        # and far more than along it (the skin is compressed along it a little too,
+        # about 5 %: a swapped orientation gives a ratio near 1/2, not > 1.5)
+        assert abs(across.mean()) > 1.5 * abs(along.mean())
         assert np.median(np.abs(res.direction[near, 1])) > 0.9  # compression is vertical
     imgs = mod.write_previews(out, tmp_path / "prev", frames=(0, 2))
     assert all(p.is_file() for p in imgs)

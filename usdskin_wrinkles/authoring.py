@@ -37,6 +37,7 @@ import difflib
 import logging
 import math
 import os
+import re
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -59,6 +60,7 @@ __all__ = [
     "new_sublayer",
     "write_layer_atomic",
     "open_stage",
+    "usd_error_text",
 ]
 
 log = logging.getLogger("usdskin_wrinkles.authoring")
@@ -453,7 +455,7 @@ def write_layer_atomic(layer: Sdf.Layer, dest: str | os.PathLike,
         try:
             ok = out.Export(tmp)
         except Tf.ErrorException as exc:
-            raise WrinkleError(f"{dest}: export failed: {str(exc).strip()}") from None
+            raise WrinkleError(f"{dest}: export failed: {usd_error_text(exc)}") from None
         if not ok:
             raise WrinkleError(f"{dest}: export failed")
         mode = os.stat(dest).st_mode & 0o777 if os.path.exists(dest) else _default_mode()
@@ -481,13 +483,32 @@ def _same_file(a: str, b: str) -> bool:
         return False
 
 
+_TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^\n]*? : '(.*?)'"
+                       r"(?=\s*(?:Error in '|$))", re.DOTALL)
+
+
+def usd_error_text(exc: BaseException) -> str:
+    """One line from a ``Tf.ErrorException``: the first (root-cause) message without
+    USD's C++ ``Error in 'pxrInternal...::Func' at line N in file F :`` prefix.
+
+    ``Usd.Stage.Open`` on a broken ``.usda`` raises two errors, the parser's
+    (``file.usda:3:3: Expected } ...``) and ``Failed to open layer``; the first is kept.
+    """
+    text = str(exc).strip()
+    messages = [" ".join(m.split()) for m in _TF_ERROR.findall(text)]
+    messages = [m for m in messages if m]
+    if messages:
+        return messages[0]
+    lines = [" ".join(ln.split()) for ln in text.splitlines() if ln.strip()]
+    return lines[-1] if lines else "unreadable"
+
+
 def open_stage(path: str) -> Usd.Stage:
     """Open a stage file; raises :class:`WrinkleError` with one line on failure."""
     try:
         stage = Usd.Stage.Open(path)
     except Tf.ErrorException as exc:
-        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unreadable"
-        raise WrinkleError(f"{path}: cannot open stage: {first}") from None
+        raise WrinkleError(f"{path}: cannot open stage: {usd_error_text(exc)}") from None
     if stage is None:
         raise WrinkleError(f"{path}: cannot open stage")
     return stage
@@ -575,8 +596,7 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
             author(target, sets, curve=curve, uv_points=uv_points, points=points,
                    muscle=muscle, path=path, result=result)
         except Tf.ErrorException as exc:
-            lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
-            raise WrinkleError(f"USD refused the edit: {lines[-1] if lines else exc}",
+            raise WrinkleError(f"USD refused the edit: {usd_error_text(exc)}",
                                prim=str(prim)) from None
         issues = validate_prim(target)
         errors = [i for i in issues if i.is_error]

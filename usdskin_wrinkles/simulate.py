@@ -32,6 +32,7 @@ import logging
 import math
 import os
 import sys
+import tempfile
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +43,7 @@ from . import _register_plugin  # noqa: F401  (schema plugin before any pxr use)
 from .biomech import Muscle, SkinSimulator
 from .errors import WrinkleError
 
-__all__ = ["simulate_stage", "SimulationSummary", "read_skin_model"]
+__all__ = ["simulate_stage", "SimulationSummary", "read_skin_model", "check_output_writable"]
 
 log = logging.getLogger("usdskin_wrinkles.simulate")
 
@@ -198,6 +199,35 @@ def _progress(enabled: bool, text: str) -> None:
         sys.stderr.flush()
 
 
+def check_output_writable(output_path: str | os.PathLike) -> None:
+    """Fail before any work when OUTPUT cannot be written.
+
+    The folder of ``output_path`` must exist, be a folder and accept a new file: a
+    temporary file is created there and removed again (the same operation the atomic
+    save does at the end, so a read-only folder, a path under a regular file or a
+    pseudo file system is reported before the solve, not after it).
+
+    Raises:
+        WrinkleError: one line naming OUTPUT and the problem.
+    """
+    out = Path(output_path)
+    if out.is_dir():
+        raise WrinkleError("OUTPUT is a folder, expected a layer file name",
+                           attr=str(output_path))
+    folder = out.resolve().parent
+    if not folder.exists():
+        raise WrinkleError(f"output folder {folder} does not exist", attr=str(output_path))
+    if not folder.is_dir():
+        raise WrinkleError(f"output folder {folder} is not a folder", attr=str(output_path))
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{out.stem}.probe.", dir=folder)
+    except OSError as exc:
+        raise WrinkleError(f"output folder {folder} is not writable: "
+                           f"{exc.strerror or exc}", attr=str(output_path)) from None
+    os.close(fd)
+    os.unlink(probe)
+
+
 def simulate_stage(input_path: str | os.PathLike, output_path: str | os.PathLike,
                    frames: str | tuple[float, float, float] | None = None,
                    prims: list[str] | None = None, quiet: bool = False) -> SimulationSummary:
@@ -214,11 +244,13 @@ def simulate_stage(input_path: str | os.PathLike, output_path: str | os.PathLike
         :class:`SimulationSummary`.
 
     Raises:
-        WrinkleError: unreadable input, OUTPUT equal to INPUT, no muscle-driven
+        WrinkleError: unreadable input, OUTPUT equal to INPUT, an OUTPUT folder that
+            is missing or not writable (checked before the solve), no muscle-driven
             mesh, bad muscle/attachment data, a solve that does not converge.
     """
-    from pxr import Sdf, Usd, Vt
+    from pxr import Sdf, Vt
 
+    from .authoring import open_stage
     from .schema import SkinMuscleAPI
     from .stageio.output import OutputLayer
 
@@ -229,11 +261,8 @@ def simulate_stage(input_path: str | os.PathLike, output_path: str | os.PathLike
     if Path(output_path).resolve() == in_path.resolve():
         raise WrinkleError("OUTPUT must differ from INPUT (the input is never written)",
                            attr=str(output_path))
-    stage = Usd.Stage.Open(str(in_path))
-    if stage is None:
-        raise WrinkleError("USD could not open the stage", attr=str(input_path))
-    if not Path(output_path).resolve().parent.is_dir():
-        raise WrinkleError("output folder does not exist", attr=str(output_path))
+    stage = open_stage(str(in_path))
+    check_output_writable(output_path)
     wanted = set(prims or [])
     models = []
     for prim in stage.Traverse():

@@ -44,7 +44,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdValidation
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdValidation
 
 from .errors import WrinkleError
 from .schema import SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
@@ -615,14 +615,9 @@ def validate_file(path: str | os.PathLike, *, standard: bool = True) -> list[Iss
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise WrinkleError(f"{path}: stage file does not exist")
-    try:
-        stage = Usd.Stage.Open(path)
-    except Tf.ErrorException as exc:
-        lines = str(exc).strip().splitlines()
-        raise WrinkleError(f"{path}: cannot open stage: {lines[-1] if lines else exc}") from None
-    if stage is None:
-        raise WrinkleError(f"{path}: cannot open stage")
-    return validate_stage(stage, standard=standard)
+    from .authoring import open_stage  # here: authoring imports this module
+
+    return validate_stage(open_stage(path), standard=standard)
 
 
 def validate_prim(prim: Usd.Prim) -> list[Issue]:
