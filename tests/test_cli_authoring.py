@@ -232,26 +232,6 @@ def test_apply_help_documents_the_names(capsys):
 # --------------------------------------------------------------------------- #
 
 
-def _readonly_dir(tmp_path: Path) -> Path:
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        probe = ro / ".probe"
-        probe.write_text("x")  # succeeds as root
-        probe.unlink()
-    except OSError:
-        return ro
-    for candidate in (Path("/sys"), Path("/proc")):
-        try:
-            fd = os.open(candidate / ".usdskin-probe", os.O_CREAT | os.O_WRONLY)
-        except OSError:
-            return candidate
-        os.close(fd)
-        os.unlink(candidate / ".usdskin-probe")
-    pytest.skip("no read-only location available to this user")
-
-
 BAD = [
     ("missing_stage", lambda f: ["apply", f / "nope.usda", "/Face", "-o", f / "o.usda"],
      "does not exist"),
@@ -373,25 +353,95 @@ def test_existing_unrelated_output_is_refused(scene, capsys):
     assert other.read_bytes() == before
 
 
-def test_read_only_output_location(scene, tmp_path, capsys):
-    folder, face = scene
-    ro = _readonly_dir(tmp_path)
+def _refused_output(capsys, face, folder, out, words):
     before = _snapshot(folder)
-    rc, _, err = _run(capsys, "apply", face, "/Face", "-o", ro / "o.usda")
+    rc, _, err = _run(capsys, "apply", face, "/Face", "-o", out)
     assert rc == 1
-    assert len(err.strip().splitlines()) == 1
-    assert "writ" in err  # "not writable" / "cannot write"
-    assert not (ro / "o.usda").exists()
-    assert _snapshot(folder) == before
+    assert len(err.strip().splitlines()) == 1, err
+    assert str(out.parent) in err
+    assert any(w in err for w in words), err
+    assert not out.exists()
+    assert _snapshot(folder) == before  # the input is untouched
+
+
+def test_read_only_output_location(scene, tmp_path, capsys):
+    """Real permission bits (root ignores them: see the next test for root)."""
+    folder, face = scene
+    if os.geteuid() == 0:
+        pytest.skip("root ignores permission bits; test_unwritable_output_location "
+                    "covers root")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        _refused_output(capsys, face, folder, ro / "o.usda", ("not writable", "cannot write"))
+    finally:
+        ro.chmod(0o755)
+
+
+@pytest.mark.parametrize("case", ["under_a_file", "pseudo_fs", "access_denied"])
+def test_unwritable_output_location(scene, tmp_path, capsys, monkeypatch, case):
+    """Output locations that refuse a new file whoever runs the test (root too)."""
+    folder, face = scene
+    if case == "under_a_file":  # ENOTDIR
+        plain = tmp_path / "plain.txt"
+        plain.write_text("x")
+        out, words = plain / "o.usda", ("not a folder",)
+    elif case == "pseudo_fs":  # os.access says yes as root, the create still fails
+        if not Path("/proc").is_dir():
+            pytest.skip("no /proc on this system")
+        out, words = Path("/proc") / "usdskin_wrinkles_o.usda", ("cannot write",)
+    else:  # a read-only folder as the permission check sees it
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        real_access = os.access
+
+        def access(path, mode, *a, **kw):
+            if os.path.realpath(path) == str(ro.resolve()) and mode & os.W_OK:
+                return False
+            return real_access(path, mode, *a, **kw)
+
+        monkeypatch.setattr(os, "access", access)
+        out, words = ro / "o.usda", ("not writable",)
+    _refused_output(capsys, face, folder, out, words)
 
 
 def test_read_only_input_in_place(scene, capsys):
     folder, face = scene
     if os.geteuid() == 0:
-        pytest.skip("root ignores file permissions")
+        pytest.skip("root ignores file permissions; the next test covers root")
     face.chmod(0o444)
     rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3")
     assert rc == 1 and "read-only" in err
+
+
+def test_read_only_input_in_place_any_user(scene, capsys, monkeypatch):
+    """As root too: the permission check refuses, and so does a failing write."""
+    import tempfile
+
+    folder, face = scene
+    before = face.read_bytes()
+    real_access = os.access
+
+    def access(path, mode, *a, **kw):
+        if os.path.realpath(path) == str(face.resolve()) and mode & os.W_OK:
+            return False
+        return real_access(path, mode, *a, **kw)
+
+    with monkeypatch.context() as m:
+        m.setattr(os, "access", access)
+        rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3")
+    assert rc == 1 and len(err.strip().splitlines()) == 1 and "read-only" in err
+    assert face.read_bytes() == before
+
+    def no_temp(*a, **kw):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", no_temp)
+    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3")
+    assert rc == 1 and len(err.strip().splitlines()) == 1
+    assert "cannot write" in err and "Permission denied" in err
+    assert face.read_bytes() == before
 
 
 def test_unreadable_stage(scene, capsys):

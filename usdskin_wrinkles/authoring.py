@@ -545,6 +545,8 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
             raise WrinkleError(f"{os.fspath(output)}: -o is the input stage itself; "
                                "drop -o to edit in place or choose another file")
         folder = os.path.dirname(out_path)
+        if os.path.exists(folder) and not os.path.isdir(folder):
+            raise WrinkleError(f"{os.fspath(output)}: output folder {folder} is not a folder")
         if not os.path.isdir(folder):
             raise WrinkleError(f"{os.fspath(output)}: output folder {folder} does not exist")
         if not os.access(folder, os.W_OK):
