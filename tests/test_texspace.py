@@ -158,6 +158,25 @@ def test_uv_points_outside_every_island_raise():
         T.check_uv_points(np.array([[1.5, 0.5], [0.2, 0.5]]), rasters)
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_uv_points_raise_a_clear_error_without_warnings(bad):
+    import warnings
+
+    v, f, tri_uv = strip_with_seam()
+    rasters = T.rasterize(tri_uv, 64)
+    pts = np.array([[0.2, 0.5], [bad, 0.5], [0.7, 0.5]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy RuntimeWarning on the way
+        with pytest.raises(ValueError, match=r"uvPoints must be finite.*uvPoints\[1\]") as e:
+            T.check_uv_points(pts, rasters)
+        assert "tile" not in str(e.value)
+        with pytest.raises(ValueError, match="uvPoints must be finite"):
+            T.uv_curve_runs(pts, 64)
+        # a non-finite UV has no tile (never a huge negative number)
+        assert T.tile_of(np.array([[bad, 0.5], [0.5, bad], [0.5, 0.5]])).tolist() == \
+            [-1, -1, 1001]
+
+
 def test_uv_curve_runs_per_tile():
     poly = M.sample_polyline(np.array([[0.5, 0.5], [1.5, 0.5]]), spacing=0.01)
     runs = T.uv_curve_runs(poly, 64)

@@ -80,11 +80,26 @@ def _shape(resolution: int | tuple[int, int]) -> tuple[int, int]:
 # ----------------------------------------------------------------------------------
 
 def tile_of(uv: np.ndarray) -> np.ndarray:
-    """UDIM tile number ``1001 + floor(s) + 10 floor(t)`` of ``(..., 2)`` UVs (int64)."""
+    """UDIM tile number ``1001 + floor(s) + 10 floor(t)`` of ``(..., 2)`` UVs (int64).
+
+    A UV with a non-finite coordinate (NaN, ±inf) has no tile: ``-1`` (no numpy
+    cast warning, never a wrapped-around integer).
+    """
     uv = np.asarray(uv, dtype=np.float64)
-    fs = np.floor(uv[..., 0]).astype(np.int64)
-    ft = np.floor(uv[..., 1]).astype(np.int64)
-    return 1001 + fs + 10 * ft
+    finite = np.isfinite(uv[..., 0]) & np.isfinite(uv[..., 1])
+    safe = np.where(finite[..., None], uv, 0.0)
+    fs = np.floor(safe[..., 0]).astype(np.int64)
+    ft = np.floor(safe[..., 1]).astype(np.int64)
+    return np.where(finite, 1001 + fs + 10 * ft, -1)
+
+
+def _check_finite_uv_points(p: np.ndarray) -> None:
+    """Raise ``ValueError`` naming the first non-finite control point of ``(N, 2)`` UVs."""
+    bad = ~np.isfinite(p).all(axis=-1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"uvPoints must be finite: uvPoints[{i}] = "
+                         f"({p[i, 0]:g}, {p[i, 1]:g})")
 
 
 def tile_origin(tile: int) -> tuple[int, int]:
@@ -631,9 +646,13 @@ def uv_curve_runs(polyline_uv: np.ndarray, resolution: int | tuple[int, int],
         resolution: texels per tile.
         tiles: restrict to these tiles (e.g. :func:`udim_tiles`).
         extend_px: margin in pixels for tiles the curve passes near.
+
+    Raises:
+        ValueError: a non-finite sample ("uvPoints must be finite").
     """
     shape = _shape(resolution)
-    p = np.asarray(polyline_uv, dtype=np.float64)
+    p = np.asarray(polyline_uv, dtype=np.float64).reshape(-1, 2)
+    _check_finite_uv_points(p)
     offsets = [np.zeros(2)]
     if extend_px > 0:
         du, dv = extend_px / shape[1], extend_px / shape[0]
@@ -654,7 +673,8 @@ def uv_curve_runs(polyline_uv: np.ndarray, resolution: int | tuple[int, int],
 
 def check_uv_points(uv_points: np.ndarray, rasters: dict[int, TileRaster],
                     tolerance_px: float = 1.5) -> None:
-    """Raise ``ValueError`` if a control point lies outside every UV island.
+    """Raise ``ValueError`` if a control point is not finite or lies outside every UV
+    island.
 
     A point counts as inside when a covered texel of its tile lies within
     ``tolerance_px`` pixels of it.
@@ -664,7 +684,8 @@ def check_uv_points(uv_points: np.ndarray, rasters: dict[int, TileRaster],
         rasters: :func:`rasterize` output.
         tolerance_px: distance to the nearest covered texel centre, in pixels.
     """
-    p = np.asarray(uv_points, dtype=np.float64)
+    p = np.asarray(uv_points, dtype=np.float64).reshape(-1, 2)
+    _check_finite_uv_points(p)
     tiles = tile_of(p)
     for i, (pt, t) in enumerate(zip(p, tiles, strict=True)):
         r = rasters.get(int(t))
