@@ -410,10 +410,35 @@ class StrainResult:
 class StrainAnalyzer:
     """Precomputed rest data for fast per-frame strain analysis.
 
-    Build once from the rest mesh, then call :meth:`analyze` per frame. The
-    per-frame kernel works on blocks of faces small enough to stay in the CPU
-    cache, on contiguous per-component arrays, with preallocated temporaries
-    (an analyzer is therefore not thread-safe; use one per thread/process).
+    Build once from the rest mesh, then call :meth:`analyze` per frame. Per frame
+    the kernel does one gather of the three deformed corners of every face and
+    then works on blocks of faces small enough to stay in the CPU cache, on
+    contiguous per-component arrays with preallocated temporaries (an analyzer
+    is therefore not thread-safe; use one per thread/process). Per block:
+
+    1. edge vectors ``e1 = x1 − x0``, ``e2 = x2 − x0`` (3D, deformed) and the
+       deformed metric ``c = (e1·e1, e2·e2, e1·e2)``;
+    2. the rosette formula (R) of paper §3.2.1 fed with the Green–Lagrange line
+       strains of the three edges. The squared deformed edge lengths are
+       ``l0² = c00``, ``l1² = c00 + c11 − 2 c01``, ``l2² = c11``, so the line
+       strains ``½(l_j²/L_j² − 1)`` and the solve of (R) fold into one
+       precomputed linear map per face::
+
+           (ε_x, ε_y, γ_xy) = B_f · c − (½, ½, 0),
+           B_f = R_f⁻¹ · diag(1 / (2 L_j²)) · M        (M: c → l_j²)
+
+       The kernel evaluates (R) in the face's *edge frame* (X along ``p1 − p0``,
+       the default frame), where three entries of ``B_f`` vanish identically
+       (``ε_x = l0²/(2 L0²) − ½`` depends on ``c00`` only, ``γ_xy`` not on
+       ``c11``); a caller's frame (``x_axis``) is a rotation of the tensor by
+       the angle between the two X axes (principal values and 3D directions do
+       not depend on the frame);
+    3. the closed-form 2×2 symmetric eigen decomposition: with
+       ``s = ε_x + ε_y`` and ``r = sqrt((ε_x − ε_y)² + γ²)`` the principal
+       stretches are ``λ_{1,2}² = 1 + s ± r`` (``= 1 + 2 E_{1,2}``);
+    4. the rest-frame eigenvector ``w`` of the smaller value and the deformed
+       direction ``F·w = a·e1 + b·e2`` with ``(a, b) = D_m⁻¹ w`` (``D_m`` the rest
+       edge matrix, upper triangular in the edge frame), normalised.
 
     Example::
 
@@ -428,19 +453,22 @@ class StrainAnalyzer:
         rest_points: ``(N, 3)`` rest positions.
         faces: ``(F, 3)`` triangles.
         x_axis: optional preferred X direction per face ``(F, 3)`` or ``(3,)``.
-        dtype: float type of the per-frame arithmetic (float32 halves the memory
-            traffic and is accurate to ~1e-6 in strain; float64 for mechanics).
+        dtype: float type of the per-frame arithmetic. float32 halves the memory
+            traffic and is the precision of USD ``point3f[] points`` (strain
+            errors ~1e-7 × coordinate size / edge length); float64 for
+            mechanics. Points of any float dtype are accepted and converted.
         youngs_modulus, poisson_ratio: material for :meth:`stress`; with a
             Poisson ratio the tension-field state is decided on the plane-stress
             principal stresses, otherwise on the principal strains.
-        block: faces per block of the per-frame kernel.
+        block: faces per block of the per-frame kernel (default: 8192 for
+            float32, 4096 for float64, about 0.7 MiB of temporaries).
         warn: log the number of zero-area rest faces (``n_invalid``) as a warning.
     """
 
     def __init__(self, rest_points: np.ndarray, faces: np.ndarray,
                  x_axis: np.ndarray | None = None, dtype: type = np.float64,
                  youngs_modulus: float = 1.0, poisson_ratio: float | None = None,
-                 block: int = 32768, warn: bool = True) -> None:
+                 block: int | None = None, warn: bool = True) -> None:
         self.faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
         self.n_points = int(np.asarray(rest_points).shape[0])
         self.frames = rest_frames(rest_points, self.faces, x_axis, warn=warn)
@@ -451,25 +479,46 @@ class StrainAnalyzer:
         self.poisson_ratio = poisson_ratio
         if poisson_ratio is not None and not (-1.0 < poisson_ratio <= 0.5):
             raise ValueError(f"poissonRatio must be in (-1, 0.5], got {poisson_ratio}")
-        rows = _rosette_rows(self.frames.edges2d)
-        rows[~self.valid] = np.eye(3)
-        inv = np.linalg.inv(rows)  # rosette: (ex, ey, g) = inv · eps_lines
-        lsafe = np.where(self.frames.lengths2 > 0, self.frames.lengths2, 1.0)
-        a = inv / (2.0 * lsafe[:, None, :])  # (ex, ey, g) + (½,½,0) = a · (q0, q1, q2)
-        # q0 = c00, q2 = c11, q1 = |e02 − e01|² = c00 + c11 − 2 c01 with
-        # c00 = e01·e01, c11 = e02·e02, c01 = e01·e02
-        to_c = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, -2.0], [0.0, 1.0, 0.0]])
-        ac = a @ to_c
-        # rows → (m, hd, exy) = ((ex+ey)/2, (ex−ey)/2, g/2)
-        to_m = np.array([[0.5, 0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 0.5]])
-        b = np.einsum("ij,fjk->fik", to_m, ac)
-        b[~self.valid] = 0.0
+        nf = self.faces.shape[0]
         dt = self.dtype
-        self._bs = np.ascontiguousarray(np.moveaxis(b, 0, -1), dtype=dt)  # (3, 3, F)
-        self._dms = np.ascontiguousarray(np.moveaxis(self.frames.dm_inv, 0, -1), dtype=dt)
-        self._fc = np.ascontiguousarray(self.faces.T)
-        self._block = max(1, min(int(block), max(1, self.faces.shape[0])))
-        self._ws: dict[str, np.ndarray] = {}
+        # the kernel's edge frames: X along p1 − p0 (= self.frames without x_axis)
+        ef = self.frames if x_axis is None else rest_frames(rest_points, self.faces, None,
+                                                            warn=False)
+        rows = _rosette_rows(ef.edges2d)
+        rows[~self.valid] = np.eye(3)
+        inv = np.linalg.inv(rows)  # rosette (R): (ex, ey, g) = inv · eps_lines
+        lsafe = np.where(ef.lengths2 > 0, ef.lengths2, 1.0)
+        a = inv / (2.0 * lsafe[:, None, :])  # (ex, ey, g) + (½, ½, 0) = a · (l0², l1², l2²)
+        # l0² = c00, l1² = |e02 − e01|² = c00 + c11 − 2 c01, l2² = c11
+        to_c = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, -2.0], [0.0, 1.0, 0.0]])
+        b = a @ to_c  # (F, out (ex, ey, g), metric (c00, c11, c01)); in the edge frame
+        b[~self.valid] = 0.0  # b[:, 0, 1], b[:, 0, 2], b[:, 2, 1] are 0 (round-off)
+        # deformed direction a·e1 + b·e2 ∝ (w0 + ρ1 W1)·e1 + ρ2 W1·e2 for the rest
+        # eigenvector w = (w0, −W1): (a, b) = dm_inv · w with dm_inv upper triangular
+        dmi = ef.dm_inv
+        g00 = np.where(self.valid, dmi[:, 0, 0], 1.0)
+        rho1 = np.where(self.valid, -dmi[:, 0, 1] / g00, 0.0)
+        rho2 = np.where(self.valid, -dmi[:, 1, 1] / g00, 0.0)
+        coef = [b[:, 0, 0], b[:, 1, 0], b[:, 2, 0], b[:, 1, 2], b[:, 2, 2], b[:, 1, 1],
+                rho1, rho2]
+        self._rotate = x_axis is not None
+        if self._rotate:  # caller's X = cosφ X_e + sinφ Y_e: tensor rotation by 2φ
+            cos = (self.frames.x_axis * ef.x_axis).sum(1)
+            sin = (self.frames.x_axis * ef.y_axis).sum(1)
+            coef += [cos * cos - sin * sin, 2.0 * cos * sin]
+        coef = np.stack(coef)
+        if block is None:
+            block = 8192 if dt.itemsize <= 4 else 4096
+        self._block = max(1, min(int(block), max(1, nf)))
+        # block-major storage: every block's data is contiguous
+        corner = (3 * self.faces[:, :, None] + np.arange(3)).reshape(nf, 9).T  # (9, F)
+        self._blocks: list[tuple[int, int, np.ndarray, np.ndarray]] = []
+        for s in range(0, nf, self._block):
+            e = min(nf, s + self._block)
+            self._blocks.append((s, e, np.ascontiguousarray(corner[:, s:e], dtype=np.intp),
+                                 np.ascontiguousarray(coef[:, s:e], dtype=dt)))
+        self._ws: dict[int, dict[str, np.ndarray]] = {}
+        self._workspace(self._block)
         self._avg: sp.csr_matrix | None = None
 
     @property
@@ -478,15 +527,22 @@ class StrainAnalyzer:
         return self.frames.area
 
     def _workspace(self, n: int) -> dict[str, np.ndarray]:
-        """Temporaries of one block, allocated once."""
-        if not self._ws or self._ws["g0"].shape[1] < n:
-            dt = self.dtype
-            shapes = {"g0": (3, n), "g1": (3, n), "g2": (3, n), "c": (3, n), "t3": (3, n),
-                      "mhx": (3, n), "sq": (2, n), "rad": (n,),
-                      "wv": (2, n), "cab": (2, n)}
-            self._ws = {k: np.empty(v, dtype=dt) for k, v in shapes.items()}
-            self._ws["bb"] = np.empty((2, n), dtype=bool)
-        return self._ws
+        """Contiguous temporaries for a block of ``n`` faces (allocated once; the
+        views of the shorter last block share the memory of the full ones)."""
+        views = self._ws.get(n)
+        if views is None:
+            shapes = {"g": (3, 3), "sc": (2, 3), "c": (3,), "tc": (3,), "v": (3,),
+                      "bb": (2,)}
+            full = self._ws.get(self._block)
+            views = {}
+            for k, sh in shapes.items():
+                dt = bool if k == "bb" else self.dtype
+                size = int(np.prod(sh, dtype=np.int64))
+                base = (full[k].reshape(-1) if full is not None
+                        else np.empty(size * n, dtype=dt))
+                views[k] = base[:size * n].reshape(*sh, n)
+            self._ws[n] = views
+        return views
 
     def analyze(self, points: np.ndarray, direction: bool = True,
                 rest_direction: bool = False, out: StrainResult | None = None,
@@ -509,8 +565,8 @@ class StrainAnalyzer:
             raise ValueError(f"points have shape {pts.shape}, expected ({self.n_points}, 3)")
         nf = self.faces.shape[0]
         dt = self.dtype
-        # component-major copy: contiguous gathers (also converts the dtype)
-        pts_t = np.ascontiguousarray(pts.T, dtype=dt)
+        # flat (x0, y0, z0, x1, ...) in the working dtype: the gather reads whole corners
+        flat = np.ascontiguousarray(pts, dtype=dt).reshape(-1)
         if out is not None and out.tensor.T.flags.c_contiguous and out.tensor.dtype == dt and (
                 out.direction is not None or not direction) and out.tensor.shape[0] == nf:
             tensor, principal, state = out.tensor.T, out.principal.T, out.state
@@ -521,84 +577,108 @@ class StrainAnalyzer:
             state = np.empty(nf, dtype=np.int8)
             d3 = np.empty((3, nf), dtype=dt) if direction else None
         nu = self.poisson_ratio
+        if nu is None:  # E_i < −tol  ⇔  λ_i² < 1 − 2 tol
+            lim = 1.0 - 2.0 * _STATE_TOL
+        else:  # principal stresses ∝ E_i + ν E_j < −tol ⇔ λ_i² + ν λ_j² < 1 + ν − 2 tol
+            lim = 1.0 + nu - 2.0 * _STATE_TOL
         tiny = dt.type(1e-9)
         tiny2 = dt.type(1e-30)
-        bmat, dmat, fc = self._bs, self._dms, self._fc
-        blk = self._block
-        w = self._workspace(min(blk, nf))
-        for s in range(0, nf, blk):
-            e = min(nf, s + blk)
+        rotate = self._rotate
+        ity = np.dtype(f"i{dt.itemsize}")
+        sign_bit = ity.type(np.iinfo(ity).min)
+        for s, e, idx, k in self._blocks:
             n = e - s
-            g0, g1, g2 = w["g0"][:, :n], w["g1"][:, :n], w["g2"][:, :n]
-            np.take(pts_t, fc[0, s:e], axis=1, out=g0)
-            np.take(pts_t, fc[1, s:e], axis=1, out=g1)
-            np.take(pts_t, fc[2, s:e], axis=1, out=g2)
-            g1 -= g0  # e01 = p1 − p0
-            g2 -= g0  # e02 = p2 − p0
-            ea, eb = g1, g2
-            c = w["c"][:, :n]  # (c00, c11, c01)
-            t3 = w["t3"][:, :n]
-            np.einsum("kn,kn->n", ea, ea, out=c[0])
-            np.einsum("kn,kn->n", eb, eb, out=c[1])
-            np.einsum("kn,kn->n", ea, eb, out=c[2])
-            mhx = w["mhx"][:, :n]  # (m, hd, exy): the rosette solve, see __init__
-            np.einsum("ijn,jn->in", bmat[:, :, s:e], c, out=mhx)
-            m, hd, exy = mhx[0], mhx[1], mhx[2]  # m still holds m + ½
-            sq = w["sq"][:, :n]
-            np.multiply(mhx[1:], mhx[1:], out=sq)
-            rad = w["rad"][:n]
-            np.add(sq[0], sq[1], out=rad)
-            np.sqrt(rad, out=rad)
-            # λ_i² = 1 + 2 E_i = 2 ((m + ½) ± rad)
+            w = self._workspace(n)
+            g, sc, c, v = w["g"], w["sc"], w["c"], w["v"]
+            # 1. corners, edges e1 = x1 − x0, e2 = x2 − x0, metric (c00, c11, c01)
+            np.take(flat, idx, out=g.reshape(9, n), mode="clip")
+            e12 = g[1:]
+            e12 -= g[0]
+            e1, e2, t3 = g[1], g[2], g[0]  # g[0] is free from here on
+            np.multiply(e12, e12, out=sc)
+            np.add.reduce(sc, axis=1, out=c[:2])
+            np.multiply(e1, e2, out=t3)
+            np.add.reduce(t3, axis=0, out=c[2])
+            c00, c11, c01 = c[0], c[1], c[2]
+            # 2. rosette (R) through B (edge frame): tv = (ε_x + ½, ε_y + ½, γ)
+            tv = w["tc"] if rotate else tensor[:, s:e]
+            s2 = sc[0, :2]
+            np.multiply(k[0], c00, out=tv[0])
+            np.multiply(k[1:3], c00, out=tv[1:])
+            np.multiply(k[3:5], c01, out=s2)
+            tv[1:] += s2
+            np.multiply(k[5], c11, out=s2[0])
+            tv[1] += s2[0]
+            gam = tv[2]
+            # 3. eigenvalues: λ² = 1 + 2 E = (1 + ε_x + ε_y) ± r
+            sp1, d, r = v[0], v[1], v[2]
+            np.add(tv[0], tv[1], out=sp1)
+            np.subtract(tv[0], tv[1], out=d)  # ε_x − ε_y
+            np.multiply(d, d, out=r)
+            np.multiply(gam, gam, out=s2[0])
+            r += s2[0]
+            np.sqrt(r, out=r)
             pv = principal[:, s:e]
-            np.add(m, rad, out=pv[0])
-            np.subtract(m, rad, out=pv[1])
-            m -= 0.5
-            tv = tensor[:, s:e]
-            np.add(m, hd, out=tv[0])
-            np.subtract(m, hd, out=tv[1])
-            np.multiply(exy, 2.0, out=tv[2])
-            bb = w["bb"][:, :n]
+            np.add(sp1, r, out=pv[0])
+            np.subtract(sp1, r, out=pv[1])
+            bb = w["bb"]
             if nu is None:
-                np.less(pv, 0.5 - _STATE_TOL, out=bb)
-            else:  # principal stresses ∝ (E1 + ν E2, E2 + ν E1), E_i = λ_i²/2 − ½ = pv − ½
-                np.multiply(pv[::-1], nu, out=sq)
-                sq += pv
-                np.less(sq, 0.5 * (1.0 + nu) - _STATE_TOL, out=bb)
+                np.less(pv, lim, out=bb)
+            else:  # (λ1² + ν λ2², λ2² + ν λ1²)
+                q = sc[1, :2]
+                np.multiply(pv, nu, out=s2)
+                np.add(pv[0], s2[1], out=q[0])
+                np.add(pv[1], s2[0], out=q[1])
+                np.less(q, lim, out=bb)
             bi = bb.view(np.int8)
             np.add(bi[0], bi[1], out=state[s:e])
-            np.maximum(pv[1], 0.0, out=pv[1])
+            if rotate:  # into the caller's frame: (d, γ) rotate by 2φ; ε_x + ε_y is kept
+                tr = tensor[:, s:e]
+                np.multiply(k[8], d, out=s2[0])
+                np.multiply(k[9], gam, out=s2[1])
+                np.add(s2[0], s2[1], out=tr[0])  # d' = ε'_x − ε'_y
+                np.multiply(k[8], gam, out=s2[0])
+                np.multiply(k[9], d, out=s2[1])
+                np.subtract(s2[0], s2[1], out=tr[2])  # γ'
+                np.subtract(sp1, tr[0], out=tr[1])
+                tr[0] += sp1
+                tr[:2] -= 1.0
+                tr[:2] *= 0.5
+            else:
+                tv[:2] -= 0.5
+            if d3 is not None:
+                # 4. eigenvector of the smaller value (not normalised). The null
+                # vectors of the two rows of (E − E2 I), (−γ, d + r) and (d − r, γ)
+                # (halved), are parallel, so their sum with sign(γ) never cancels;
+                # negated: w = (γ + sign(γ)(r − d), −W1), W1 = d + r + |γ| (+ tiny)
+                w0, w1 = sp1, d  # 1 + ε_x + ε_y is no longer needed
+                np.subtract(r, d, out=w0)  # ≥ +0: fl(sqrt(fl(d²) + γ²)) ≥ |d|
+                # copysign(w0, γ) by the sign bit (np.copysign is not vectorised)
+                bits = s2[0].view(ity)
+                np.bitwise_and(gam.view(ity), sign_bit, out=bits)
+                np.bitwise_or(w0.view(ity), bits, out=w0.view(ity))
+                w0 += gam
+                w1 += r
+                np.abs(gam, out=s2[0])
+                w1 += s2[0]
+                w1 += tiny
+                ab = s2
+                np.multiply(k[6:8], w1, out=ab)  # F·w ∝ (w0 + ρ1 W1)·e1 + ρ2 W1·e2
+                ab[0] += w0
+                dv = d3[:, s:e]
+                np.multiply(e1, ab[0], out=dv)
+                np.multiply(e2, ab[1], out=t3)
+                dv += t3
+                np.multiply(dv, dv, out=t3)
+                nn = r
+                np.add.reduce(t3, axis=0, out=nn)
+                nn += tiny2
+                np.sqrt(nn, out=nn)
+                np.divide(1.0, nn, out=nn)
+                dv *= nn
+            np.abs(pv[1], out=pv[1])  # λ2² ≥ 0 up to round-off
             np.sqrt(pv, out=pv)
-            pv *= _SQRT2
             pv -= 1.0
-            if d3 is None:
-                continue
-            # eigenvector of the smaller value e2 (not normalised). The null
-            # vectors of the two rows of (E − e2 I), w1 = (−exy, hd + rad) and
-            # w2 = (hd − rad, exy), are parallel with w2 = (exy / (hd + rad))·w1,
-            # so w1 + sign(exy)·w2 never cancels; as a whole, negated:
-            # w = (exy + sign(exy)(rad − hd), −(hd + rad + |exy|))
-            wv = w["wv"][:, :n]
-            np.subtract(rad, hd, out=sq[0])
-            np.copysign(sq[0], exy, out=sq[0])
-            np.add(exy, sq[0], out=wv[0])
-            np.abs(exy, out=sq[0])
-            np.add(hd, rad, out=wv[1])
-            wv[1] += sq[0]
-            wv[1] += tiny
-            np.negative(wv[1], out=wv[1])
-            cab = w["cab"][:, :n]
-            np.einsum("ijn,jn->in", dmat[:, :, s:e], wv, out=cab)
-            dv = d3[:, s:e]
-            np.multiply(ea, cab[0], out=dv)
-            np.multiply(eb, cab[1], out=t3)
-            dv += t3
-            nn = w["rad"][:n]
-            np.einsum("kn,kn->n", dv, dv, out=nn)
-            nn += tiny2
-            np.sqrt(nn, out=nn)
-            np.divide(1.0, nn, out=nn)
-            dv *= nn
         if self.n_invalid:
             bad = ~self.valid
             tensor[:, bad] = 0.0
