@@ -189,7 +189,72 @@ BREAKERS = [
     ("contractionDefault", _set("skinWrinkles:muscle:jaw:contraction", -0.1),
      "ContractionOutOfRange", "skinWrinkles:muscle:jaw:contraction", "error"),
     ("restPoints", _rest_points_size, "RestPointsSize", "skinWrinkles:restPoints", "error"),
+    # seeds: micro and the processor refuse negative seeds, so validation does too
+    ("microSeedNeg", _set("skinWrinkles:micro:seed", -1), "SeedNegative",
+     "skinWrinkles:micro:seed", "error"),
+    ("curveSeedNeg", _set("skinWrinkles:curve:brow:seed", -3), "SeedNegative",
+     "skinWrinkles:curve:brow:seed", "error"),
+    # process needs at least 8 texels per tile side
+    ("resolution7", _set("skinWrinkles:resolution", 7), "ResolutionOutOfRange",
+     "skinWrinkles:resolution", "error"),
+    ("resolution0", _set("skinWrinkles:resolution", 0), "ResolutionOutOfRange",
+     "skinWrinkles:resolution", "error"),
+    ("gainNeg", _set("skinWrinkles:curve:brow:gain", -0.5), "GainNegative",
+     "skinWrinkles:curve:brow:gain", "error"),
+    ("gainInf", _set("skinWrinkles:curve:brow:gain", math.inf), "GainNegative",
+     "skinWrinkles:curve:brow:gain", "error"),
+    ("gainNaN", _set("skinWrinkles:curve:brow:gain", math.nan), "GainNegative",
+     "skinWrinkles:curve:brow:gain", "error"),
+    ("thresholdNeg", _set("skinWrinkles:curve:brow:threshold", -0.01), "ThresholdNegative",
+     "skinWrinkles:curve:brow:threshold", "error"),
+    ("thresholdNaN", _set("skinWrinkles:curve:brow:threshold", math.nan), "ThresholdNegative",
+     "skinWrinkles:curve:brow:threshold", "error"),
+    ("deviationNeg", _set("skinWrinkles:curve:brow:deviation", -0.1), "DeviationNegative",
+     "skinWrinkles:curve:brow:deviation", "error"),
+    ("deviationInf", _set("skinWrinkles:curve:brow:deviation", math.inf), "DeviationNegative",
+     "skinWrinkles:curve:brow:deviation", "error"),
 ]
+
+
+@pytest.mark.parametrize("name,value", [
+    ("skinWrinkles:micro:seed", 0), ("skinWrinkles:micro:seed", 12345),
+    ("skinWrinkles:curve:brow:seed", 0), ("skinWrinkles:resolution", 8),
+    ("skinWrinkles:curve:brow:gain", 0.0), ("skinWrinkles:curve:brow:threshold", 0.0),
+    ("skinWrinkles:curve:brow:deviation", 0.0), ("skinWrinkles:curve:brow:gain", 3.5),
+])
+def test_boundary_values_are_accepted(name, value):
+    stage = good_stage()
+    _set(name, value)(stage)
+    assert validate_stage(stage, standard=False) == []
+
+
+def test_validation_and_micro_agree_on_seeds():
+    """Whatever micro refuses as a seed, validation refuses too (and vice versa)."""
+    from usdskin_wrinkles.micro import MicroParams, check_micro_params
+
+    for seed in (-1, 0, 7):
+        try:
+            check_micro_params(MicroParams(seed=seed), (64, 64))
+            micro_ok = True
+        except ValueError:
+            micro_ok = False
+        stage = good_stage()
+        _set("skinWrinkles:micro:seed", seed)(stage)
+        assert (validate_stage(stage, standard=False) == []) == micro_ok, seed
+
+
+def test_apply_refuses_a_negative_seed(tmp_path):
+    from usdskin_wrinkles.authoring import apply
+    from usdskin_wrinkles.errors import WrinkleError
+
+    stage = good_stage()
+    src = tmp_path / "face.usda"
+    stage.GetRootLayer().Export(str(src))
+    with pytest.raises(WrinkleError, match=r"skinWrinkles:micro:seed.*>= 0.*got -1"):
+        apply(src, "/Face", ["micro:seed=-1"], output=tmp_path / "o.usda")
+    assert not (tmp_path / "o.usda").exists()
+    apply(src, "/Face", ["micro:seed=4"], output=tmp_path / "o.usda")
+    assert (tmp_path / "o.usda").is_file()
 
 
 def test_correct_stage_is_clean_with_usd_standard_validators_too():

@@ -11,13 +11,17 @@ declares them (a ``"python"`` plugin named ``usdskin_wrinkles.validation``, see
 ``usdskin_wrinkles.validation:SkinWrinklesAPIChecker``
     schema type ``SkinWrinklesSkinWrinklesAPI``: parameter ranges of paper 3.1.1
     (levels r in 1..6 of eq. 3, exponent n > 0 of eq. 2, alpha in [0, 1] of
-    eq. 3, cellSize > 0, levelRatio in (0, 1)), the plane-stress constants of
-    3.2.1 (E > 0, poissonRatio in [0, 0.5)), allowed tokens, the texture-space
-    primvar and the rest pose size.
+    eq. 3, cellSize > 0, levelRatio in (0, 1), seed >= 0), resolution in
+    8..65536, the plane-stress constants of 3.2.1 (E > 0, poissonRatio in
+    [0, 0.5)), allowed tokens, the texture-space primvar and the rest pose size.
 ``usdskin_wrinkles.validation:WrinkleCurveChecker``
     every ``SkinWrinkleCurveAPI:<name>`` instance (paper 3.1.2): at least two
     control points, not both ``points`` and ``uvPoints``, bandSize > 0 (eq. 4),
-    degree 1..5, non-negative heights.
+    degree 1..5, non-negative heights, and finite, non-negative ``gain``,
+    ``threshold``, ``deviation`` and ``seed``.
+
+Seeds must be >= 0 everywhere (``micro:seed`` and a curve's ``seed``): ``micro``
+and the processor reject negative seeds, so ``apply`` and ``validate`` do too.
 ``usdskin_wrinkles.validation:MuscleChecker``
     every ``SkinMuscleAPI:<name>``: radius > 0, a path of at least two points,
     contraction in [0, 1] at the default and at every time sample.
@@ -154,7 +158,8 @@ def _non_negative() -> _Range:
 
 # base name -> (error name, allowed range)
 _API_RANGES: dict[str, tuple[str, _Range]] = {
-    "resolution": ("ResolutionOutOfRange", _Range(1, 65536)),
+    # process needs >= 8 texels per tile side (the micro pattern and normals)
+    "resolution": ("ResolutionOutOfRange", _Range(8, 65536)),
     "micro:levels": ("LevelsOutOfRange", _Range(1, 6)),
     "micro:cellSize": ("CellSizeNotPositive", _positive()),
     "micro:levelRatio": ("LevelRatioOutOfRange", _Range(0.0, 1.0, True, True)),
@@ -163,6 +168,8 @@ _API_RANGES: dict[str, tuple[str, _Range]] = {
     "micro:alpha": ("AlphaOutOfRange", _Range(0.0, 1.0)),
     "micro:minAngle": ("MinAngleOutOfRange", _Range(0.0, 60.0, hi_open=True)),
     "micro:anisotropy": ("AnisotropyBelowOne", _Range(1.0)),
+    # seeds are non-negative, as micro.check_micro_params and numpy's generators want
+    "micro:seed": ("SeedNegative", _non_negative()),
     "youngsModulus": ("YoungsModulusNotPositive", _positive()),
     "poissonRatio": ("PoissonRatioOutOfRange", _Range(0.0, 0.5, hi_open=True)),
 }
@@ -174,6 +181,7 @@ _CURVE_RANGES: dict[str, tuple[str, _Range]] = {
     "gain": ("GainNegative", _non_negative()),
     "threshold": ("ThresholdNegative", _non_negative()),
     "deviation": ("DeviationNegative", _non_negative()),
+    "seed": ("SeedNegative", _non_negative()),
 }
 _MUSCLE_RANGES: dict[str, tuple[str, _Range]] = {
     "radius": ("RadiusNotPositive", _positive()),
