@@ -76,7 +76,7 @@ MAX_LEVELS = 6
 JITTER = 0.3            # lattice jitter radius, fraction of the cell
 CLEARANCE = 0.55        # lattice points kept this far (× cell) from constraints
 _MAX_ROUNDS = 24        # conforming / min-angle repair rounds
-_ROWS_TARGET = 1 << 17  # texels per evaluation block
+_ROWS_TARGET = 1 << 15  # texels per evaluation block (fits the L2 cache)
 
 Size = int | tuple[int, int] | Sequence[int]
 
@@ -800,19 +800,27 @@ def _edge_forms(tri: Triangulation) -> tuple[np.ndarray, np.ndarray]:
     return forms.astype(np.float32), np.minimum(inv_alt, 1e30).astype(np.float32)
 
 
-def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 18) -> np.ndarray:
+def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 15) -> np.ndarray:
     """``(H, W)`` int32: index into ``tri.simplices`` of the triangle holding each texel
-    centre (``-1`` where none does). Vectorized scan conversion: per triangle and texel
-    row the x-span between its long edge and the short edge of that row; every edge's
-    line ``x(y) = x_a + (y - y_a)·slope`` comes from its endpoints in vertex-index order,
-    so two triangles sharing an edge compute identical bits and their spans meet exactly
-    (half-open rule: no texel is lost or doubled)."""
+    centre (``-1`` where none does). Vectorized scan conversion: each triangle is split at
+    its middle vertex into an upper and a lower part, each spanning rows between its long
+    edge and one short edge; every edge's line ``x(y) = x_a + (y - y_a)·slope`` comes from
+    its endpoints in vertex-index order, so two triangles sharing an edge compute
+    identical bits and their spans meet exactly (half-open rule: no texel is lost or
+    doubled). Triangles are processed in cache-sized chunks."""
     out = np.full(h * w, -1, dtype=np.int32)
     pts, simp = tri.points, tri.simplices
     py = pts[:, 1][simp]
     px = pts[:, 0][simp]
-    ymin, ymax = py.min(axis=1), py.max(axis=1)
-    cand = np.nonzero((ymax > 0) & (ymin < h) & (px.max(axis=1) > 0) & (px.min(axis=1) < w))[0]
+
+    def lo3(a):  # elementwise (much faster than reductions along a length-3 axis)
+        return np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2])
+
+    def hi3(a):
+        return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+
+    ymin, ymax = lo3(py), hi3(py)
+    cand = np.nonzero((ymax > 0) & (ymin < h) & (hi3(px) > 0) & (lo3(px) < w))[0]
     if len(cand) == 0:
         return out.reshape(h, w)
     sv = simp[cand]
@@ -827,42 +835,79 @@ def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 18) 
         return xa, ya, np.where(np.isfinite(slope), slope, 0.0)
 
     long_, up, down = line(top, bot), line(top, mid), line(mid, bot)
-    ymid = pts[mid, 1]
-    ymin, ymax = ymin[cand], ymax[cand]
+    r0 = np.clip(np.ceil(ymin[cand] - 0.5), 0, h).astype(np.int64)
+    r1 = np.clip(np.ceil(ymax[cand] - 0.5), 0, h).astype(np.int64)
+    # rows with centre above the middle vertex (yc < y_mid) use the upper short edge
+    rm = np.clip(np.ceil(pts[mid, 1] - 0.5), r0, r1).astype(np.int64)
+    tid = cand.astype(np.int32)
     for c0 in range(0, len(cand), chunk):
         sl = slice(c0, c0 + chunk)
-        r0 = np.clip(np.ceil(ymin[sl] - 0.5), 0, h).astype(np.int64)
-        r1 = np.clip(np.ceil(ymax[sl] - 0.5), 0, h).astype(np.int64)
-        n = r1 - r0
-        tot = int(n.sum())
-        if tot == 0:
-            continue
-        pid = np.repeat(np.arange(c0, c0 + len(n)), n)
-        row = np.repeat(r0, n) + (np.arange(tot) - np.repeat(np.cumsum(n) - n, n))
-        yc = row + 0.5
-        xl = long_[0][pid] + (yc - long_[1][pid]) * long_[2][pid]
-        upper = yc < ymid[pid]
-        xs = np.where(upper, up[0][pid] + (yc - up[1][pid]) * up[2][pid],
-                      down[0][pid] + (yc - down[1][pid]) * down[2][pid])
-        j0 = np.clip(np.ceil(np.minimum(xl, xs) - 0.5), 0, w).astype(np.int64)
-        j1 = np.clip(np.ceil(np.maximum(xl, xs) - 0.5), 0, w).astype(np.int64)
-        ln = j1 - j0
-        nz = ln > 0
-        ln, j0, row, tsel = ln[nz], j0[nz], row[nz], cand[pid[nz]]
-        tot = int(ln.sum())
-        flat = np.repeat(row * w + j0 - (np.cumsum(ln) - ln), ln) + np.arange(tot)
-        out[flat] = np.repeat(tsel.astype(np.int32), ln)
+        for rs, re, short in ((r0[sl], rm[sl], up), (rm[sl], r1[sl], down)):
+            n = re - rs
+            tot = int(n.sum())
+            if tot == 0:
+                continue
+            first = np.cumsum(n) - n
+            row = np.arange(tot) - np.repeat(first - rs, n)
+            yc = row + 0.5
+            xl = yc - np.repeat(long_[1][sl], n)
+            xl *= np.repeat(long_[2][sl], n)
+            xl += np.repeat(long_[0][sl], n)
+            xs = yc - np.repeat(short[1][sl], n)
+            xs *= np.repeat(short[2][sl], n)
+            xs += np.repeat(short[0][sl], n)
+            lo = np.minimum(xl, xs)
+            np.maximum(xl, xs, out=xl)
+            lo -= 0.5
+            xl -= 0.5
+            j0 = np.clip(np.ceil(lo), 0, w).astype(np.int64)
+            ln = np.clip(np.ceil(xl), 0, w).astype(np.int64)
+            ln -= j0
+            nz = ln > 0
+            ln = ln[nz]
+            start = row[nz] * w + j0[nz]
+            tsel = np.repeat(tid[sl], n)[nz]
+            tot = int(ln.sum())
+            flat = np.repeat(start - (np.cumsum(ln) - ln), ln) + np.arange(tot)
+            out[flat] = np.repeat(tsel, ln)
     return out.reshape(h, w)
+
+
+def _level_table(tri: Triangulation, shape: str) -> np.ndarray:
+    """Per-triangle float32 coefficients ``(C, T)`` (one contiguous row per coefficient,
+    gathered per texel block with one ``np.take`` along axis 1): rows 0-8 the
+    edge-distance forms ``(a_x, a_y, c)`` of edges 0-2 (texels), 9 the sliver offset
+    (``1e6`` texels where the smallest altitude is < 1.5 texels, else 0: added to the
+    furrow distance it turns the box filter off), then ``27/(h0·h1·h2)`` (product) or
+    ``1/h0..1/h2`` and the crease gradients (min)."""
+    forms, inv_alt = _edge_forms(tri)
+    inv_alt = np.minimum(inv_alt.astype(np.float64), 1e6)
+    rows = [forms[k, j] for k in range(3) for j in range(3)]
+    rows.append(np.where(inv_alt.max(axis=0) > 1 / 1.5, 1e6, 0.0))
+    if shape == "product":
+        rows.append(np.minimum(27.0 * inv_alt[0] * inv_alt[1] * inv_alt[2], 1e30))
+    else:
+        gb = forms[:, :2] * inv_alt[:, None]                         # (3, 2, T)
+        rows += [inv_alt[k] for k in range(3)]
+        rows += [np.linalg.norm(gb[(k + 1) % 3] - gb[(k + 2) % 3], axis=0) for k in range(3)]
+    return np.ascontiguousarray(np.stack(rows, axis=0), dtype=np.float32)
 
 
 def _box_gain(d: np.ndarray, n: float) -> np.ndarray:
     """``G(d)/d**n`` with ``G(d) = ∫_{d-1/2}^{d+1/2} |t|**n dt``: the texel box filter of
     the furrow profile ``|t|**n`` relative to its point sample (float32, ``d`` > 0)."""
     if n == 1.0:
-        return np.where(d < 0.5, d + 0.25 / d, np.float32(1.0)).astype(np.float32)
-    out = (1.0 + (n * (n - 1) / 24.0) / (d * d)).astype(np.float32)
-    near = d < 3.0
-    if near.any():
+        # d + 1/(4d) below half a texel, exactly 1 beyond
+        u = np.float32(0.5) - d
+        np.maximum(u, np.float32(0.0), out=u)
+        u *= u
+        u /= d
+        u += np.float32(1.0)
+        return u
+    out = np.float32(n * (n - 1) / 24.0) / (d * d)
+    out += np.float32(1.0)
+    near = np.nonzero(d < 3.0)[0]
+    if len(near):
         dn = d[near].astype(np.float64)
         m = n + 1.0
         hi = (dn + 0.5) ** m
@@ -871,41 +916,24 @@ def _box_gain(d: np.ndarray, n: float) -> np.ndarray:
     return out
 
 
-def _level_table(tri: Triangulation, shape: str) -> np.ndarray:
-    """Per-triangle float32 rows gathered once per texel block (one ``np.take`` is far
-    cheaper than one gather per coefficient): columns 0-8 the edge-distance forms
-    ``(a_x, a_y, c)`` of edges 0-2 (texels), 9 the sliver flag (altitude < 1.5 texels),
-    then ``27/(h0·h1·h2)`` (product) or ``1/h0..1/h2`` and the crease gradients (min)."""
-    forms, inv_alt = _edge_forms(tri)
-    inv_alt = np.minimum(inv_alt.astype(np.float64), 1e6)
-    cols = [forms[k, j] for k in range(3) for j in range(3)]
-    cols.append((inv_alt.max(axis=0) > 1 / 1.5).astype(np.float32))
-    if shape == "product":
-        cols.append(np.minimum(27.0 * inv_alt[0] * inv_alt[1] * inv_alt[2], 1e30))
-    else:
-        gb = forms[:, :2] * inv_alt[:, None]                         # (3, 2, T)
-        cols += [inv_alt[k] for k in range(3)]
-        cols += [np.linalg.norm(gb[(k + 1) % 3] - gb[(k + 2) % 3], axis=0) for k in range(3)]
-    return np.ascontiguousarray(np.stack(cols, axis=1), dtype=np.float32)
-
-
 def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: float,
                   antialias: bool) -> np.ndarray:
     """Anti-aliased eq. 2 ``f`` (float32 ``(N,)``) for texels at ``(x, y)`` whose
-    triangles' :func:`_level_table` rows are ``g`` ``(N, C)``."""
+    triangles' :func:`_level_table` columns are ``g`` ``(C, N)``."""
     d = []
     for k in range(3):
-        dk = g[:, 3 * k] * x
-        dk += g[:, 3 * k + 1] * y
-        dk += g[:, 3 * k + 2]
+        dk = np.multiply(g[3 * k], x)
+        t = np.multiply(g[3 * k + 1], y)
+        dk += t
+        dk += g[3 * k + 2]
         np.maximum(dk, np.float32(1e-4), out=dk)
         d.append(dk)
     if shape == "product":
         kk = d[0] * d[1]
         kk *= d[2]
-        kk *= g[:, 10]
+        kk *= g[10]
     else:
-        b = [d[k] * g[:, 10 + k] for k in range(3)]
+        b = [d[k] * g[10 + k] for k in range(3)]
         bmin = np.minimum(np.minimum(b[0], b[1]), b[2])
         if antialias:
             # 3·min(b_i, b_j) = 1.5·((b_i + b_j) - |b_i - b_j|): box-filter the crease |·|
@@ -914,7 +942,7 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
             pair += b[2]
             pair -= bmax
             diff = pair - 2 * bmin
-            gp = np.where(b[0] >= bmax, g[:, 13], np.where(b[1] >= bmax, g[:, 14], g[:, 15]))
+            gp = np.where(b[0] >= bmax, g[13], np.where(b[1] >= bmax, g[14], g[15]))
             half = np.float32(0.5) * gp + np.float32(1e-12)
             filt = np.where(diff >= half, diff, (diff * diff + half * half) / (2 * half))
             kk = np.float32(1.5) * (pair - filt)
@@ -922,14 +950,15 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
         else:
             kk = np.float32(3.0) * bmin
     np.minimum(kk, np.float32(1.0), out=kk)
-    f = kk if n == 1.0 else np.power(kk, np.float32(n))
+    f = kk if n == 1.0 else np.power(kk, np.float32(n), out=kk)
     if antialias:
         # the furrow profile model needs the triangle to be wider than the texel:
-        # sub-texel slivers (at constraint crossings) keep their point sample
-        dmin = np.minimum(np.minimum(d[0], d[1]), d[2])
-        gain = _box_gain(dmin, n)
-        gain = np.where(g[:, 9] > 0, np.float32(1.0), gain)
-        f *= gain
+        # sub-texel slivers (at constraint crossings) keep their point sample (their
+        # offset row pushes the distance far beyond the filter's reach)
+        dmin = np.minimum(d[0], d[1], out=d[0])
+        np.minimum(dmin, d[2], out=dmin)
+        dmin += g[9]
+        f *= _box_gain(dmin, n)
         np.minimum(f, np.float32(1.0), out=f)
     return f
 
@@ -965,7 +994,7 @@ def micro_height(size: Size, params: MicroParams,
             ids = ids_img[r0:r1].ravel()
             x = xs[:cnt]
             y = np.repeat(np.arange(r0, r1, dtype=np.float32) + np.float32(0.5), w)
-            f = _level_factor(np.take(table, ids, axis=0), x, y, params.shape, n, antialias)
+            f = _level_factor(np.take(table, ids, axis=1), x, y, params.shape, n, antialias)
             blk = out[r0:r1].reshape(-1)
             if li == 0:
                 np.multiply(f, np.float32(params.ridge_height), out=blk)
