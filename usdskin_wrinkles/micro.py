@@ -782,22 +782,27 @@ def furrow_triangulations(size: Size, params: MicroParams,
 def _edge_forms(tri: Triangulation) -> tuple[np.ndarray, np.ndarray]:
     """Per triangle, linear forms of the pixel distance to each edge:
     ``d_k = A[k,0]·x + A[k,1]·y + A[k,2]`` → ``A`` ``(3, 3, T)`` float32; and
-    ``1/altitude_k`` ``(3, T)`` float32 (so ``barycentric_k = d_k / altitude_k``)."""
-    p = tri.points[tri.simplices]                                   # (T, 3, 2)
-    a2 = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
-          - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
+    ``1/altitude_k`` ``(3, T)`` float32 (so ``barycentric_k = d_k / altitude_k``).
+    Contiguous 1-D gathers per corner coordinate (no ``(T, 3, 2)`` temporaries)."""
+    xs, ys = np.ascontiguousarray(tri.points[:, 0]), np.ascontiguousarray(tri.points[:, 1])
+    simp = tri.simplices
+    cx = [xs[simp[:, c]] for c in range(3)]
+    cy = [ys[simp[:, c]] for c in range(3)]
+    a2 = (cx[1] - cx[0]) * (cy[2] - cy[0]) - (cy[1] - cy[0]) * (cx[2] - cx[0])
     sgn = np.where(a2 < 0, -1.0, 1.0)
-    forms = np.zeros((3, 3, len(p)))
-    inv_alt = np.zeros((3, len(p)))
+    area = np.maximum(np.abs(a2), 1e-300)
+    forms = np.empty((3, 3, len(a2)), dtype=np.float32)
+    inv_alt = np.empty((3, len(a2)), dtype=np.float32)
     for k in range(3):
-        pa, pb = p[:, (k + 1) % 3], p[:, (k + 2) % 3]
-        e = pb - pa
-        ln = np.maximum(np.linalg.norm(e, axis=1), 1e-300)
-        forms[k, 0] = -e[:, 1] / ln * sgn
-        forms[k, 1] = e[:, 0] / ln * sgn
-        forms[k, 2] = (e[:, 1] * pa[:, 0] - e[:, 0] * pa[:, 1]) / ln * sgn
-        inv_alt[k] = ln / np.maximum(np.abs(a2), 1e-300)
-    return forms.astype(np.float32), np.minimum(inv_alt, 1e30).astype(np.float32)
+        i, j = (k + 1) % 3, (k + 2) % 3
+        ex, ey = cx[j] - cx[i], cy[j] - cy[i]
+        ln = np.maximum(np.sqrt(ex * ex + ey * ey), 1e-300)
+        s = sgn / ln
+        forms[k, 0] = -ey * s
+        forms[k, 1] = ex * s
+        forms[k, 2] = (ey * cx[i] - ex * cy[i]) * s
+        inv_alt[k] = np.minimum(ln / area, 1e30)
+    return forms, inv_alt
 
 
 def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 15) -> np.ndarray:
