@@ -253,3 +253,60 @@ def test_out_reuse_and_dtypes_agree():
     assert np.shares_memory(again.principal, r32.principal)
     with pytest.raises(ValueError, match="expected"):
         a64.analyze(pts[:-1])
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_caller_frames_agree_with_deformation_gradient(dtype):
+    """A per-face X axis (the kernel rotates its edge-frame tensor into it) gives
+    the Green–Lagrange tensor of the deformation gradient in that frame."""
+    rest, faces = grid(8, 6, jitter=0.3, seed=11, curved=True)
+    rng = np.random.default_rng(12)
+    pts = rest * [0.6, 1.4, 1.0] + 0.05 * rng.normal(size=rest.shape)
+    x_axis = rng.normal(size=(len(faces), 3))
+    an = S.StrainAnalyzer(rest, faces, x_axis=x_axis, dtype=dtype, block=5)
+    ref = gl_reference(rest, faces, pts, an.frames)
+    r = an.analyze(pts, rest_direction=True)
+    tol = 1e-10 if dtype == np.float64 else 1e-5
+    assert np.allclose(r.tensor, ref, atol=tol)
+    # frame-independent: principal strains and directions of the default frames
+    r0 = S.StrainAnalyzer(rest, faces).analyze(pts, rest_direction=True)
+    assert np.allclose(r.principal, r0.principal, atol=tol)
+    assert np.allclose(np.abs((r.direction * r0.direction).sum(1)), 1.0, atol=tol * 10)
+    assert np.allclose(np.abs((r.rest_direction * r0.rest_direction).sum(1)), 1.0,
+                       atol=tol * 10)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_isotropic_and_rigid_frames_give_unit_directions(dtype):
+    """Where every direction is principal (uniform scaling, no deformation) the
+    direction is still a finite unit vector in the deformed face plane."""
+    rest, faces = grid(6, 5, jitter=0.3, seed=13, curved=True)
+    an = S.StrainAnalyzer(rest, faces, dtype=dtype)
+    rot = random_rotation(3)
+    tol = 1e-12 if dtype == np.float64 else 5e-6  # float32: ~1e-7 × coordinate / edge
+    for scale in (1.0, 0.7):
+        pts = scale * rest @ rot.T + [1.0, 2.0, -3.0]
+        r = an.analyze(pts)
+        assert np.isfinite(r.direction).all()
+        assert np.allclose(np.linalg.norm(r.direction, axis=1), 1.0, atol=1e-6)
+        normal = np.cross(pts[faces[:, 1]] - pts[faces[:, 0]], pts[faces[:, 2]] - pts[faces[:, 0]])
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        assert np.allclose((r.direction * normal).sum(1), 0.0, atol=1e-5)
+        assert np.allclose(r.principal, scale - 1.0, atol=tol)
+
+
+def test_shear_sign_picks_the_compressive_diagonal():
+    """Simple shear x += k·y of a flat sheet: the most compressive rest direction is
+    the diagonal of the closed-form eigenvector, for both signs of k."""
+    rest, faces = grid(6, 5, jitter=0.25, seed=14)
+    an = S.StrainAnalyzer(rest, faces, x_axis=[1.0, 0.0, 0.0])
+    for k in (0.3, -0.3):
+        pts = rest + np.outer(rest[:, 1], [k, 0.0, 0.0])
+        r = an.analyze(pts, rest_direction=True)
+        c = np.array([[1.0, k], [k, 1.0 + k * k]])  # FᵀF of F = [[1, k], [0, 1]]
+        lam, vec = np.linalg.eigh(c)
+        v = vec[:, 0]  # smaller stretch
+        assert np.allclose(np.abs(r.rest_direction[:, :2] @ v), 1.0, atol=1e-9)
+        fv = np.array([v[0] + k * v[1], v[1]]) / np.sqrt(lam[0])
+        assert np.allclose(np.abs(r.direction[:, :2] @ fv), 1.0, atol=1e-9)
+        assert np.allclose(r.principal[:, 1], np.sqrt(lam[0]) - 1.0, atol=1e-12)

@@ -508,7 +508,7 @@ class StrainAnalyzer:
             coef += [cos * cos - sin * sin, 2.0 * cos * sin]
         coef = np.stack(coef)
         if block is None:
-            block = 8192 if dt.itemsize <= 4 else 4096
+            block = 16384 if dt.itemsize <= 4 else 8192
         self._block = max(1, min(int(block), max(1, nf)))
         # block-major storage: every block's data is contiguous
         corner = (3 * self.faces[:, :, None] + np.arange(3)).reshape(nf, 9).T  # (9, F)
@@ -603,8 +603,7 @@ class StrainAnalyzer:
             # 2. rosette (R) through B (edge frame): tv = (ε_x + ½, ε_y + ½, γ)
             tv = w["tc"] if rotate else tensor[:, s:e]
             s2 = sc[0, :2]
-            np.multiply(k[0], c00, out=tv[0])
-            np.multiply(k[1:3], c00, out=tv[1:])
+            np.multiply(k[0:3], c00, out=tv)
             np.multiply(k[3:5], c01, out=s2)
             tv[1:] += s2
             np.multiply(k[5], c11, out=s2[0])
@@ -650,32 +649,31 @@ class StrainAnalyzer:
                 # 4. eigenvector of the smaller value (not normalised). The null
                 # vectors of the two rows of (E − E2 I), (−γ, d + r) and (d − r, γ)
                 # (halved), are parallel, so their sum with sign(γ) never cancels;
-                # negated: w = (γ + sign(γ)(r − d), −W1), W1 = d + r + |γ| (+ tiny)
-                w0, w1 = sp1, d  # 1 + ε_x + ε_y is no longer needed
-                np.subtract(r, d, out=w0)  # ≥ +0: fl(sqrt(fl(d²) + γ²)) ≥ |d|
+                # negated: w = (γ + sign(γ)(r − d), −W1), W1 = d + r + |γ|, i.e.
+                # w = (sign(γ)(A − d), −(A + d)) with A = |γ| + r (+ tiny: a unit
+                # direction also where E is isotropic)
+                w0, w1 = sp1, c[0]  # 1 + ε_x + ε_y and the metric are no longer needed
+                np.abs(gam, out=w1)
+                w1 += r
+                w1 += tiny  # A
+                np.subtract(w1, d, out=w0)  # A − d ≥ A − |d| ≥ |γ| ≥ 0
+                w1 += d  # W1 = A + d ≥ 0
                 # copysign(w0, γ) by the sign bit (np.copysign is not vectorised)
                 bits = s2[0].view(ity)
                 np.bitwise_and(gam.view(ity), sign_bit, out=bits)
                 np.bitwise_or(w0.view(ity), bits, out=w0.view(ity))
-                w0 += gam
-                w1 += r
-                np.abs(gam, out=s2[0])
-                w1 += s2[0]
-                w1 += tiny
-                ab = s2
+                ab = c[1:]
                 np.multiply(k[6:8], w1, out=ab)  # F·w ∝ (w0 + ρ1 W1)·e1 + ρ2 W1·e2
                 ab[0] += w0
                 dv = d3[:, s:e]
-                np.multiply(e1, ab[0], out=dv)
-                np.multiply(e2, ab[1], out=t3)
-                dv += t3
+                np.multiply(e12, ab[:, None], out=sc)
+                np.add(sc[0], sc[1], out=dv)
                 np.multiply(dv, dv, out=t3)
                 nn = r
                 np.add.reduce(t3, axis=0, out=nn)
                 nn += tiny2
                 np.sqrt(nn, out=nn)
-                np.divide(1.0, nn, out=nn)
-                dv *= nn
+                dv /= nn
             np.abs(pv[1], out=pv[1])  # λ2² ≥ 0 up to round-off
             np.sqrt(pv, out=pv)
             pv -= 1.0
