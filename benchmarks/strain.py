@@ -1,12 +1,26 @@
 """Strain analysis per frame on a 200k-triangle mesh, as a ratio to one
 ``np.take(points, faces, axis=0)`` of the same mesh (issue #5, DESIGN §9: ≤ 4).
 
-Run: ``.venv/bin/python benchmarks/strain.py``. Prints absolute milliseconds
-(best of several repeats) and the ratio, for float32 and float64 points.
+Run: ``.venv/bin/python benchmarks/strain.py [--repeats N]``.
+
+What is timed is the per-frame call of the processor (``process.py``):
+``StrainAnalyzer(rest, faces, youngs_modulus=1e5, poisson_ratio=0.45).analyze(points)``
+with its defaults (Green–Lagrange tensor, principal engineering strains, the
+tension-field state and the most compressive direction in the deformed
+configuration), on **float64** points as the processor's deformer yields them.
+The baseline ``np.take`` gathers those same float64 points. The analyzer is timed
+with float32 and float64 arithmetic, and also without the direction and with
+``out=`` reuse.
+
+The calls are interleaved (baseline, then each variant, per repetition) so that
+a shared, noisy machine slows them alike; the script prints the minimum and the
+median of each, the median of the per-repetition ratios, and the load average.
 """
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
 
 import numpy as np
@@ -25,35 +39,43 @@ def grid(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     return pts, faces
 
 
-def best(fn, repeats: int = 15) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
-
-
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=30)
+    args = ap.parse_args(argv)
     rest, faces = grid(317, 317)  # 2·316² = 199,712 triangles
     rng = np.random.default_rng(1)
     deformed = rest * [0.9, 1.05, 1.0] + 0.001 * rng.standard_normal(rest.shape)
-    print(f"strain benchmark: {len(faces)} triangles, {len(rest)} points")
+    pts = np.ascontiguousarray(deformed, dtype=np.float64)  # as the processor passes
+    print(f"strain benchmark: {len(faces)} triangles, {len(rest)} points (float64), "
+          f"{args.repeats} interleaved repetitions; load average before: "
+          + " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    calls = {"np.take(points, faces, axis=0)": lambda: np.take(pts, faces, axis=0)}
     for dtype in (np.float32, np.float64):
-        pts = np.ascontiguousarray(deformed, dtype=dtype)
-        an = StrainAnalyzer(rest, faces, dtype=dtype)
-        t_take = best(lambda pts=pts: np.take(pts, faces, axis=0))
-        t_full = best(lambda an=an, pts=pts: an.analyze(pts))
-        t_nodir = best(lambda an=an, pts=pts: an.analyze(pts, direction=False))
-        prev = an.analyze(pts)
-        t_reuse = best(lambda an=an, pts=pts, prev=prev: an.analyze(pts, out=prev))
+        an = StrainAnalyzer(rest, faces, dtype=dtype, youngs_modulus=1e5, poisson_ratio=0.45)
         name = np.dtype(dtype).name
-        print(f"  {name}: np.take {t_take * 1e3:7.2f} ms | analyze (tensor, principal, "
-              f"state, deformed direction) {t_full * 1e3:7.2f} ms = {t_full / t_take:4.2f}x"
-              f" | reusing out= {t_reuse * 1e3:7.2f} ms = {t_reuse / t_take:4.2f}x"
-              f" | without direction {t_nodir * 1e3:7.2f} ms = {t_nodir / t_take:4.2f}x"
-              f"  (target <= 4x)")
+        prev = an.analyze(pts)
+        label = f"analyze, {name}" + (" (process.py today)" if dtype == np.float64 else "")
+        calls[label] = lambda an=an: an.analyze(pts)
+        calls[f"analyze, {name}, out= reuse"] = lambda an=an, prev=prev: an.analyze(pts,
+                                                                                   out=prev)
+        calls[f"analyze, {name}, no direction"] = lambda an=an: an.analyze(pts,
+                                                                           direction=False)
+    times = {k: [] for k in calls}
+    for fn in calls.values():
+        fn()
+    for _ in range(args.repeats):
+        for k, fn in calls.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    base = np.array(times["np.take(points, faces, axis=0)"])
+    for k, t in times.items():
+        t = np.array(t)
+        print(f"  {k:<40} min {t.min() * 1e3:7.2f} ms  median {np.median(t) * 1e3:7.2f} ms"
+              f"  ratio: min/min {t.min() / base.min():4.2f}x  median {np.median(t / base):4.2f}x")
+    print("  target: analyze <= 4x np.take; load average after: "
+          + " ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 
 if __name__ == "__main__":
