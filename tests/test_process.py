@@ -713,3 +713,44 @@ def test_windowed_normals_equal_a_full_recompute(tmp_path):
     assert np.array_equal(tp.base_normal, before)
     written = read(tmp_path / "normal.0002.exr")
     assert np.allclose(written, normal, atol=1e-3)  # half float
+
+
+def _marked_pids(mark: str) -> list[int]:
+    """Processes whose environment holds ``mark`` (Linux /proc)."""
+    pids = []
+    for env in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if mark.encode() in env.read_bytes():
+                pids.append(int(env.parent.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs Linux /proc")
+def test_sigterm_with_workers_stops_them_and_leaves_no_layer(tmp_path):
+    """--jobs 2: SIGTERM mid-frames stops the workers (and their fork server) too."""
+    src = forehead.build(tmp_path / "in", frames=24, resolution=384)
+    out = tmp_path / "out.usda"
+    mark = f"SKIN_WRINKLES_TEST_MARK={os.getpid()}_{time.time_ns()}"
+    env = dict(os.environ, SKIN_WRINKLES_TEST_MARK=mark.split("=", 1)[1])
+    p = subprocess.Popen([sys.executable, "-m", "usdskin_wrinkles", "-q", "process", str(src),
+                          "-o", str(out), "--jobs", "2"], env=env, stderr=subprocess.PIPE)
+    tdir = tmp_path / "out_textures" / "Skin"
+    deadline = time.time() + 60
+    while time.time() < deadline and p.poll() is None:
+        if tdir.is_dir() and len(list(tdir.glob("height.*.exr"))) >= 2:
+            break
+        time.sleep(0.02)
+    interrupted = p.poll() is None
+    if interrupted:
+        assert len(_marked_pids(mark)) >= 2  # the CLI and its workers are seen
+        p.send_signal(signal.SIGTERM)
+    p.wait(60)
+    if interrupted and not out.exists():
+        assert p.returncode != 0
+        assert not (tmp_path / "out.data.usdc").exists()
+    deadline = time.time() + 20
+    while time.time() < deadline and _marked_pids(mark):
+        time.sleep(0.1)
+    assert _marked_pids(mark) == []  # no worker or fork server left running

@@ -15,8 +15,15 @@ from .bake import bake_frame
 
 __all__ = ["bake_frames"]
 
-#: "spawn": every worker starts a fresh interpreter (no inherited pxr state or threads).
-MP_CONTEXT = "spawn"
+#: Workers are forked from a fork server: a fresh single-purpose interpreter that has
+#: imported this module (numpy, OpenImageIO, the macro band code) once, so a worker
+#: starts in milliseconds instead of re-importing everything as "spawn" does. The
+#: server never touches USD or writes an image, so no pxr state, no TBB task and no
+#: OpenImageIO/OpenEXR thread pool is inherited ("fork" from the parent would inherit
+#: those and can deadlock in OpenEXR's pool). The server lives as long as the parent,
+#: so later runs in the same process pay nothing.
+MP_CONTEXT = "forkserver"
+_PRELOAD = ["__main__", __name__, "usdskin_wrinkles.macro", "usdskin_wrinkles.plan"]
 
 _WORKER_PLANS: list | None = None
 
@@ -66,11 +73,15 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
     import multiprocessing as mp
 
     ctx = mp.get_context(MP_CONTEXT)
+    if MP_CONTEXT == "forkserver":
+        ctx.set_forkserver_preload(_PRELOAD)  # only read when the server starts
     n_workers = min(jobs, n_frames)
     per_worker = max(1, (os.cpu_count() or 1) // n_workers)
+    # a few contiguous frames per task: fewer round trips, still balanced at the end
+    chunk = max(1, n_frames // (4 * n_workers))
     pool = ctx.Pool(n_workers, initializer=_worker_init, initargs=(list(plans), per_worker))
     try:
-        for _ in pool.imap_unordered(_worker_bake, work, chunksize=1):
+        for _ in pool.imap_unordered(_worker_bake, work, chunksize=chunk):
             if step:
                 step()
         pool.close()
