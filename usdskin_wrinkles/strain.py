@@ -26,7 +26,12 @@ lengths and a precomputed 3×3 matrix per face (:class:`StrainAnalyzer`)::
     (ε_x, ε_y, γ_xy) = A_f · (l0², l1², l2²) − (½, ½, 0)
 
 where ``A_f = R_f⁻¹ · diag(1 / (2 L_j²))`` and ``R_f`` holds the rows
-``(sin²θ_j, cos²θ_j, sinθ_j cosθ_j)`` of the rest edges.
+``(sin²θ_j, cos²θ_j, sinθ_j cosθ_j)`` of the rest edges. The squared edge lengths
+are fixed linear combinations of the deformed metric ``(e1·e1, e2·e2, e1·e2)`` of
+the edge vectors ``e1 = x1 − x0``, ``e2 = x2 − x0``, so the kernel applies
+``A_f`` to that metric directly (:class:`StrainAnalyzer` gives the details); the
+principal values follow in closed form and the deformed direction is
+``F·v = a·e1 + b·e2`` with ``(a, b) = D_m⁻¹ v``.
 
 Users see **engineering** principal strains ``λ − 1`` with the principal stretch
 ``λ = sqrt(1 + 2 E_i)`` (``E_i`` the Green–Lagrange principal values), larger
