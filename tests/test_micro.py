@@ -4,6 +4,7 @@ plane geometry, never against stored output of the code under test."""
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -310,6 +311,26 @@ def test_constraint_polylines_are_edges_at_every_level(aniso, tileable):
         for line in lines:   # and every polyline vertex is a triangulation vertex
             d = np.linalg.norm(tri.points[None] - line[:, None], axis=2).min(axis=1)
             assert d.max() < 1e-6
+
+
+@pytest.mark.parametrize("shape,n", [("product", 1.0), ("min", 0.25), ("product", 3.0)])
+def test_near_degenerate_triangles_no_float_warnings(shape, n):
+    """Two constraint lines crossing at 0.3° and a line ending a hair off another give
+    sliver triangles (altitudes far below a texel); with the strongest anisotropy the
+    heights stay finite in [0, H(C)] and numpy raises no overflow/divide/invalid warning
+    (eqs. 1-3 are bounded by construction, so any such warning is a defect)."""
+    size = 96
+    t = np.linspace(0, 1, 7)[:, None]
+    a = np.hstack([4 + 88 * t, 40 + 0 * t])
+    b = np.hstack([4 + 88 * t, 40 + 88 * math.tan(math.radians(0.3)) * (t - 0.5)])
+    c = np.hstack([50 + 1e-7 + 0 * t, 40 + 50 * t])        # starts 1e-7 px off line a
+    p = MicroParams(levels=3, cell_size=24, seed=2, anisotropy=16.0, orientation=37.0,
+                    shape=shape, exponent=n, ridge_height=0.7)
+    with np.errstate(all="raise"), warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        h = micro_height(size, p, constraints=[a, b, c])
+    assert np.all(np.isfinite(h))
+    assert h.min() >= 0 and h.max() <= 0.7
 
 
 def test_height_minimal_along_constraints():
