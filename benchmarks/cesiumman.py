@@ -6,7 +6,10 @@ CesiumMan comes from the real assets (``$SKIN_WRINKLES_TEST_ASSETS``, default
 and applies ``SkinWrinklesAPI`` with an expressive curve behind the left knee (as in
 ``tests/test_real_assets.py``).
 
-Run: ``.venv/bin/python benchmarks/cesiumman.py [RESOLUTION]``.
+Prints the speed-up ratio of ``--jobs 2`` over ``--jobs 1`` (texture pass and whole
+run, best of REPEATS alternating runs, because the machine may be shared).
+
+Run: ``.venv/bin/python benchmarks/cesiumman.py [RESOLUTION [REPEATS]]``.
 """
 
 from __future__ import annotations
@@ -68,7 +71,7 @@ def tree_digest(root: Path) -> str:
     return h.hexdigest()
 
 
-def main(res: int) -> None:
+def main(res: int, repeats: int = 2) -> None:
     from usdskin_wrinkles.process import process_stage
 
     assets = Path(os.environ.get("SKIN_WRINKLES_TEST_ASSETS", REPO.parent / "shared" / "assets"))
@@ -79,20 +82,32 @@ def main(res: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         src = wrapper(usdz, tmp / "cesium.usda")
-        digests = []
-        for jobs in (1, 2):
-            out = tmp / f"jobs{jobs}"
+        digests: dict[int, set[str]] = {1: set(), 2: set()}
+        best: dict[int, tuple[float, float]] = {}
+        # alternate 1, 2, 1, 2: the machine is shared, keep the best of each
+        for run, jobs in enumerate((1, 2) * repeats):
+            out = tmp / f"run{run}"
             out.mkdir()
             t0 = time.perf_counter()
             s = process_stage(src, out / "out.usda", resolution=res, jobs=jobs, validate=False)
             wall = time.perf_counter() - t0
-            digests.append(tree_digest(out))
+            digests[jobs].add(tree_digest(out))
+            bake = s.timings["bake"]
+            prev = best.get(jobs, (float("inf"), float("inf")))
+            best[jobs] = (min(prev[0], wall), min(prev[1], bake))
             print(f"CesiumMan {len(s.frames)} frames at {res}x{res}, --jobs {jobs}: "
-                  f"{wall:.1f} s wall ({wall / len(s.frames) * 1e3:.0f} ms/frame), "
-                  f"max knee bulge {max(s.max_heights.values()):.4g} m; "
-                  + ", ".join(f"{k} {v:.1f} s" for k, v in s.timings.items()))
-        print("textures identical for --jobs 1 and 2:", digests[0] == digests[1])
+                  f"{wall:.1f} s wall, texture pass {bake:.2f} s "
+                  f"({bake / len(s.frames) * 1e3:.0f} ms/frame), max knee bulge "
+                  f"{max(s.max_heights.values()):.4g} m; "
+                  + ", ".join(f"{k} {v:.1f} s" for k, v in s.timings.items()), flush=True)
+        (w1, b1), (w2, b2) = best[1], best[2]
+        print(f"speed-up --jobs 2 vs 1 (best of {repeats}, {os.cpu_count()} CPUs): texture pass "
+              f"{b1 / b2:.2f}x ({b1:.2f} s -> {b2:.2f} s), whole run {w1 / w2:.2f}x "
+              f"({w1:.1f} s -> {w2:.1f} s; the static plan is serial)")
+        print("textures identical for --jobs 1 and 2:",
+              len(digests[1] | digests[2]) == 1)
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1024)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1024,
+         int(sys.argv[2]) if len(sys.argv) > 2 else 2)
