@@ -310,3 +310,22 @@ def test_shear_sign_picks_the_compressive_diagonal():
         fv = np.array([v[0] + k * v[1], v[1]]) / np.sqrt(lam[0])
         assert np.allclose(np.abs(r.direction[:, :2] @ fv), 1.0, atol=1e-9)
         assert np.allclose(r.principal[:, 1], np.sqrt(lam[0]) - 1.0, atol=1e-12)
+
+
+def test_optional_outputs_do_not_change_the_others():
+    rest, faces = grid(7, 6, jitter=0.3, seed=15, curved=True)
+    pts = rest * [0.8, 1.2, 1.0]
+    for x_axis in (None, [1.0, 0.0, 0.0]):
+        an = S.StrainAnalyzer(rest, faces, x_axis=x_axis, poisson_ratio=0.45, block=9)
+        full = an.analyze(pts)
+        lean = an.analyze(pts, tensor=False, state=False)
+        assert lean.tensor is None and lean.state is None
+        assert np.array_equal(lean.principal, full.principal)
+        assert np.array_equal(lean.direction, full.direction)
+        again = an.analyze(pts * 1.0, out=lean, tensor=False, state=False)
+        assert np.shares_memory(again.principal, lean.principal)
+        assert np.array_equal(again.principal, full.principal)
+        # the rest direction needs the tensor, which is then computed but not returned
+        rd = an.analyze(pts, tensor=False, rest_direction=True)
+        assert rd.tensor is None
+        assert np.allclose(rd.rest_direction, an.analyze(pts, rest_direction=True).rest_direction)

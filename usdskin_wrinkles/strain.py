@@ -394,7 +394,8 @@ class StrainResult:
     """Per-frame strain of every face.
 
     Attributes:
-        tensor: ``(F, 3)`` Green–Lagrange ``(ε_x, ε_y, γ_xy)`` in the local frame.
+        tensor: ``(F, 3)`` Green–Lagrange ``(ε_x, ε_y, γ_xy)`` in the local frame
+            (None when not requested).
         principal: ``(F, 2)`` engineering principal strains ``λ − 1``, larger first.
         direction: ``(F, 3)`` unit most-compressive direction, deformed config
             (None when not requested).
@@ -402,14 +403,15 @@ class StrainResult:
         state: ``(F,)`` int8 TAUT / WRINKLED / SLACK (from stresses when the
             analyzer has a Poisson ratio, else from the principal strains; values
             above −1e-6 (Green–Lagrange strain) count as not compressive, so
-            round-off of an unstrained direction does not flip the state).
+            round-off of an unstrained direction does not flip the state; None
+            when not requested).
     """
 
-    tensor: np.ndarray
+    tensor: np.ndarray | None
     principal: np.ndarray
     direction: np.ndarray | None
     rest_direction: np.ndarray | None
-    state: np.ndarray
+    state: np.ndarray | None
 
 
 class StrainAnalyzer:
@@ -550,8 +552,8 @@ class StrainAnalyzer:
         return views
 
     def analyze(self, points: np.ndarray, direction: bool = True,
-                rest_direction: bool = False, out: StrainResult | None = None,
-                ) -> StrainResult:
+                rest_direction: bool = False, out: StrainResult | None = None, *,
+                tensor: bool = True, state: bool = True) -> StrainResult:
         """Strain of one frame.
 
         Args:
@@ -560,6 +562,10 @@ class StrainAnalyzer:
             rest_direction: also compute it in the rest configuration.
             out: a previous result of this analyzer whose arrays are overwritten
                 (saves the allocation and first-touch cost on big meshes).
+            tensor, state: return the Green–Lagrange tensor and the tension-field
+                state (a caller that needs only the principal strains and the
+                direction saves their passes; the tensor is always computed when
+                ``rest_direction`` is asked for).
 
         Returns:
             :class:`StrainResult` (its arrays are transposed views of
@@ -572,15 +578,21 @@ class StrainAnalyzer:
         dt = self.dtype
         # flat (x0, y0, z0, x1, ...) in the working dtype: the gather reads whole corners
         flat = np.ascontiguousarray(pts, dtype=dt).reshape(-1)
-        if out is not None and out.tensor.T.flags.c_contiguous and out.tensor.dtype == dt and (
-                out.direction is not None or not direction) and out.tensor.shape[0] == nf:
-            tensor, principal, state = out.tensor.T, out.principal.T, out.state
-            d3 = out.direction.T if direction else None
-        else:
-            tensor = np.empty((3, nf), dtype=dt)
-            principal = np.empty((2, nf), dtype=dt)
-            state = np.empty(nf, dtype=np.int8)
-            d3 = np.empty((3, nf), dtype=dt) if direction else None
+        want_t = bool(tensor or rest_direction)
+
+        def _array(name: str, wanted: bool, shape: tuple[int, ...], dtype: np.dtype):
+            if not wanted:
+                return None
+            old = getattr(out, name) if out is not None else None
+            if old is not None and old.T.flags.c_contiguous and old.dtype == dtype and (
+                    old.shape == shape[::-1]):
+                return old.T
+            return np.empty(shape, dtype=dtype)
+
+        ten = _array("tensor", want_t, (3, nf), dt)  # component-major storage
+        principal = _array("principal", True, (2, nf), dt)
+        st = _array("state", state, (nf,), np.dtype(np.int8))
+        d3 = _array("direction", direction, (3, nf), dt)
         nu = self.poisson_ratio
         if nu is None:  # E_i < −tol  ⇔  λ_i² < 1 − 2 tol
             lim = 1.0 - 2.0 * _STATE_TOL
@@ -606,7 +618,7 @@ class StrainAnalyzer:
             np.add.reduce(t3, axis=0, out=c[2])
             c00, c11, c01 = c[0], c[1], c[2]
             # 2. rosette (R) through B (edge frame): tv = (ε_x + ½, ε_y + ½, γ)
-            tv = w["tc"] if rotate else tensor[:, s:e]
+            tv = w["tc"] if rotate or ten is None else ten[:, s:e]
             s2 = sc[0, :2]
             np.multiply(k[0:3], c00, out=tv)
             np.multiply(k[3:5], c01, out=s2)
@@ -625,19 +637,22 @@ class StrainAnalyzer:
             pv = principal[:, s:e]
             np.add(sp1, r, out=pv[0])
             np.subtract(sp1, r, out=pv[1])
-            bb = w["bb"]
-            if nu is None:
-                np.less(pv, lim, out=bb)
-            else:  # (λ1² + ν λ2², λ2² + ν λ1²)
-                q = sc[1, :2]
-                np.multiply(pv, nu, out=s2)
-                np.add(pv[0], s2[1], out=q[0])
-                np.add(pv[1], s2[0], out=q[1])
-                np.less(q, lim, out=bb)
-            bi = bb.view(np.int8)
-            np.add(bi[0], bi[1], out=state[s:e])
-            if rotate:  # into the caller's frame: (d, γ) rotate by 2φ; ε_x + ε_y is kept
-                tr = tensor[:, s:e]
+            if st is not None:
+                bb = w["bb"]
+                if nu is None:
+                    np.less(pv, lim, out=bb)
+                else:  # (λ1² + ν λ2², λ2² + ν λ1²)
+                    q = sc[1, :2]
+                    np.multiply(pv, nu, out=s2)
+                    np.add(pv[0], s2[1], out=q[0])
+                    np.add(pv[1], s2[0], out=q[1])
+                    np.less(q, lim, out=bb)
+                bi = bb.view(np.int8)
+                np.add(bi[0], bi[1], out=st[s:e])
+            if ten is None:
+                pass
+            elif rotate:  # into the caller's frame: (d, γ) rotate by 2φ; ε_x + ε_y is kept
+                tr = ten[:, s:e]
                 np.multiply(k[8], d, out=s2[0])
                 np.multiply(k[9], gam, out=s2[1])
                 np.add(s2[0], s2[1], out=tr[0])  # d' = ε'_x − ε'_y
@@ -684,19 +699,21 @@ class StrainAnalyzer:
             pv -= 1.0
         if self.n_invalid:
             bad = ~self.valid
-            tensor[:, bad] = 0.0
             principal[:, bad] = 0.0
-            state[bad] = TAUT
-            if d3 is not None:
-                d3[:, bad] = 0.0
+            for arr in (ten, d3):
+                if arr is not None:
+                    arr[:, bad] = 0.0
+            if st is not None:
+                st[bad] = TAUT
         rd3 = None
         if rest_direction:
-            t64 = tensor.T.astype(np.float64)
+            t64 = ten.T.astype(np.float64)
             _, _, u, v = principal_axes(t64)
             fr = self.frames
             rd3 = fr.x_axis * u[:, None] + fr.y_axis * v[:, None]
             rd3[~self.valid] = 0.0
-        return StrainResult(tensor.T, principal.T, None if d3 is None else d3.T, rd3, state)
+        return StrainResult(ten.T if tensor else None, principal.T,
+                            None if d3 is None else d3.T, rd3, st)
 
     def tensor(self, points: np.ndarray) -> np.ndarray:
         """Green–Lagrange tensor ``(F, 3)`` = ``(ε_x, ε_y, γ_xy)`` of one frame."""
