@@ -3,14 +3,18 @@
 
 Run: ``.venv/bin/python benchmarks/strain.py [--repeats N]``.
 
-What is timed is the per-frame call of the processor (``process.py``):
-``StrainAnalyzer(rest, faces, youngs_modulus=1e5, poisson_ratio=0.45).analyze(points)``
-with its defaults (Green–Lagrange tensor, principal engineering strains, the
-tension-field state and the most compressive direction in the deformed
-configuration), on **float64** points as the processor's deformer yields them.
-The baseline ``np.take`` gathers those same float64 points. The analyzer is timed
-with float32 and float64 arithmetic, and also without the direction and with
-``out=`` reuse.
+What is timed is the per-frame strain analysis of the processor (``process.py``):
+``StrainAnalyzer(rest, faces, youngs_modulus=1e5, poisson_ratio=0.45)`` called on
+**float64** points, as the processor's deformer yields them; the baseline
+``np.take`` gathers those same float64 points. Variants, each with float32 and
+float64 arithmetic (``dtype=``):
+
+* ``principal + direction``: ``analyze(points, tensor=False, state=False)``, the
+  principal engineering strains ``(F, 2)`` and the most compressive direction in
+  the deformed configuration ``(F, 3)``: all that ``process.py`` reads of a result;
+* ``all``: ``analyze(points)`` with its defaults (also the Green–Lagrange tensor
+  and the tension-field state);
+* ``tensor, principal, state``: ``analyze(points, direction=False)``.
 
 The calls are interleaved (baseline, then each variant, per repetition) so that
 a shared, noisy machine slows them alike; the script prints the minimum and the
@@ -54,13 +58,11 @@ def main(argv: list[str] | None = None) -> None:
     for dtype in (np.float32, np.float64):
         an = StrainAnalyzer(rest, faces, dtype=dtype, youngs_modulus=1e5, poisson_ratio=0.45)
         name = np.dtype(dtype).name
-        prev = an.analyze(pts)
-        label = f"analyze, {name}" + (" (process.py today)" if dtype == np.float64 else "")
-        calls[label] = lambda an=an: an.analyze(pts)
-        calls[f"analyze, {name}, out= reuse"] = lambda an=an, prev=prev: an.analyze(pts,
-                                                                                   out=prev)
-        calls[f"analyze, {name}, no direction"] = lambda an=an: an.analyze(pts,
-                                                                           direction=False)
+        calls[f"{name}: principal + direction"] = lambda an=an: an.analyze(
+            pts, tensor=False, state=False)
+        calls[f"{name}: all (+ tensor, state)"] = lambda an=an: an.analyze(pts)
+        calls[f"{name}: tensor, principal, state"] = lambda an=an: an.analyze(
+            pts, direction=False)
     times = {k: [] for k in calls}
     for fn in calls.values():
         fn()
@@ -72,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     base = np.array(times["np.take(points, faces, axis=0)"])
     for k, t in times.items():
         t = np.array(t)
-        print(f"  {k:<40} min {t.min() * 1e3:7.2f} ms  median {np.median(t) * 1e3:7.2f} ms"
+        print(f"  {k:<36} min {t.min() * 1e3:7.2f} ms  median {np.median(t) * 1e3:7.2f} ms"
               f"  ratio: min/min {t.min() / base.min():4.2f}x  median {np.median(t / base):4.2f}x")
     print("  target: analyze <= 4x np.take; load average after: "
           + " ".join(f"{x:.2f}" for x in os.getloadavg()))

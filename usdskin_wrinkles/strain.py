@@ -526,6 +526,7 @@ class StrainAnalyzer:
                                  np.ascontiguousarray(coef[:, s:e], dtype=dt)))
         self._ws: dict[int, dict[str, np.ndarray]] = {}
         self._workspace(self._block)
+        self._pts: np.ndarray | None = None
         self._avg: sp.csr_matrix | None = None
 
     @property
@@ -577,7 +578,13 @@ class StrainAnalyzer:
         nf = self.faces.shape[0]
         dt = self.dtype
         # flat (x0, y0, z0, x1, ...) in the working dtype: the gather reads whole corners
-        flat = np.ascontiguousarray(pts, dtype=dt).reshape(-1)
+        if pts.dtype == dt and pts.flags.c_contiguous:
+            flat = pts.reshape(-1)
+        else:  # converted into a buffer kept on the analyzer
+            if self._pts is None:
+                self._pts = np.empty((self.n_points, 3), dtype=dt)
+            np.copyto(self._pts, pts, casting="same_kind")
+            flat = self._pts.reshape(-1)
         want_t = bool(tensor or rest_direction)
 
         def _array(name: str, wanted: bool, shape: tuple[int, ...], dtype: np.dtype):
