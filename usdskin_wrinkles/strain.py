@@ -467,8 +467,8 @@ class StrainAnalyzer:
         youngs_modulus, poisson_ratio: material for :meth:`stress`; with a
             Poisson ratio the tension-field state is decided on the plane-stress
             principal stresses, otherwise on the principal strains.
-        block: faces per block of the per-frame kernel (default: 8192 for
-            float32, 4096 for float64, about 0.7 MiB of temporaries).
+        block: faces per block of the per-frame kernel (default: 16384 for
+            float32, 8192 for float64: about 1.5 MiB of temporaries).
         warn: log the number of zero-area rest faces (``n_invalid``) as a warning.
     """
 
