@@ -48,9 +48,10 @@ Method (all in pixel coordinates ``x = s·W``, ``y = (1-t)·H``, see docs/archit
   that the tile periods are lattice vectors) and points are replicated across the borders,
   so the pattern wraps seamlessly.
 * **Evaluation.** Per level, triangles are scan-converted into a triangle-id image
-  (vectorized span filling, exact shared-edge rule, no texel is lost or doubled), and
-  every texel's distances to its triangle's three edges come from per-triangle linear
-  forms.
+  (vectorized span filling, each triangle split at its middle vertex, exact shared-edge
+  rule, no texel is lost or doubled), and every texel's distances to its triangle's
+  three edges come from per-triangle linear forms, gathered and evaluated in float32
+  blocks of 32 k texels (they stay in the CPU cache).
 * **Filtering.** Furrows are V-shaped kinks (with infinite slope when ``n < 1``) that
   point sampling aliases. Near an edge ``f ≈ c·d**n`` in the distance ``d`` (texels) to the
   nearest furrow; the texel value is the analytic box filter of that profile across the
