@@ -82,6 +82,18 @@ _ROWS_TARGET = 1 << 15  # texels per evaluation block (fits the L2 cache)
 Size = int | tuple[int, int] | Sequence[int]
 
 
+def _unique1d(a: np.ndarray) -> np.ndarray:
+    """Sorted unique values of a 1-D array, as ``np.unique`` (whose hash-based path in
+    numpy 2 is an order of magnitude slower on millions of int64 edge keys)."""
+    a = np.sort(np.asarray(a).ravel())
+    if len(a) < 2:
+        return a
+    keep = np.empty(len(a), dtype=bool)
+    keep[0] = True
+    np.not_equal(a[1:], a[:-1], out=keep[1:])
+    return a[keep]
+
+
 @dataclass(frozen=True)
 class MicroParams:
     """Parameters of the micro structure (schema ``skinWrinkles:micro:*``).
@@ -138,7 +150,7 @@ class Triangulation:
         a = np.concatenate([s[:, 0], s[:, 1], s[:, 2]])
         b = np.concatenate([s[:, 1], s[:, 2], s[:, 0]])
         n = max(len(self.points), 1)
-        key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+        key = _unique1d(np.minimum(a, b) * n + np.maximum(a, b))
         return np.stack([key // n, key % n], axis=1)
 
 
@@ -439,13 +451,17 @@ def _split_at(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray, sid: np.nd
     fractions per segment allowed."""
     if len(sid) == 0:
         return fixed, segs, flags
-    key = np.unique(np.stack([sid, np.round(t, 9)], axis=1), axis=0)
-    sid, t = key[:, 0].astype(np.int64), key[:, 1]
+    t = np.round(t, 9)
+    order = np.lexsort((t, sid))                 # rows sorted by (sid, t), duplicates out
+    sid, t = np.asarray(sid, dtype=np.int64)[order], t[order]
+    keep = np.ones(len(sid), dtype=bool)
+    keep[1:] = (sid[1:] != sid[:-1]) | (t[1:] != t[:-1])
+    sid, t = sid[keep], t[keep]
     a, b = fixed[segs[sid, 0]], fixed[segs[sid, 1]]
     newp = a + t[:, None] * (b - a)
     idx = len(fixed) + np.arange(len(sid))
     # chains: start, sorted new points, end (key is sorted by sid then t)
-    touched = np.unique(sid)
+    touched = _unique1d(sid)
     first = np.searchsorted(sid, touched)
     last = np.searchsorted(sid, touched, side="right") - 1
     pieces = [np.stack([segs[touched, 0], idx[first]], 1),
@@ -752,7 +768,8 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
     edges = edges[near]
     n = len(pp)
     ue = np.sort(parent.user_edges.astype(np.int64), axis=1)
-    user = np.isin(edges[:, 0] * n + edges[:, 1], ue[:, 0] * n + ue[:, 1])
+    user = np.isin(edges[:, 0] * n + edges[:, 1], _unique1d(ue[:, 0] * n + ue[:, 1]),
+                   assume_unique=True)
     fixed, segs, must = _subdivide(pp, edges, m, cell, flags=user)
     fixed, segs, must = _fix_corners(fixed, segs, must, edges, parent.simplices, m, cell)
     pts, segs, must, tri, simp = _conform(fixed, segs, must, lat, m, level, 0.02 * cell)
