@@ -40,8 +40,6 @@ import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from .errors import WrinkleError
 from .frames import frame_times, parse_frames, pass1_times, texture_name
 from .stageio.attrs import attr_value
@@ -171,11 +169,10 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     """
     from pxr import Usd  # the package __init__ has registered the schema plugin
 
-    from .dynamic import CurveProbe, bulge_height, smooth_over_frames
+    from .pass1 import MeshMechanics, finish_heights, strain_pass
     from .plan import build_plan
     from .stageio.deform import Deformer
     from .stageio.mesh_data import read_mesh
-    from .strain import StrainAnalyzer
     from .workers import bake_frames
 
     in_path = Path(input).resolve()
@@ -212,7 +209,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
 
     # ---- static plans ----------------------------------------------------------
     clock = _time.perf_counter()
-    deformers, plans, mds, probes, analyzers, guides = [], [], [], [], [], []
+    plans, mechs = [], []
     for prim in mesh_prims:
         d = Deformer(prim)
         rest = d.rest_points()
@@ -226,25 +223,13 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                                attr="skinWrinkles:resolution")
         mtex = tex_root / _texture_folder(md, mesh_prims)
         mtex.mkdir(parents=True, exist_ok=True)
-        plan, curves3 = build_plan(prim, md, rest, res, fmt, mtex, warned)
-        an = StrainAnalyzer(
-            rest, md.weld[md.tris],
-            youngs_modulus=float(attr_value(prim, "skinWrinkles:youngsModulus", 1e5)),
-            poisson_ratio=float(attr_value(prim, "skinWrinkles:poissonRatio", 0.45)))
-        if an.n_invalid:
-            log.warning("%s: %d zero-area rest faces skipped", md.path, an.n_invalid)
-        all_probes = [CurveProbe(c3.info.uv, rest, md.tris, md.uv, faces=c3.faces)
-                      for c3 in curves3]
-        probes.append([pr if c3.info.kind == "expressive" else None
-                       for pr, c3 in zip(all_probes, curves3, strict=True)])
-        guides.append(all_probes)
-        deformers.append(d)
+        plan, fitted = build_plan(prim, md, rest, res, fmt, mtex, warned)
         plans.append(plan)
-        mds.append(md)
-        analyzers.append(an)
+        mechs.append(MeshMechanics.build(prim, d, md, rest, fitted))
         summary.meshes.append(md.path)
+    deformers = [m.deformer for m in mechs]
 
-    times = frame_times(stage, deformers, frames, mds[0].path)
+    times = frame_times(stage, deformers, frames, mechs[0].md.path)
     summary.timings["plan"] = _time.perf_counter() - clock
     clock = _time.perf_counter()
     static = times == [None]
@@ -258,7 +243,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
 
         layer = OutputLayer(in_path, out_path, stage)
         taken: set[str] = set()
-        for prim, md, plan in zip(mesh_prims, mds, plans, strict=True):
+        for prim, mech, plan in zip(mesh_prims, mechs, plans, strict=True):
+            md = mech.md
             mo = layer.setup_material(prim, md.uv_primvar, fmt, taken, plan.png_range)
             if md.projected:
                 layer.set_projected_uv(md.path, md.uv_primvar, md.face_varying_uv())
@@ -269,10 +255,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                 mo.guides_path = layer.define_guides(prim, mo.curve_names,
                                                      [len(c.uv) for c in plan.curves])
                 if static:  # guides on the rest surface
-                    mi_ = len(mouts)
-                    gp = np.concatenate([g.positions(deformers[mi_].rest_points())
-                                         for g in guides[mi_]])
-                    layer.set_guide_points(mo, _to_parent_space(deformers[mi_], gp, None))
+                    layer.set_guide_points(
+                        mo, mech.guide_points(mech.deformer.rest_points(), None))
             if not static:
                 layer.prepare_samples(mo, with_primvars=True, with_guides=True)
             mouts.append(mo)
@@ -282,45 +266,13 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     # requested range (inside the animated range), so that farm chunks smooth exactly
     # like one run over all frames.
     ptimes, first_kept = pass1_times(times, deformers, smooth)
-    n_pass = len(ptimes)
     n_frames = len(times)
     kept = range(first_kept, first_kept + n_frames)
-    curve_h = [[np.zeros((n_pass, len(c.uv)), np.float32) for c in p.curves] for p in plans]
-    curve_s = [[np.zeros((n_pass, len(c.uv)), np.float32) for c in p.curves] for p in plans]
-    prog1 = _Progress(n_pass, quiet, "strain")
-    big_tri = [md.largest_triangle(an.area) for md, an in zip(mds, analyzers, strict=True)]
-    for mi, (d, plan, md, an) in enumerate(zip(deformers, plans, mds, analyzers, strict=True)):
-        for fi, (t, pts) in enumerate(d.frames(ptimes)):
-            for ci, c in enumerate(plan.curves):
-                probe = probes[mi][ci]
-                if probe is None:
-                    curve_h[mi][ci][fi] = c.static_heights
-                    continue
-                lam = probe.stretch(pts)
-                curve_s[mi][ci][fi] = lam - 1.0
-                curve_h[mi][ci][fi] = bulge_height(lam, c.band_size, c.gain, c.threshold,
-                                                   c.bulge_height)
-            if layer is not None and not static and fi in kept:
-                res_ = an.analyze(pts)
-                strain_p = md.tri_to_face(res_.principal, an.area)
-                dir_p = res_.direction[big_tri[mi]]
-                comp = an.vertex_average(np.clip(-res_.principal[:, 1], 0.0, None))
-                comp = np.clip(np.asarray(comp, np.float64)[md.weld], 0.0, None)
-                vals = {"strain": strain_p, "strainDirection": dir_p, "compression": comp}
-                for ci, c in enumerate(plan.curves):
-                    vals[f"s:{c.name}"] = curve_s[mi][ci][fi]
-                if mouts[mi].guides_path:
-                    guide_pts = np.concatenate([g.positions(pts) for g in guides[mi]])
-                    vals["guides"] = _to_parent_space(d, guide_pts, t)
-                layer.write_frame(mouts[mi], t, vals)
-            if mi == 0:
-                prog1.step()
+    prog1 = _Progress(len(ptimes), quiet, "strain")
+    curve_h, curve_s = strain_pass(mechs, ptimes, kept, layer, mouts, static, prog1.step)
+    finish_heights(mechs, curve_h, curve_s, smooth, static, kept)
     for mi, plan in enumerate(plans):
         for ci, c in enumerate(plan.curves):
-            if smooth and smooth > 1 and c.kind == "expressive" and not static:
-                curve_h[mi][ci] = smooth_over_frames(curve_h[mi][ci], smooth).astype(np.float32)
-            curve_h[mi][ci] = curve_h[mi][ci][first_kept:first_kept + n_frames]
-            curve_s[mi][ci] = curve_s[mi][ci][first_kept:first_kept + n_frames]
             key = (plan.path, c.name)
             summary.max_heights[key] = float(curve_h[mi][ci].max()) if n_frames else 0.0
             summary.curve_heights[key] = curve_h[mi][ci].max(axis=1).copy()
@@ -391,21 +343,6 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                 log.error("validation: %s", line)
     summary.timings["layer"] = _time.perf_counter() - clock
     return summary
-
-
-def _to_parent_space(d, local_pts: np.ndarray, t) -> np.ndarray:
-    """Mesh-local points → the guide curve's parent space (the guide has no xform)."""
-    from pxr import Usd, UsdGeom
-
-    tc = Usd.TimeCode.Default() if t is None else Usd.TimeCode(t)
-    m = d.to_world(t)
-    world = local_pts @ m[:3, :3] + m[3, :3]
-    parent = d.prim.GetParent()
-    if parent and not parent.IsPseudoRoot():
-        pm = np.array(UsdGeom.Xformable(parent).ComputeLocalToWorldTransform(tc), np.float64)
-        inv = np.linalg.inv(pm)
-        world = world @ inv[:3, :3] + inv[3, :3]
-    return world
 
 
 def _is_main_thread() -> bool:
