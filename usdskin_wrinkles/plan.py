@@ -60,6 +60,14 @@ class MeshPlan:
     curves: list[CurveInfo]
     png_range: float
 
+    def for_frames(self) -> MeshPlan:
+        """A copy without the arrays only the plan's construction needs (the padding
+        source index, ``(H*W,)`` int64 per tile): what texture workers receive."""
+        from dataclasses import replace
+
+        return replace(self, tiles=[replace(tp, pad_src=np.zeros(0, np.int64))
+                                    for tp in self.tiles])
+
     @property
     def udim(self) -> bool:
         return len(self.tiles) > 1 or (len(self.tiles) == 1 and self.tiles[0].tile != 1001)

@@ -79,7 +79,8 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
     per_worker = max(1, (os.cpu_count() or 1) // n_workers)
     # a few contiguous frames per task: fewer round trips, still balanced at the end
     chunk = max(1, n_frames // (4 * n_workers))
-    pool = ctx.Pool(n_workers, initializer=_worker_init, initargs=(list(plans), per_worker))
+    shipped = [p.for_frames() for p in plans]  # pickled once per worker
+    pool = ctx.Pool(n_workers, initializer=_worker_init, initargs=(shipped, per_worker))
     try:
         for _ in pool.imap_unordered(_worker_bake, work, chunksize=chunk):
             if step:
