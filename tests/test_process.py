@@ -463,6 +463,20 @@ def test_output_equal_to_input(tmp_path, capsys):
     assert digest(src) == before
 
 
+def test_unparseable_input_gives_one_line_and_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "bad.usda"
+    bad.write_text("#usda 1.0\n(\n    defaultPrim = \"World\"\n)\ndef Mesh \"X\" {\n"
+                   "    float3[] points = [(0, 0, 0\n")
+    rc = cli_main(["process", str(bad), "-o", str(tmp_path / "out.usda")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0
+    assert len(err) == 1, err
+    assert "bad.usda" in err[0]
+    assert not (tmp_path / "out.usda").exists()
+    assert not (tmp_path / "out_textures").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.usda"]
+
+
 def test_unwritable_texture_dir(tmp_path, capsys):
     src = patch_stage(tmp_path / "in.usda")
     blocker = tmp_path / "file.txt"

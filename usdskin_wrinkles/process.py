@@ -167,8 +167,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     Returns:
         :class:`ProcessSummary`.
     """
-    from pxr import Usd  # the package __init__ has registered the schema plugin
-
+    from .authoring import open_stage
     from .pass1 import MeshMechanics, finish_heights, strain_pass
     from .plan import build_plan
     from .stageio.deform import Deformer
@@ -193,13 +192,11 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
             raise WrinkleError("--textures is required with --no-layer")
         textures_dir = out_path.with_name(out_path.stem + "_textures")
     tex_root = Path(textures_dir).resolve()
+
+    stage = open_stage(str(in_path))  # one-line WrinkleError on a bad file
     _check_texture_dir(tex_root)
     if out_path is not None and write_layer:
         _check_texture_dir(out_path.parent, what="output folder")
-
-    stage = Usd.Stage.Open(str(in_path))
-    if stage is None:
-        raise WrinkleError("cannot open the input stage", attr=str(input))
     mesh_prims = _select_meshes(stage, prims)
     if not mesh_prims:
         raise WrinkleError("no mesh with SkinWrinklesAPI on the stage (or use --prim)",
