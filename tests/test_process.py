@@ -526,9 +526,9 @@ def _set_curve(**values):
 
 
 @pytest.mark.parametrize("values,needle", [
-    ({"uvPoints": Vt.Vec2fArray([(0.5, 0.5)])}, "at least 2 points"),
-    ({"bandSize": 0.0}, "bandSize must be > 0"),
-    ({"bandSize": -1.0}, "bandSize must be > 0"),
+    ({"uvPoints": Vt.Vec2fArray([(0.5, 0.5)])}, "uvPoints: has 1 control point"),
+    ({"bandSize": 0.0}, "bandSize: must be > 0"),
+    ({"bandSize": -1.0}, "bandSize: must be > 0"),
     ({"uvPoints": Vt.Vec2fArray([(0.5, 0.5), (1.5, 0.5)])}, "outside every UV island"),
     ({"points": Vt.Vec3fArray([(1, 1, 0), (2, 1, 3.0)])}, "from the surface"),
 ])
@@ -537,6 +537,24 @@ def test_bad_curves_name_prim_and_curve(tmp_path, capsys, values, needle):
     rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--resolution", RES], capsys)
     assert rc != 0, line
     assert "/World/Patch" in line and "skinWrinkles:curve:line" in line and needle in line
+
+
+@pytest.mark.parametrize("values,prop", [
+    ({"gain": float("nan")}, "gain"),
+    ({"threshold": float("nan")}, "threshold"),
+    ({"deviation": -0.1}, "deviation"),
+])
+def test_invalid_curve_values_are_rejected_before_any_work(tmp_path, capsys, values, prop):
+    src = patch_stage(tmp_path / "in.usda", animate=True, kind="expressive",
+                      extra=_set_curve(**values))
+    rc = cli_main(["process", str(src), "-o", str(tmp_path / "out.usda"), "--resolution",
+                   str(RES)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0
+    assert len(err) == 1, err
+    assert f"/World/Patch.skinWrinkles:curve:line:{prop}" in err[0]
+    assert ("nan" in err[0].lower()) if prop != "deviation" else ("-0.1" in err[0])
+    assert not (tmp_path / "out.usda").exists()
 
 
 def test_no_uvs_with_projection_uv(tmp_path, capsys):

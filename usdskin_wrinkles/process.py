@@ -120,6 +120,21 @@ def _select_meshes(stage, prims) -> list:
     return [p for p in found if not p.IsInstanceProxy()]
 
 
+def _validate_inputs(mesh_prims) -> None:
+    """Run our schema validators on every selected mesh before any work; raise the
+    first error (prim, property, problem) as one line."""
+    from .validation import validate_prim
+
+    for prim in mesh_prims:
+        errors = [i for i in validate_prim(prim) if i.is_error]
+        if errors:
+            first = errors[0]
+            more = (f" (and {len(errors) - 1} more: run usdskin-wrinkles validate)"
+                    if len(errors) > 1 else "")
+            raise WrinkleError(first.message + more, prim=first.prim,
+                               attr=first.property or None)
+
+
 def _texture_folder(md, mesh_prims) -> str:
     """``<mesh name>``, or the prim path joined by ``_`` when two meshes share a name."""
     same = [p for p in mesh_prims if p.GetName() == md.name]
@@ -201,6 +216,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     if not mesh_prims:
         raise WrinkleError("no mesh with SkinWrinklesAPI on the stage (or use --prim)",
                            attr=str(input))
+    _validate_inputs(mesh_prims)
     summary = ProcessSummary(output=out_path if write_layer else None)
     warned: set = set()
 
