@@ -477,6 +477,29 @@ def test_unparseable_input_gives_one_line_and_writes_nothing(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.usda"]
 
 
+@pytest.mark.parametrize("args,needle", [
+    (["--resolution", "0"], "--resolution must be >= 8"),
+    (["--resolution", "4"], "--resolution must be >= 8"),
+    (["--smooth", "-3"], "--smooth must be >= 0"),
+])
+def test_bad_resolution_and_smooth_are_rejected(tmp_path, capsys, args, needle):
+    src = patch_stage(tmp_path / "in.usda", animate=True, kind="expressive")
+    rc = cli_main(["process", str(src), "-o", str(tmp_path / "out.usda"), *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0 and len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "out.usda").exists()
+    assert not (tmp_path / "out_textures").exists()
+
+
+def test_process_stage_rejects_resolution_zero_and_negative_smooth(tmp_path):
+    src = patch_stage(tmp_path / "in.usda")
+    with pytest.raises(WrinkleError, match="resolution must be >= 8"):
+        process_stage(src, tmp_path / "out.usda", resolution=0)
+    with pytest.raises(WrinkleError, match="smooth must be >= 0"):
+        process_stage(src, tmp_path / "out.usda", resolution=RES, smooth=-3)
+    assert not (tmp_path / "out.usda").exists()
+
+
 def test_unwritable_texture_dir(tmp_path, capsys):
     src = patch_stage(tmp_path / "in.usda")
     blocker = tmp_path / "file.txt"

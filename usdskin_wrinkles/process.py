@@ -194,6 +194,10 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         raise WrinkleError("input stage does not exist", attr=str(input))
     if fmt not in ("exr", "png"):
         raise WrinkleError(f"--format must be exr or png, got {fmt!r}")
+    if resolution is not None and int(resolution) < 8:
+        raise WrinkleError(f"--resolution must be >= 8 texels per tile side, got {resolution}")
+    if smooth is None or int(smooth) < 0:
+        raise WrinkleError(f"--smooth must be >= 0 frames, got {smooth}")
     if output is None and write_layer:
         raise WrinkleError("an OUTPUT layer is required (or use --no-layer)")
     out_path = Path(output).resolve() if output is not None else None
@@ -230,7 +234,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         if len(rest) != md.n_points:
             raise WrinkleError(f"rest pose has {len(rest)} points, the mesh {md.n_points}",
                                prim=md.path, attr=d.rest_source)
-        res = int(resolution or attr_value(prim, "skinWrinkles:resolution", 1024))
+        res = int(resolution if resolution is not None
+                  else attr_value(prim, "skinWrinkles:resolution", 1024))
         if res < 8:
             raise WrinkleError(f"resolution must be >= 8, got {res}", prim=md.path,
                                attr="skinWrinkles:resolution")

@@ -49,6 +49,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("process: -o OUTPUT is required (or --no-layer with --textures)")
     if args.jobs < 1:
         raise UsageError("process: --jobs must be >= 1")
+    if args.smooth < 0:
+        raise UsageError(f"process: --smooth must be >= 0 frames, got {args.smooth}")
+    if args.resolution is not None and args.resolution < 8:
+        raise UsageError(f"process: --resolution must be >= 8, got {args.resolution}")
     summary = process_stage(
         args.input, args.output, textures_dir=args.textures, frames=args.frames,
         resolution=args.resolution, fmt=args.fmt, prims=args.prims, jobs=args.jobs,
