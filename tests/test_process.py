@@ -515,6 +515,28 @@ def test_frames_without_samples(tmp_path, capsys):
     rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--frames", "50:60",
                      "--resolution", RES], capsys)
     assert rc != 0 and "/World/Patch" in line and "no time samples" in line and "50" in line
+    assert not (tmp_path / "out_textures").exists()
+
+
+def test_failed_run_removes_only_the_folders_it_created(tmp_path, capsys):
+    src = patch_stage(tmp_path / "in.usda", animate=True, kind="expressive",
+                      extra=_bad_points(lambda p: p[:-3]))
+    # a new nested folder is removed entirely ...
+    rc, _ = _cli(["process", src, "-o", tmp_path / "out.usda", "--textures",
+                  tmp_path / "new" / "deeper" / "tex", "--resolution", RES], capsys)
+    assert rc != 0 and not (tmp_path / "new").exists()
+    # ... a folder that was already there stays, with what it held
+    keep = tmp_path / "shared_tex"
+    keep.mkdir()
+    (keep / "other.txt").write_text("x")
+    rc, _ = _cli(["process", src, "-o", tmp_path / "out.usda", "--textures", keep,
+                  "--resolution", RES], capsys)
+    assert rc != 0 and sorted(p.name for p in keep.iterdir()) == ["other.txt"]
+    empty = tmp_path / "empty_tex"
+    empty.mkdir()
+    rc, _ = _cli(["process", src, "-o", tmp_path / "out.usda", "--textures", empty,
+                  "--resolution", RES], capsys)
+    assert rc != 0 and empty.is_dir() and list(empty.iterdir()) == []
 
 
 def _bad_points(value_fn):
@@ -534,6 +556,7 @@ def test_bad_points_name_prim_and_frame(tmp_path, capsys, fn, needle):
     rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--resolution", RES], capsys)
     assert rc != 0 and "/World/Patch" in line and "frame 3" in line and needle in line
     assert not (tmp_path / "out.usda").exists()
+    assert not (tmp_path / "out_textures").exists()  # the failed run leaves no folder
 
 
 def _set_curve(**values):

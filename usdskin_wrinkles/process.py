@@ -143,6 +143,26 @@ def _texture_folder(md, mesh_prims) -> str:
     return str(md.path).strip("/").replace("/", "_")
 
 
+def _missing_dirs(folder: Path) -> list[Path]:
+    """``folder`` and its ancestors that do not exist yet, outermost first."""
+    out = []
+    p = folder
+    while not p.exists() and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out[::-1]
+
+
+def _remove_empty_dirs(dirs: list[Path]) -> None:
+    """Remove the folders this run created, innermost first, where they are still
+    empty (textures already written are never removed)."""
+    for p in sorted(dirs, key=lambda q: len(q.parts), reverse=True):
+        try:
+            p.rmdir()
+        except OSError:
+            pass
+
+
 def _check_texture_dir(tex_root: Path, what: str = "texture directory") -> None:
     try:
         tex_root.mkdir(parents=True, exist_ok=True)
@@ -213,154 +233,164 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     tex_root = Path(textures_dir).resolve()
 
     stage = open_stage(str(in_path))  # one-line WrinkleError on a bad file
-    _check_texture_dir(tex_root)
-    if out_path is not None and write_layer:
-        _check_texture_dir(out_path.parent, what="output folder")
     mesh_prims = _select_meshes(stage, prims)
     if not mesh_prims:
         raise WrinkleError("no mesh with SkinWrinklesAPI on the stage (or use --prim)",
                            attr=str(input))
     _validate_inputs(mesh_prims)
-    summary = ProcessSummary(output=out_path if write_layer else None)
-    warned: set = set()
-
-    # ---- static plans ----------------------------------------------------------
-    clock = _time.perf_counter()
-    plans, mechs = [], []
-    for prim in mesh_prims:
-        d = Deformer(prim)
-        rest = d.rest_points()
-        md = read_mesh(prim, rest_points=rest)
-        if len(rest) != md.n_points:
-            raise WrinkleError(f"rest pose has {len(rest)} points, the mesh {md.n_points}",
-                               prim=md.path, attr=d.rest_source)
-        res = int(resolution if resolution is not None
-                  else attr_value(prim, "skinWrinkles:resolution", 1024))
-        if res < 8:
-            raise WrinkleError(f"resolution must be >= 8, got {res}", prim=md.path,
-                               attr="skinWrinkles:resolution")
-        mtex = tex_root / _texture_folder(md, mesh_prims)
-        mtex.mkdir(parents=True, exist_ok=True)
-        plan, fitted = build_plan(prim, md, rest, res, fmt, mtex, warned)
-        plans.append(plan)
-        mechs.append(MeshMechanics.build(prim, d, md, rest, fitted))
-        summary.meshes.append(md.path)
-    deformers = [m.deformer for m in mechs]
-
-    times = frame_times(stage, deformers, frames, mechs[0].md.path)
-    summary.timings["plan"] = _time.perf_counter() - clock
-    clock = _time.perf_counter()
-    static = times == [None]
-    summary.frames = list(times)
-
-    # ---- output layer: static opinions ---------------------------------------------
-    layer = None
-    mouts = []
-    if write_layer:
-        from .stageio.output import OutputLayer, relpath
-
-        layer = OutputLayer(in_path, out_path, stage)
-        taken: set[str] = set()
-        for prim, mech, plan in zip(mesh_prims, mechs, plans, strict=True):
-            md = mech.md
-            mo = layer.setup_material(prim, md.uv_primvar, fmt, taken, plan.png_range)
-            if md.projected:
-                layer.set_projected_uv(md.path, md.uv_primvar, md.face_varying_uv())
-            for c in plan.curves:
-                layer.set_polyline(md.path, c.name, c.uv)
-            mo.curve_names = [c.name for c in plan.curves]
-            if plan.curves:
-                mo.guides_path = layer.define_guides(prim, mo.curve_names,
-                                                     [len(c.uv) for c in plan.curves])
-                if static:  # guides on the rest surface
-                    layer.set_guide_points(
-                        mo, mech.guide_points(mech.deformer.rest_points(), None))
-            if not static:
-                layer.prepare_samples(mo, with_primvars=True, with_guides=True)
-            mouts.append(mo)
-
-    # ---- pass 1: strains and curve heights over frames (streaming) ------------------
-    # With temporal smoothing, pass 1 also visits half a window of frames beyond the
-    # requested range (inside the animated range), so that farm chunks smooth exactly
-    # like one run over all frames.
-    ptimes, first_kept = pass1_times(times, deformers, smooth)
-    n_frames = len(times)
-    kept = range(first_kept, first_kept + n_frames)
-    prog1 = _Progress(len(ptimes), quiet, "strain")
-    curve_h, curve_s = strain_pass(mechs, ptimes, kept, layer, mouts, static, prog1.step)
-    finish_heights(mechs, curve_h, curve_s, smooth, static, kept)
-    for mi, plan in enumerate(plans):
-        for ci, c in enumerate(plan.curves):
-            key = (plan.path, c.name)
-            summary.max_heights[key] = float(curve_h[mi][ci].max()) if n_frames else 0.0
-            summary.curve_heights[key] = curve_h[mi][ci].max(axis=1).copy()
-
-    summary.timings["strain"] = _time.perf_counter() - clock
-    # ---- pass 2: textures ---------------------------------------------------------
-    names: list[list[tuple[str, str]]] = [
-        [(texture_name("height", t, fmt, plan.udim), texture_name("normal", t, fmt, plan.udim))
-         for t in times] for plan in plans]
-    frame_heights = [[[curve_h[mi][ci][fi] for ci in range(len(p.curves))]
-                      for mi, p in enumerate(plans)] for fi in range(n_frames)]
-    prog2 = _Progress(n_frames, quiet, "bake")
-    old_term = signal.getsignal(signal.SIGTERM)
-
-    def _term(signum, frame):  # noqa: ARG001
-        raise KeyboardInterrupt
-
-    in_main = _is_main_thread()
-    if in_main:
-        signal.signal(signal.SIGTERM, _term)
-    t0 = _time.perf_counter()
+    # the inputs are valid: now create and probe the folders (before the expensive work);
+    # a failure before any texture is written removes the (empty) folders this run made
+    made_dirs = _missing_dirs(tex_root)
+    if out_path is not None and write_layer:
+        made_dirs += [p for p in _missing_dirs(out_path.parent) if p not in made_dirs]
     try:
-        bake_frames(plans, times, frame_heights, jobs=jobs, skip_existing=reuse_textures,
-                    step=prog2.step)
-    finally:
+        _check_texture_dir(tex_root)
+        if out_path is not None and write_layer:
+            _check_texture_dir(out_path.parent, what="output folder")
+        summary = ProcessSummary(output=out_path if write_layer else None)
+        warned: set = set()
+
+        # ---- static plans ----------------------------------------------------------
+        clock = _time.perf_counter()
+        plans, mechs = [], []
+        for prim in mesh_prims:
+            d = Deformer(prim)
+            rest = d.rest_points()
+            md = read_mesh(prim, rest_points=rest)
+            if len(rest) != md.n_points:
+                raise WrinkleError(f"rest pose has {len(rest)} points, the mesh {md.n_points}",
+                                   prim=md.path, attr=d.rest_source)
+            res = int(resolution if resolution is not None
+                      else attr_value(prim, "skinWrinkles:resolution", 1024))
+            if res < 8:
+                raise WrinkleError(f"resolution must be >= 8, got {res}", prim=md.path,
+                                   attr="skinWrinkles:resolution")
+            mtex = tex_root / _texture_folder(md, mesh_prims)
+            made_dirs += [p for p in _missing_dirs(mtex) if p not in made_dirs]
+            mtex.mkdir(parents=True, exist_ok=True)
+            plan, fitted = build_plan(prim, md, rest, res, fmt, mtex, warned)
+            plans.append(plan)
+            mechs.append(MeshMechanics.build(prim, d, md, rest, fitted))
+            summary.meshes.append(md.path)
+        deformers = [m.deformer for m in mechs]
+
+        times = frame_times(stage, deformers, frames, mechs[0].md.path)
+        summary.timings["plan"] = _time.perf_counter() - clock
+        clock = _time.perf_counter()
+        static = times == [None]
+        summary.frames = list(times)
+
+        # ---- output layer: static opinions ---------------------------------------------
+        layer = None
+        mouts = []
+        if write_layer:
+            from .stageio.output import OutputLayer, relpath
+
+            layer = OutputLayer(in_path, out_path, stage)
+            taken: set[str] = set()
+            for prim, mech, plan in zip(mesh_prims, mechs, plans, strict=True):
+                md = mech.md
+                mo = layer.setup_material(prim, md.uv_primvar, fmt, taken, plan.png_range)
+                if md.projected:
+                    layer.set_projected_uv(md.path, md.uv_primvar, md.face_varying_uv())
+                for c in plan.curves:
+                    layer.set_polyline(md.path, c.name, c.uv)
+                mo.curve_names = [c.name for c in plan.curves]
+                if plan.curves:
+                    mo.guides_path = layer.define_guides(prim, mo.curve_names,
+                                                         [len(c.uv) for c in plan.curves])
+                    if static:  # guides on the rest surface
+                        layer.set_guide_points(
+                            mo, mech.guide_points(mech.deformer.rest_points(), None))
+                if not static:
+                    layer.prepare_samples(mo, with_primvars=True, with_guides=True)
+                mouts.append(mo)
+
+        # ---- pass 1: strains and curve heights over frames (streaming) ------------------
+        # With temporal smoothing, pass 1 also visits half a window of frames beyond the
+        # requested range (inside the animated range), so that farm chunks smooth exactly
+        # like one run over all frames.
+        ptimes, first_kept = pass1_times(times, deformers, smooth)
+        n_frames = len(times)
+        kept = range(first_kept, first_kept + n_frames)
+        prog1 = _Progress(len(ptimes), quiet, "strain")
+        curve_h, curve_s = strain_pass(mechs, ptimes, kept, layer, mouts, static, prog1.step)
+        finish_heights(mechs, curve_h, curve_s, smooth, static, kept)
+        for mi, plan in enumerate(plans):
+            for ci, c in enumerate(plan.curves):
+                key = (plan.path, c.name)
+                summary.max_heights[key] = float(curve_h[mi][ci].max()) if n_frames else 0.0
+                summary.curve_heights[key] = curve_h[mi][ci].max(axis=1).copy()
+
+        summary.timings["strain"] = _time.perf_counter() - clock
+        # ---- pass 2: textures ---------------------------------------------------------
+        names: list[list[tuple[str, str]]] = [
+            [(texture_name("height", t, fmt, plan.udim), texture_name("normal", t, fmt, plan.udim))
+             for t in times] for plan in plans]
+        frame_heights = [[[curve_h[mi][ci][fi] for ci in range(len(p.curves))]
+                          for mi, p in enumerate(plans)] for fi in range(n_frames)]
+        prog2 = _Progress(n_frames, quiet, "bake")
+        old_term = signal.getsignal(signal.SIGTERM)
+
+        def _term(signum, frame):  # noqa: ARG001
+            raise KeyboardInterrupt
+
+        in_main = _is_main_thread()
         if in_main:
-            signal.signal(signal.SIGTERM, old_term)
-    log.debug("texture pass: %.2f s for %d frames", _time.perf_counter() - t0, n_frames)
+            signal.signal(signal.SIGTERM, _term)
+        t0 = _time.perf_counter()
+        try:
+            bake_frames(plans, times, frame_heights, jobs=jobs, skip_existing=reuse_textures,
+                        step=prog2.step)
+        finally:
+            if in_main:
+                signal.signal(signal.SIGTERM, old_term)
+        log.debug("texture pass: %.2f s for %d frames", _time.perf_counter() - t0, n_frames)
 
-    for mi, plan in enumerate(plans):
-        for fi, t in enumerate(times):
-            for nm in names[mi][fi]:
-                for tp in plan.tiles:
-                    p = Path(plan.tex_dir) / nm.replace("<UDIM>", str(tp.tile))
-                    if not p.exists():
-                        raise WrinkleError("texture missing after bake", prim=plan.path,
-                                           attr=str(p), frame=t if t is not None else 0.0)
-                    summary.textures.append(p)
-
-    summary.timings["bake"] = _time.perf_counter() - t0
-    clock = _time.perf_counter()
-    # ---- layer: asset paths, heights, save ------------------------------------------
-    if layer is not None:
-        out_dir = out_path.parent
-        for mi, (plan, mo) in enumerate(zip(plans, mouts, strict=True)):
+        for mi, plan in enumerate(plans):
             for fi, t in enumerate(times):
-                hrel = relpath(Path(plan.tex_dir) / names[mi][fi][0], out_dir)
-                nrel = relpath(Path(plan.tex_dir) / names[mi][fi][1], out_dir)
-                if static:
-                    layer.set_static_assets(mo, hrel, nrel)
-                    continue
-                vals = {"height_file": hrel, "normal_file": nrel, "heightMap": hrel,
-                        "normalMap": nrel}
-                for ci, c in enumerate(plan.curves):
-                    vals[f"h:{c.name}"] = curve_h[mi][ci][fi]
-                layer.write_frame(mo, t, vals)
-        summary.layers = layer.save()
-        log.info("wrote %s (%d frames, %d textures)", out_path, n_frames,
-                 len(summary.textures))
-        if validate:
-            from .output_validation import validate_output
+                for nm in names[mi][fi]:
+                    for tp in plan.tiles:
+                        p = Path(plan.tex_dir) / nm.replace("<UDIM>", str(tp.tile))
+                        if not p.exists():
+                            raise WrinkleError("texture missing after bake", prim=plan.path,
+                                               attr=str(p), frame=t if t is not None else 0.0)
+                        summary.textures.append(p)
 
-            summary.validation_errors, summary.input_validation_errors = validate_output(
-                out_path, in_path)
-            for line in summary.input_validation_errors:
-                log.warning("validation (already in the input): %s", line)
-            for line in summary.validation_errors:
-                log.error("validation: %s", line)
-    summary.timings["layer"] = _time.perf_counter() - clock
-    return summary
+        summary.timings["bake"] = _time.perf_counter() - t0
+        clock = _time.perf_counter()
+        # ---- layer: asset paths, heights, save ------------------------------------------
+        if layer is not None:
+            out_dir = out_path.parent
+            for mi, (plan, mo) in enumerate(zip(plans, mouts, strict=True)):
+                for fi, t in enumerate(times):
+                    hrel = relpath(Path(plan.tex_dir) / names[mi][fi][0], out_dir)
+                    nrel = relpath(Path(plan.tex_dir) / names[mi][fi][1], out_dir)
+                    if static:
+                        layer.set_static_assets(mo, hrel, nrel)
+                        continue
+                    vals = {"height_file": hrel, "normal_file": nrel, "heightMap": hrel,
+                            "normalMap": nrel}
+                    for ci, c in enumerate(plan.curves):
+                        vals[f"h:{c.name}"] = curve_h[mi][ci][fi]
+                    layer.write_frame(mo, t, vals)
+            summary.layers = layer.save()
+            log.info("wrote %s (%d frames, %d textures)", out_path, n_frames,
+                     len(summary.textures))
+            if validate:
+                from .output_validation import validate_output
+
+                summary.validation_errors, summary.input_validation_errors = validate_output(
+                    out_path, in_path)
+                for line in summary.input_validation_errors:
+                    log.warning("validation (already in the input): %s", line)
+                for line in summary.validation_errors:
+                    log.error("validation: %s", line)
+        summary.timings["layer"] = _time.perf_counter() - clock
+        return summary
+    except BaseException:
+        _remove_empty_dirs(made_dirs)
+        raise
 
 
 def _is_main_thread() -> bool:
