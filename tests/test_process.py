@@ -23,6 +23,7 @@ from usdskin_wrinkles.cli import main as cli_main
 from usdskin_wrinkles.errors import WrinkleError
 from usdskin_wrinkles.process import process_stage
 from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
+from usdskin_wrinkles.validation import validate_stage
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "examples"))
@@ -99,6 +100,14 @@ def no_errors(summary):
     assert summary.validation_errors == []
 
 
+def independently_valid(out) -> None:
+    """Our validators and USD's standard ones, run directly on the reopened output
+    (``validate_stage`` already drops USD 26.11's ``<UDIM>`` InvalidFile false positive
+    when every tile exists), report no error."""
+    errors = [str(i) for i in validate_stage(Usd.Stage.Open(str(out))) if i.is_error]
+    assert errors == []
+
+
 # ---------------------------------------------------------------------------------
 # static bake (issue #4, item 4)
 # ---------------------------------------------------------------------------------
@@ -113,6 +122,7 @@ def test_static_bake_writes_one_height_and_normal_and_connects_material(tmp_path
     assert tex == ["height.exr", "normal.exr"]
     no_errors(s)
     assert digest(src) == before
+    independently_valid(tmp_path / "out.usda")
 
     stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
     root = Sdf.Layer.FindOrOpen(str(tmp_path / "out.usda"))
@@ -210,6 +220,7 @@ def test_udim_two_tiles_two_textures(tmp_path):
     no_errors(s)
     tex = sorted(p.name for p in (tmp_path / "out_textures" / "Patch").iterdir())
     assert tex == ["height.1001.exr", "height.1002.exr", "normal.1001.exr", "normal.1002.exr"]
+    independently_valid(tmp_path / "out.usda")
     stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
     f = stage.GetPrimAtPath("/World/Looks/Mat/skinWrinkles_heightTex").GetAttribute(
         "inputs:file").Get()
@@ -242,6 +253,7 @@ def test_every_frame_has_textures_and_input_untouched(forehead_run):
     for p, h in files.items():
         assert digest(p) == h
     no_errors(s)
+    independently_valid(d / "out.usda")
     stage = Usd.Stage.Open(str(d / "out.usda"))
     tex = stage.GetPrimAtPath("/Forehead/Looks/SkinMat/skinWrinkles_normalTex")
     attr = tex.GetAttribute("inputs:file")
