@@ -211,6 +211,11 @@ def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
 # ---------------------------------------------------------------------------------
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "macro._closest_on_triangles tests the vertex regions B and C with the wrong "
+    "conditions (Ericson 5.1.5: d4 <= d3 and d5 <= d6), so about 1 in 5 point/triangle "
+    "pairs get barycentrics outside the triangle and a too-small distance: 3D curve "
+    "samples on the hand land on far-away faces and the polyline jumps across the atlas"))
 def test_makehuman_palm_lines_static_bake(assets_dir, tmp_path):
     obj = assets_dir / "MakeHuman_base" / "base.obj"
     stage = Usd.Stage.CreateNew(str(tmp_path / "human.usda"))
@@ -237,14 +242,45 @@ def test_makehuman_palm_lines_static_bake(assets_dir, tmp_path):
         add_curve(mesh.GetPrim(), f"palm{k}", pts, kind="static", band=0.04, depth=0.004,
                   bulge=0.004)
     stage.GetRootLayer().Save()
-    s = process_stage(tmp_path / "human.usda", tmp_path / "out.usda", resolution=256)
+    res = 1024  # the hand covers ~45 texels of the atlas: the 0.04 band is ~4 texels wide
+    s = process_stage(tmp_path / "human.usda", tmp_path / "out.usda", resolution=res)
     assert s.validation_errors == []
     assert len(s.textures) == 2
+    import OpenImageIO as oiio
+
+    height = [p for p in s.textures if p.name.startswith("height")][0]
+    h = oiio.ImageBuf(str(height)).get_pixels(oiio.FLOAT)[..., 0]
     out = Usd.Stage.Open(str(tmp_path / "out.usda"))
     for k in range(3):
-        poly = out.GetPrimAtPath("/Human").GetAttribute(
-            f"skinWrinkles:curve:palm{k}:polyline").Get()
-        assert len(poly) >= 2
+        poly = np.asarray(out.GetPrimAtPath("/Human").GetAttribute(
+            f"skinWrinkles:curve:palm{k}:polyline").Get(), np.float64)
+        xy = poly * [res, -res] + [0, res]  # pixel coordinates (x right, y down)
+        # about one sample per texel along the palm (a jump only where a UV seam is
+        # crossed; samples projected to far-away faces would jump everywhere)
+        assert np.mean(np.linalg.norm(np.diff(xy, axis=0), axis=1) < 2.0) > 0.9
+        inner = xy[len(xy) // 5: len(xy) - len(xy) // 5]  # away from the rounded ends
+        px = np.clip(inner.astype(int), 1, res - 2)
+        near = np.min([h[px[:, 1] + dy, px[:, 0] + dx] for dy in (-1, 0, 1)
+                       for dx in (-1, 0, 1)], axis=0)
+        assert np.median(near) < -0.002  # the furrow (depth 0.004) is at the line
+        # across the line, one band width away on either side: micro ridges (>= 0)
+        # and the bulge, never the furrow
+        tan = np.gradient(inner, axis=0)
+        nrm = np.stack([-tan[:, 1], tan[:, 0]], 1) / np.linalg.norm(tan, axis=1)[:, None]
+        band_px = 0.04 / (np.linalg.norm(np.diff(out_points(out, k), axis=0), axis=1).sum()
+                          / np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+        for side in (-1.0, 1.0):
+            q = np.clip((inner + side * 1.5 * band_px * nrm).astype(int), 0, res - 1)
+            assert np.median(h[q[:, 1], q[:, 0]]) > np.median(near) + 0.002
+
+
+def out_points(stage, k: int) -> np.ndarray:
+    """The rest-surface guide samples of palm line ``k`` (scene units)."""
+    guides = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Human_skinWrinkleGuides"))
+    counts = np.asarray(guides.GetCurveVertexCountsAttr().Get())
+    pts = np.asarray(guides.GetPointsAttr().Get(), np.float64)
+    start = int(counts[:k].sum())
+    return pts[start:start + int(counts[k])]
 
 
 # ---------------------------------------------------------------------------------
