@@ -561,11 +561,19 @@ def _bad_points(value_fn):
 @pytest.mark.parametrize("fn,needle", [
     (lambda p: p[:-3], "point count changed"),
     (lambda p: np.where(np.arange(len(p))[:, None] == 7, np.nan, p), "NaN"),
+    (lambda p: np.where(np.arange(len(p))[:, None] == 7, np.inf, p), "inf"),
+    (lambda p: np.where(np.arange(len(p))[:, None] == 7, -np.inf, p), "inf"),
 ])
 def test_bad_points_name_prim_and_frame(tmp_path, capsys, fn, needle):
     src = patch_stage(tmp_path / "in.usda", animate=True, kind="expressive",
                       extra=_bad_points(fn))
-    rc, line = _cli(["process", src, "-o", tmp_path / "out.usda", "--resolution", RES], capsys)
+    rc = cli_main(["process", str(src), "-o", str(tmp_path / "out.usda"), "--resolution",
+                   str(RES)])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    errors = [ln for ln in err.splitlines() if "error" in ln]
+    assert len(errors) == 1, err  # one error line (the log may add info lines)
+    line = errors[0]
     assert rc != 0 and "/World/Patch" in line and "frame 3" in line and needle in line
     assert not (tmp_path / "out.usda").exists()
     assert not (tmp_path / "out_textures").exists()  # the failed run leaves no folder
