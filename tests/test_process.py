@@ -668,6 +668,8 @@ def test_degenerate_and_zero_area_faces_warn_and_write_no_nan(tmp_path, caplog):
     caplog.set_level(logging.WARNING, logger="usdskin_wrinkles")
     s = process_stage(src, tmp_path / "out.usda", resolution=RES)
     assert "degenerate UV" in caplog.text and "zero-area rest faces" in caplog.text
+    zero_area = [r for r in caplog.records if "zero-area rest face" in r.getMessage()]
+    assert len(zero_area) == 1 and "/World/Patch" in zero_area[0].getMessage()  # once
     for p in s.textures:
         assert np.all(np.isfinite(read(p)))
     stage = Usd.Stage.Open(str(tmp_path / "out.usda"))

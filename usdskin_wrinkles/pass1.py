@@ -55,10 +55,13 @@ class MeshMechanics:
         probes of a mesh; warns about zero-area rest faces."""
         from .strain import StrainAnalyzer
 
+        # float32 working precision (the primvars are float anyway); the zero-area
+        # warning is logged once, below, with the mesh path
         an = StrainAnalyzer(
-            rest, md.weld[md.tris],
+            rest, md.weld[md.tris], dtype=np.float32,
             youngs_modulus=float(attr_value(prim, "skinWrinkles:youngsModulus", 1e5)),
-            poisson_ratio=float(attr_value(prim, "skinWrinkles:poissonRatio", 0.45)))
+            poisson_ratio=float(attr_value(prim, "skinWrinkles:poissonRatio", 0.45)),
+            warn=False)
         if an.n_invalid:
             log.warning("%s: %d zero-area rest faces skipped", md.path, an.n_invalid)
         guides = [CurveProbe(c.info.uv, rest, md.tris, md.uv, faces=c.faces) for c in fitted]
@@ -125,7 +128,7 @@ def strain_pass(meshes: Sequence[MeshMechanics], ptimes: Sequence, kept: range,
                 curve_h[mi][ci][fi] = bulge_height(lam, c.band_size, c.gain, c.threshold,
                                                    c.bulge_height)
             if layer is not None and not static and fi in kept:
-                res_ = an.analyze(pts)
+                res_ = an.analyze(pts, tensor=False, state=False)  # principal + direction
                 strain_p = md.tri_to_face(res_.principal, an.area)
                 dir_p = res_.direction[m.big_tri]
                 comp = an.vertex_average(np.clip(-res_.principal[:, 1], 0.0, None))
