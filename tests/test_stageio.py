@@ -349,3 +349,21 @@ def test_skinned_points_live_in_the_bind_space_of_the_points():
     assert np.allclose(d.rest_points(), pts)
     assert np.allclose(d.points(0.0), pts, atol=1e-5)  # t = 0: bind pose, weight 0
     _check_against_bake(stage)
+
+
+@pytest.mark.parametrize("kwargs,expected", [
+    ({}, "Written by usdskin-wrinkles process; sublayers the input."),
+    ({"tool": "simulate"}, "Written by usdskin-wrinkles simulate; sublayers the input."),
+    ({"comment": "farm merge 3"}, "farm merge 3"),
+])
+def test_output_layer_comment_names_the_tool(tmp_path, kwargs, expected):
+    from usdskin_wrinkles.stageio.output import OutputLayer
+
+    src = tmp_path / "in.usda"
+    stage = Usd.Stage.CreateNew(str(src))
+    UsdGeom.Xform.Define(stage, "/World")
+    stage.GetRootLayer().Save()
+    out = OutputLayer(src, tmp_path / "out.usda", stage, **kwargs)
+    out.save()
+    layer = Sdf.Layer.OpenAsAnonymous(str(tmp_path / "out.usda"))
+    assert layer.comment == expected

@@ -79,10 +79,13 @@ class OutputLayer:
         input_path: the input stage's root layer file.
         output_path: OUTPUT (``.usda``, ``.usdc`` or ``.usd``).
         input_stage: the composed input stage (read only).
+        tool: the subcommand named in the root layer's comment
+            (``"Written by usdskin-wrinkles <tool>; sublayers the input."``).
+        comment: the whole comment instead (overrides ``tool``).
     """
 
     def __init__(self, input_path: str | os.PathLike, output_path: str | os.PathLike,
-                 input_stage) -> None:
+                 input_stage, tool: str = "process", comment: str | None = None) -> None:
         from pxr import Sdf, Usd
 
         self.input_path = Path(input_path).resolve()
@@ -110,7 +113,8 @@ class OutputLayer:
         if self.split:
             self.data.timeCodesPerSecond = self.root.timeCodesPerSecond
             self.data.framesPerSecond = self.root.framesPerSecond
-        self.root.comment = "Written by usdskin-wrinkles process; sublayers the input."
+        self.root.comment = (comment if comment is not None
+                             else f"Written by usdskin-wrinkles {tool}; sublayers the input.")
         # While authoring, sublayer by absolute paths; rewritten relative on save.
         subs = ([self.data.identifier] if self.split else []) + [str(self.input_path)]
         self.root.subLayerPaths = subs
