@@ -513,3 +513,30 @@ def test_per_frame_update_touches_only_band_texels():
     frame = bands.add_bulge(base.copy(), [ha, hb])
     np.testing.assert_allclose(frame, 0.25 + bands.height([ha, hb]), atol=1e-7)
     assert np.all(frame[~bands.mask] == np.float32(0.25))
+
+
+def test_closest_point_on_triangles_matches_brute_force():
+    """Ericson 5.1.5 closest point: barycentrics stay in the triangle, and the distance
+    equals a brute-force minimum over a dense barycentric grid of the same triangle."""
+    rng = np.random.default_rng(7)
+    k = 400
+    a, b, c = (rng.normal(size=(k, 3)) for _ in range(3))
+    p = rng.normal(size=(k, 3)) * 2.0
+    closest, bary = M._closest_on_triangles(p, a, b, c)
+    assert np.all(bary >= -1e-12) and np.all(bary <= 1 + 1e-12)
+    np.testing.assert_allclose(bary.sum(axis=1), 1.0, atol=1e-12)
+    n = 120
+    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    keep = i + j <= n
+    u, v = i[keep] / n, j[keep] / n
+    w = 1.0 - u - v
+    grid = (w[None, :, None] * a[:, None] + u[None, :, None] * b[:, None]
+            + v[None, :, None] * c[:, None])
+    brute = np.linalg.norm(grid - p[:, None], axis=2).min(axis=1)
+    exact = np.linalg.norm(closest - p, axis=1)
+    # the exact distance is never larger than any grid sample, and the grid's spacing
+    # bounds how much smaller it can be
+    assert np.all(exact <= brute + 1e-9)
+    edge = np.max([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - a, axis=1),
+                   np.linalg.norm(c - b, axis=1)], axis=0)
+    assert np.all(brute - exact <= edge / n + 1e-9)

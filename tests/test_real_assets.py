@@ -211,11 +211,6 @@ def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
 # ---------------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "macro._closest_on_triangles tests the vertex regions B and C with the wrong "
-    "conditions (Ericson 5.1.5: d4 <= d3 and d5 <= d6), so about 1 in 5 point/triangle "
-    "pairs get barycentrics outside the triangle and a too-small distance: 3D curve "
-    "samples on the hand land on far-away faces and the polyline jumps across the atlas"))
 def test_makehuman_palm_lines_static_bake(assets_dir, tmp_path):
     obj = assets_dir / "MakeHuman_base" / "base.obj"
     stage = Usd.Stage.CreateNew(str(tmp_path / "human.usda"))

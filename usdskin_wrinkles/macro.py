@@ -350,8 +350,8 @@ def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray,
     zero = np.zeros(k)
     with np.errstate(divide="ignore", invalid="ignore"):
         take((d1 <= 0) & (d2 <= 0), np.stack([one, zero, zero], 1))
-        take((d3 >= 0) & (d5 <= d6), np.stack([zero, one, zero], 1))
-        take((d6 >= 0) & (d5 >= d6), np.stack([zero, zero, one], 1))
+        take((d3 >= 0) & (d4 <= d3), np.stack([zero, one, zero], 1))
+        take((d6 >= 0) & (d5 <= d6), np.stack([zero, zero, one], 1))
         t = d1 / (d1 - d3)
         take((vc <= 0) & (d1 >= 0) & (d3 <= 0), np.stack([1 - t, t, zero], 1))
         t = d2 / (d2 - d6)
