@@ -615,3 +615,30 @@ def test_instance_proxy_is_refused(scene, capsys):
     rc, _, err = _run(capsys, "apply", crowd, "/A/Head", "-o", folder / "o.usda")
     assert rc == 1 and "instance" in err and len(err.strip().splitlines()) == 1
     assert _snapshot(folder) == before
+
+
+def test_closed_stdout_pipe_exits_quietly(tmp_path):
+    """`usdskin-wrinkles inspect STAGE | head -1` must not print a BrokenPipe traceback."""
+    import subprocess
+    import sys
+
+    from pxr import Usd, UsdGeom
+
+    import usdskin_wrinkles
+    from usdskin_wrinkles.schema import SkinWrinklesAPI
+
+    assert usdskin_wrinkles
+    path = tmp_path / "s.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    for i in range(200):
+        mesh = UsdGeom.Mesh.Define(stage, f"/M{i}")
+        mesh.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (0, 1, 0)])
+        mesh.CreateFaceVertexCountsAttr([3])
+        mesh.CreateFaceVertexIndicesAttr([0, 1, 2])
+        SkinWrinklesAPI.Apply(mesh.GetPrim()).CreateProjectionAttr("planar")
+    stage.Save()
+    proc = subprocess.run(
+        f'"{sys.executable}" -m usdskin_wrinkles inspect "{path}" | head -1',
+        shell=True, capture_output=True, text=True, timeout=120)
+    assert proc.stdout.count("\n") == 1
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr
