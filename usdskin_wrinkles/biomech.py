@@ -322,6 +322,8 @@ class SkinSimulator:
         self._lu = self._factor(self.dm_inv)
         self._last: np.ndarray | None = None
         self._before: np.ndarray | None = None
+        self._last_c = np.zeros(len(self.muscles))  # contractions of _last
+        self._before_c = np.zeros(len(self.muscles))  # ... and of _before
         self._b_cache: tuple[np.ndarray, tuple[np.ndarray, ...]] | None = None
 
     def _factor(self, b: np.ndarray):
@@ -557,7 +559,7 @@ class SkinSimulator:
         c = self.check_contractions(contractions, frame)
         b = self.natural_shape(c)
         tg = self.rest if targets is None else np.asarray(targets, dtype=np.float64)
-        x = self._start(x0, b, tg)
+        x = self._start(x0, b, tg, c)
         energy, g = self._energy_grad(x, b, tg)
         res = self.residual(g)
         s_hist: list[np.ndarray] = []
@@ -611,17 +613,28 @@ class SkinSimulator:
                 f"{self.tol:g} after {it} iterations", prim=self.prim, attr="points",
                 frame=frame)
         self._before, self._last = self._last, x
+        self._before_c, self._last_c = self._last_c, c
         log.debug("frame %s: %d iterations, residual %.3g", frame, it, res)
         return SolveResult(x, it, res, energy * self.youngs_modulus, frame, history)
 
-    def _start(self, x0: np.ndarray | None, b: np.ndarray, tg: np.ndarray) -> np.ndarray:
+    def _start(self, x0: np.ndarray | None, b: np.ndarray, tg: np.ndarray,
+               c: np.ndarray) -> np.ndarray:
+        """Warm start ``(N, 3)``: the lowest-energy candidate (see the module docstring)."""
         candidates = [tg.copy()]
         if x0 is not None:
             candidates.append(np.array(x0, dtype=np.float64).reshape(self.rest.shape))
         elif self._last is not None:
             candidates.append(self._last)
-            if self._before is not None:  # linear extrapolation of the last two frames
+            if self._before is not None:
+                # linear extrapolation of the last two frames, in frames ...
                 candidates.append(2.0 * self._last - self._before)
+                # ... and in contraction space: x(c) ≈ x₁ + t (x₁ − x₂) with t the
+                # projection of c − c₁ on c₁ − c₂ (a repeated contraction gives x₂ back)
+                dc = self._last_c - self._before_c
+                dc2 = float(dc @ dc)
+                if dc2 > 0.0:
+                    t = float((c - self._last_c) @ dc) / dc2
+                    candidates.append(self._last + t * (self._last - self._before))
         if len(candidates) == 1:
             return candidates[0]
         energies = [self._energy_grad(cand, b, tg, grad=False)[0] for cand in candidates]
