@@ -78,6 +78,11 @@ JITTER = 0.3            # lattice jitter radius, fraction of the cell
 CLEARANCE = 0.55        # lattice points kept this far (× cell) from constraints
 _MAX_ROUNDS = 24        # conforming / min-angle repair rounds
 _ROWS_TARGET = 1 << 15  # texels per evaluation block (fits the L2 cache)
+# scipy's 2-D defaults plus Q5: skip qhull's final outer-plane check (qh_check_maxout,
+# which only reports the largest point-to-facet distance). The triangulation is the same;
+# at the finest level of the hierarchy (points on the parent edges, many facet merges)
+# the check costs ≈20 % of the qhull time.
+_QHULL_OPTIONS = "Qbb Qc Qz Q12 Q5"
 
 Size = int | tuple[int, int] | Sequence[int]
 
@@ -652,7 +657,7 @@ def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.nda
         # order and map the simplices back (same simplex order as ``tri.simplices``)
         band = max(float(np.ptp(pm[:, 1])) / 256.0, 1e-9) if len(pm) else 1.0
         order = np.lexsort((pm[:, 0], np.floor(pm[:, 1] / band)))
-        tri = Delaunay(pm[order])
+        tri = Delaunay(pm[order], qhull_options=_QHULL_OPTIONS)
         simp = order[tri.simplices]
         miss = _missing(segs, simp, len(pts))
         if len(segs):
