@@ -185,6 +185,24 @@ def test_every_frame_reaches_the_stated_tolerance():
     assert np.abs(ref.points - results[2].points).max() < 0.01 * sim.h_mean
 
 
+def test_preconditioner_and_warm_start_change_the_speed_not_the_solution():
+    # per-frame tangent preconditioner or the constant one, a repeated contraction
+    # (warm-started from its earlier solution): the same equilibrium as a cold,
+    # much tighter solve, within the tolerance's 1 % of an edge
+    pts, faces, att, muscle = patch_with_muscle(curve=0.08)
+    tight = SkinSimulator(pts, faces, att, [muscle], youngs_modulus=E_MOD, tol=1e-9,
+                          refactor=False, prim="/P")
+    ref = tight.solve([0.6]).points
+    for refactor in (True, False):
+        sim = SkinSimulator(pts, faces, att, [muscle], youngs_modulus=E_MOD,
+                            refactor=refactor, prim="/P")
+        results = list(sim.run([[c] for c in (0.3, 0.6, 1.0, 0.6)]))
+        for r in (results[1], results[3]):
+            g = sim.gradient(r.points, [0.6])
+            assert np.linalg.norm(g, axis=1).max() / (E_MOD * sim.h_mean) <= sim.tol
+            assert np.abs(r.points - ref).max() < 0.01 * sim.h_mean
+
+
 def _vertical_strain(n):
     pts, faces, att, muscle = patch_with_muscle(nx=4 * n + 1, ny=3 * n + 1, curve=0.0,
                                                 attach_rest=1e-4)

@@ -132,6 +132,7 @@ COMPRESSIVE_FACTOR = 1e-3
 TOLERANCE = 1e-5
 ATTACHMENT_STIFFNESS = 1e4
 _MIN_ACTIVE_STRETCH = 0.05
+_PRECONDITIONER_FLOOR = 0.3
 
 
 @dataclass
@@ -256,7 +257,8 @@ class SkinSimulator:
                  muscles: Sequence[Muscle], youngs_modulus: float = 1.0e5,
                  poisson_ratio: float = 0.45, compressive_factor: float = COMPRESSIVE_FACTOR,
                  attachment_stiffness: float = ATTACHMENT_STIFFNESS, tol: float = TOLERANCE,
-                 max_iter: int = 2000, history: int = 8, prim: str = "") -> None:
+                 max_iter: int = 2000, history: int = 8, refactor: bool = True,
+                 prim: str = "") -> None:
         self.prim = prim
         rest = np.asarray(rest_points, dtype=np.float64).reshape(-1, 3)
         faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -288,6 +290,7 @@ class SkinSimulator:
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self.history = int(history)
+        self.refactor = bool(refactor)
 
         fr = rest_frames(rest, faces)
         self.frames = fr
@@ -319,21 +322,27 @@ class SkinSimulator:
         self._rows = np.repeat(faces, 3, axis=1).ravel()
         self._cols = np.tile(faces, (1, 3)).ravel()
         self._att_name = att_name
-        self._lu = self._factor(self.dm_inv)
+        self._lu_rest = self._factor(self.dm_inv)
+        self._lu = self._lu_rest
         self._last: np.ndarray | None = None
         self._before: np.ndarray | None = None
         self._last_c = np.zeros(len(self.muscles))  # contractions of _last
         self._before_c = np.zeros(len(self.muscles))  # ... and of _before
         self._b_cache: tuple[np.ndarray, tuple[np.ndarray, ...]] | None = None
 
-    def _factor(self, b: np.ndarray):
-        """splu of ``k Σ_f A_f g_fᵀ g_f + diag(K a m)`` (one N×N matrix for x, y, z).
+    def _factor(self, b: np.ndarray, stiffness: np.ndarray | None = None):
+        """splu of ``Σ_f A_f g_f C_f g_fᵀ + diag(K a m)`` (one N×N matrix for x, y, z).
 
         ``g_f`` ``(F, 3, 2)`` are the corner shape gradients of the shape ``b``
-        ``(F, 2, 2)``; ``k = 1/(1 − ν)`` the largest Hooke stiffness (units of E).
+        ``(F, 2, 2)``; ``C_f`` ``(F, 2, 2)`` the stiffness tensor in the natural
+        frame (units of E), by default ``k I`` with ``k = 1/(1 − ν)`` the largest
+        Hooke stiffness.
         """
         g = np.stack([-(b[:, 0] + b[:, 1]), b[:, 0], b[:, 1]], axis=1)  # (F, 3, 2)
-        ke = (1.0 / (1.0 - self.poisson_ratio)) * np.einsum("fik,fjk->fij", g, g)
+        if stiffness is None:
+            ke = (1.0 / (1.0 - self.poisson_ratio)) * np.einsum("fik,fjk->fij", g, g)
+        else:
+            ke = np.einsum("fik,fkl,fjl->fij", g, stiffness, g)
         ke *= self.area[:, None, None]
         n = self.rest.shape[0]
         lap = sp.csc_matrix((ke.ravel(), (self._rows, self._cols)), shape=(n, n))
@@ -345,6 +354,38 @@ class SkinSimulator:
         except RuntimeError as exc:  # singular
             raise WrinkleError(f"stiffness matrix is singular ({exc}); attach more vertices",
                                prim=self.prim, attr=self._att_name) from exc
+
+    def _tangent_factor(self, x: np.ndarray, b: np.ndarray):
+        """Preconditioner for the frame: ``_factor`` with the tension-field state at ``x``.
+
+        Per face, ``C = k₁ v₁v₁ᵀ + k₂ v₂v₂ᵀ`` along the principal directions ``v_i``
+        of ``F_eᵀF_e``: taut ``k₁ = k₂ = 1/(1 − ν)``; wrinkled ``k₁ = 1`` (the
+        tension-field stiffness ``E``), ``k₂ = PRECONDITIONER_FLOOR``; slack both
+        ``PRECONDITIONER_FLOOR`` (a state is taut/wrinkled within a strain of
+        ``1e-3`` of the boundary, so a face at rest counts as taut). This only
+        changes the speed of the solve, not its solution or tolerance. Falls back to
+        the constant rest factorisation if this matrix cannot be factorised.
+        """
+        _, _, s1, s2, c2, s2phi = self._kinematics(x, b)
+        nu = self.poisson_ratio
+        e1 = s1 - 1.0
+        e2 = s2 - 1.0
+        taut = (e2 + nu * e1) >= -1e-3
+        wrinkled = ~taut & (e1 >= -1e-3)
+        kt = 1.0 / (1.0 - nu)
+        k1 = np.where(taut, kt, np.where(wrinkled, 1.0, _PRECONDITIONER_FLOOR))
+        k2 = np.where(taut, kt, _PRECONDITIONER_FLOOR)
+        # unit v₁ from cos 2φ, sin 2φ (half-angle formulas), v₂ ⟂ v₁
+        cphi = np.sqrt(np.maximum(0.5 * (1.0 + c2), 0.0))
+        sphi = np.copysign(np.sqrt(np.maximum(0.5 * (1.0 - c2), 0.0)), s2phi)
+        v1 = np.stack([cphi, sphi], 1)
+        v2 = np.stack([-sphi, cphi], 1)
+        stiffness = (k1[:, None, None] * v1[:, :, None] * v1[:, None, :]
+                     + k2[:, None, None] * v2[:, :, None] * v2[:, None, :])
+        try:
+            return self._factor(b, stiffness)
+        except WrinkleError:
+            return self._lu_rest
 
     # -- validation -----------------------------------------------------------------
     def _attr(self, m: Muscle, base: str) -> str:
@@ -562,6 +603,8 @@ class SkinSimulator:
         x = self._start(x0, b, tg, c)
         energy, g = self._energy_grad(x, b, tg)
         res = self.residual(g)
+        if res > self.tol:
+            self._lu = self._tangent_factor(x, b) if self.refactor else self._lu_rest
         s_hist: list[np.ndarray] = []
         y_hist: list[np.ndarray] = []
         rho_hist: list[float] = []
