@@ -60,6 +60,10 @@ def main() -> None:
           f"mean {tc.mean():.3f} s, median {np.median(tc):.3f} s")
     print(f"  iterations per frame: mean {np.mean(iters[1:]):.0f}, "
           f"min {min(iters[1:])}, max {max(iters[1:])}; tolerance {sim.tol:g}")
+    worst = int(np.argmax(t))
+    rest_t = np.delete(t, worst)
+    print(f"  slowest frame {worst + 1} ({iters[worst + 1]} iterations, {t[worst]:.3f} s); "
+          f"the others at most {rest_t.max():.3f} s")
 
 
 if __name__ == "__main__":

@@ -81,17 +81,22 @@ Solver
 ======
 
 Equilibrium ``∇Π(x) = 0`` is solved per frame by **L-BFGS preconditioned with a
-constant sparse matrix** (Liu, Bouaziz & Kavan, "Quasi-Newton methods for
-real-time simulation of hyperelastic materials", ACM TOG 2017): the initial
-inverse Hessian is ``M⁻¹`` with ``M = k Σ_f A_f Dᵀ D_m⁻ᵀ D_m⁻¹ D + diag(K a_v m_v)``
-(a rest-pose cotangent-like Laplacian, ``k = E / (1 − ν)`` the largest Hooke
-stiffness, the same matrix for x, y and z), factorised **once** with
-``scipy.sparse.linalg.splu`` and reused for every iteration of every frame.
-Each iteration takes the two-loop L-BFGS direction (history 8) and an Armijo
-backtracking line search on ``Π``. Every frame is warm-started: from the
-lowest-energy of the previous frame's solution, its linear extrapolation from
-the last two frames, and the rest pose (so zero contraction returns exactly to
-rest).
+sparse matrix** (Liu, Bouaziz & Kavan, "Quasi-Newton methods for real-time
+simulation of hyperelastic materials", ACM TOG 2017): the initial inverse Hessian
+is ``M⁻¹`` with ``M = Σ_f A_f Dᵀ B_f C_f B_fᵀ D + diag(K a_v m_v)`` (a Laplacian of
+the corner shape gradients with a 2×2 stiffness tensor ``C_f`` per face, the same
+matrix for x, y and z), factorised with ``scipy.sparse.linalg.splu``. At setup
+``C_f = k I`` (``k = E / (1 − ν)``, the largest Hooke stiffness, rest shape).
+Each frame whose warm start is not converged refactorises ``M`` once with the
+tension-field state there (:meth:`SkinSimulator._tangent_factor`; taut faces
+``k I``, wrinkled ``E`` along the tension and ``0.3 E`` across, slack ``0.3 E``).
+The preconditioner affects only the speed; ``refactor=False`` keeps the setup
+matrix. Each iteration takes the two-loop L-BFGS direction (history 8) and an
+Armijo backtracking line search on ``Π``. Every frame is warm-started from the
+lowest-energy of the rest pose (so zero contraction returns exactly to rest),
+the previous frame's solution, its linear extrapolation from the last two frames
+and its linear extrapolation in contraction space (a repeated contraction
+restarts from its earlier solution).
 
 Convergence: the residual ``ρ = max_v |∇Π_v| / (E · h̄)`` (``h̄`` the mean rest
 edge length: the worst nodal force imbalance expressed as a strain) must fall
@@ -246,6 +251,9 @@ class SkinSimulator:
         attachment_stiffness: κ of ``K = κ E / A_tot``.
         tol: convergence tolerance on the residual ρ.
         max_iter: iteration cap per frame.
+        history: L-BFGS history length.
+        refactor: refactorise the preconditioner once per frame with the
+            tension-field state of the warm start (speed only, same solution).
         prim: prim path used in error messages.
 
     Raises:
