@@ -14,7 +14,13 @@ from typing import Any
 
 from pxr import Sdf, Usd
 
-from .schema import PropertyInfo, SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
+from .schema import (
+    PropertyInfo,
+    SkinMuscleAPI,
+    SkinWrinkleCurveAPI,
+    SkinWrinklesAPI,
+    applied_instance_names,
+)
 
 __all__ = ["PropertyReport", "InstanceReport", "MeshReport", "inspect_stage", "inspect_file",
            "format_reports"]
@@ -94,15 +100,6 @@ def _report(prim: Usd.Prim, info: PropertyInfo, instance: str) -> PropertyReport
                           has_default=not authored or _has_default(attr))
 
 
-def _instance_names(prim: Usd.Prim, schema: str) -> list[str]:
-    out = []
-    for applied in prim.GetAppliedSchemas():
-        name, _, instance = applied.partition(":")
-        if name == schema and instance:
-            out.append(instance)
-    return out
-
-
 def inspect_stage(stage: Usd.Stage) -> list[MeshReport]:
     """One :class:`MeshReport` per prim carrying any skin-wrinkle schema, in stage order."""
     reports = []
@@ -116,11 +113,11 @@ def inspect_stage(stage: Usd.Stage) -> list[MeshReport]:
         curves = [InstanceReport("SkinWrinkleCurveAPI", n,
                                  [_report(prim, i, n)
                                   for i in SkinWrinkleCurveAPI.GetSchemaPropertyInfos()])
-                  for n in _instance_names(prim, "SkinWrinkleCurveAPI")]
+                  for n in applied_instance_names(prim, "SkinWrinkleCurveAPI")]
         muscles = [InstanceReport("SkinMuscleAPI", n,
                                   [_report(prim, i, n)
                                    for i in SkinMuscleAPI.GetSchemaPropertyInfos()])
-                   for n in _instance_names(prim, "SkinMuscleAPI")]
+                   for n in applied_instance_names(prim, "SkinMuscleAPI")]
         reports.append(MeshReport(str(prim.GetPath()), str(prim.GetTypeName()), has_api,
                                   props, curves, muscles))
     return reports

@@ -38,6 +38,7 @@ __all__ = [
     "SchemaError",
     "PropertyInfo",
     "NAMESPACE",
+    "applied_instance_names",
 ]
 
 NAMESPACE = "skinWrinkles"
@@ -91,6 +92,17 @@ class PropertyInfo:
     def name(self, instance: str = "") -> str:
         """The property name on a prim (instance name substituted)."""
         return self.template.replace(_INSTANCE, instance) if instance else self.template
+
+
+def applied_instance_names(prim: Usd.Prim, schema_name: str) -> list[str]:
+    """Instance names of the multiple-apply schema ``schema_name`` applied to ``prim``,
+    in authored order (``SkinWrinkleCurveAPI:brow`` → ``"brow"``)."""
+    out = []
+    for applied in prim.GetAppliedSchemas():
+        schema, _, instance = applied.partition(":")
+        if schema == schema_name and instance:
+            out.append(instance)
+    return out
 
 
 class _SchemaBase:
@@ -346,12 +358,7 @@ class _MultipleApply(_SchemaBase):
     @classmethod
     def GetAll(cls, prim: Usd.Prim) -> list:  # noqa: N802
         """Every applied instance on ``prim``, in authored order."""
-        out = []
-        for applied in prim.GetAppliedSchemas():
-            schema, _, instance = applied.partition(":")
-            if schema == cls._schema_name and instance:
-                out.append(cls(prim, instance))
-        return out
+        return [cls(prim, name) for name in applied_instance_names(prim, cls._schema_name)]
 
     @classmethod
     def InstanceNames(cls, prim: Usd.Prim) -> list[str]:  # noqa: N802

@@ -42,6 +42,7 @@ import numpy as np
 from . import _register_plugin  # noqa: F401  (schema plugin before any pxr use)
 from .biomech import Muscle, SkinSimulator
 from .errors import WrinkleError
+from .stageio.attrs import attr_value
 
 __all__ = ["simulate_stage", "SimulationSummary", "read_skin_model", "check_output_writable"]
 
@@ -76,15 +77,6 @@ class SimulationSummary:
     iterations: dict[str, list[int]] = field(default_factory=dict)
     residuals: dict[str, list[float]] = field(default_factory=dict)
     seconds: float = 0.0
-
-
-def _value(prim, name: str, fallback):
-    a = prim.GetAttribute(name)
-    if a:
-        v = a.Get()
-        if v is not None:
-            return v
-    return fallback
 
 
 def _attachment(prim, n_points: int) -> np.ndarray:
@@ -144,9 +136,9 @@ def read_skin_model(prim) -> SkinModel:
         muscles.append(Muscle(
             name=name,
             path=np.asarray(mpath if mpath is not None else [], dtype=np.float64).reshape(-1, 3),
-            radius=float(_value(prim, pfx + "radius", 1.0)),
-            falloff=float(_value(prim, pfx + "falloff", 0.5)),
-            max_strain=float(_value(prim, pfx + "maxStrain", 0.3)),
+            radius=float(attr_value(prim, pfx + "radius", 1.0)),
+            falloff=float(attr_value(prim, pfx + "falloff", 0.5)),
+            max_strain=float(attr_value(prim, pfx + "maxStrain", 0.3)),
         ))
         attr = api.GetContractionAttr()
         attrs.append(attr)
@@ -163,8 +155,8 @@ def read_skin_model(prim) -> SkinModel:
     return SkinModel(
         path=path, rest=rest, faces=faces, attachment=attachment, muscles=muscles,
         contraction_attrs=attrs,
-        youngs_modulus=float(_value(prim, "skinWrinkles:youngsModulus", 1.0e5)),
-        poisson_ratio=float(_value(prim, "skinWrinkles:poissonRatio", 0.45)),
+        youngs_modulus=float(attr_value(prim, "skinWrinkles:youngsModulus", 1.0e5)),
+        poisson_ratio=float(attr_value(prim, "skinWrinkles:poissonRatio", 0.45)),
         rest_authored=bool(rest_attr and rest_attr.HasAuthoredValue()),
         sample_times=sorted(times),
     )

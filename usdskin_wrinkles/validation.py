@@ -51,7 +51,12 @@ from typing import Any
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdValidation
 
 from .errors import WrinkleError
-from .schema import SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
+from .schema import (
+    SkinMuscleAPI,
+    SkinWrinkleCurveAPI,
+    SkinWrinklesAPI,
+    applied_instance_names,
+)
 
 __all__ = [
     "Issue",
@@ -362,15 +367,6 @@ def _api_task(prim: Usd.Prim, time_range: Any) -> list:
 # --------------------------------------------------------------------------- #
 
 
-def _instances(prim: Usd.Prim, schema: str) -> list[str]:
-    out = []
-    for applied in prim.GetAppliedSchemas():
-        name, _, instance = applied.partition(":")
-        if name == schema and instance:
-            out.append(instance)
-    return out
-
-
 def _check_curve(out: _Collector, curve: SkinWrinkleCurveAPI, time_range: Any) -> None:
     _check_ranges(out, curve, _CURVE_RANGES, time_range)
     _check_tokens(out, curve)
@@ -410,7 +406,7 @@ def _check_muscle(out: _Collector, muscle: SkinMuscleAPI, time_range: Any) -> No
 
 
 def _curve_task(prim: Usd.Prim, time_range: Any) -> list:
-    names = _instances(prim, "SkinWrinkleCurveAPI")
+    names = applied_instance_names(prim, "SkinWrinkleCurveAPI")
     if not names or not prim.IsA(UsdGeom.Mesh):
         return []
     out = _Collector(prim)
@@ -420,7 +416,7 @@ def _curve_task(prim: Usd.Prim, time_range: Any) -> list:
 
 
 def _muscle_task(prim: Usd.Prim, time_range: Any) -> list:
-    names = _instances(prim, "SkinMuscleAPI")
+    names = applied_instance_names(prim, "SkinMuscleAPI")
     if not names or not prim.IsA(UsdGeom.Mesh):
         return []
     out = _Collector(prim)
