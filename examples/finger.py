@@ -22,6 +22,11 @@ import numpy as np
 
 import usdskin_wrinkles  # noqa: F401  (registers the schema plugin first)
 
+_HERE = str(Path(__file__).resolve().parent)
+if _HERE not in sys.path:  # loaded by file path (demo.py, tests): find _stage.py
+    sys.path.insert(0, _HERE)
+from _stage import add_camera, bind_preview_material, define_mesh, new_stage  # noqa: E402
+
 LENGTH = 8.0  # cm
 R0, R1 = 0.85, 0.75  # radius at the base and the tip, cm
 N_AROUND, N_ALONG = 64, 81
@@ -75,38 +80,17 @@ def crease_points(y: float, half_angle: float, n: int = 6) -> np.ndarray:
 
 def build(out_dir: str | Path, resolution: int = 512) -> Path:
     """Write ``out_dir/finger.usda`` and return its path."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+    from pxr import Vt
 
     from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "finger.usda"
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetMetadata("upAxis", "Y")
-    stage.SetMetadata("metersPerUnit", 0.01)
-    stage.SetTimeCodesPerSecond(24)
-    stage.SetFramesPerSecond(24)
-    root = UsdGeom.Xform.Define(stage, "/Finger")
-    stage.SetDefaultPrim(root.GetPrim())
+    stage = new_stage(path, "/Finger")
     rest, counts, indices, uv = grid()
-    mesh = UsdGeom.Mesh.Define(stage, "/Finger/Skin")
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts.astype(np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(rest.astype(np.float32)))
-    mesh.CreateExtentAttr([tuple(rest.min(0)), tuple(rest.max(0))])
-    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
-                                                 UsdGeom.Tokens.vertex)
-    st.Set(Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
-
-    mat = UsdShade.Material.Define(stage, "/Finger/Looks/SkinMat")
-    shader = UsdShade.Shader.Define(stage, "/Finger/Looks/SkinMat/Surface")
-    shader.CreateIdAttr("UsdPreviewSurface")
-    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.86, 0.65, 0.55))
-    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.5)
-    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    mesh = define_mesh(stage, "/Finger/Skin", counts, indices, rest, uv)
+    bind_preview_material(stage, "/Finger/Looks/SkinMat", mesh.GetPrim(), (0.86, 0.65, 0.55), 0.5)
 
     api = SkinWrinklesAPI.Apply(mesh.GetPrim())
     api.CreateResolutionAttr(resolution)
@@ -129,11 +113,8 @@ def build(out_dir: str | Path, resolution: int = 512) -> Path:
         c.CreateDeviationAttr(0.01)
         c.CreateSeedAttr(k + 1)
 
-    cam = UsdGeom.Camera.Define(stage, "/Finger/Camera")
-    cam.CreateFocalLengthAttr(50.0)
-    cam.CreateHorizontalApertureAttr(36.0)
-    cam.CreateVerticalApertureAttr(24.0)
-    cam.AddTranslateOp().Set(Gf.Vec3d(0.0, LENGTH / 2, 13.0))  # looks down -z at the palm side
+    # looks down -z at the palm side
+    add_camera(stage, "/Finger/Camera", 50.0, (36.0, 24.0), (0.0, LENGTH / 2, 13.0))
     stage.GetRootLayer().Save()
     return path
 

@@ -23,11 +23,17 @@ returns the simulated stage ``OUT_DIR/forehead_muscles_sim.usda``.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
 import usdskin_wrinkles  # noqa: F401  (registers the schema plugin first)
+
+_HERE = str(Path(__file__).resolve().parent)
+if _HERE not in sys.path:  # loaded by file path (demo.py, tests): find _stage.py
+    sys.path.insert(0, _HERE)
+from _stage import add_camera, bind_preview_material, define_mesh, new_stage  # noqa: E402
 
 WIDTH, HEIGHT = 10.0, 6.0  # cm
 NX, NY = 61, 37
@@ -97,46 +103,21 @@ def curve_uv(y_cm: float) -> np.ndarray:
 
 def build_input(out_dir: str | Path, frames: int = FRAMES, resolution: int = 256) -> Path:
     """Write the input stage ``out_dir/forehead_muscles.usda`` and return its path."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+    from pxr import Sdf, UsdGeom, Vt
 
     from usdskin_wrinkles.schema import SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "forehead_muscles.usda"
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetMetadata("upAxis", "Y")
-    stage.SetMetadata("metersPerUnit", 0.01)
-    stage.SetTimeCodesPerSecond(24)
-    stage.SetFramesPerSecond(24)
-    stage.SetStartTimeCode(0)
-    stage.SetEndTimeCode(frames)
-    root = UsdGeom.Xform.Define(stage, "/Forehead")
-    stage.SetDefaultPrim(root.GetPrim())
+    stage = new_stage(path, "/Forehead", frames)
     rest, counts, indices, uv = grid()
-    mesh = UsdGeom.Mesh.Define(stage, "/Forehead/Skin")
+    mesh = define_mesh(stage, "/Forehead/Skin", counts, indices, rest, uv, double_sided=True)
     prim = mesh.GetPrim()
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts.astype(np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(rest.astype(np.float32)))
-    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(
-        np.stack([rest.min(0), rest.max(0)]).astype(np.float32)))
-    mesh.CreateDoubleSidedAttr(True)
-    pv = UsdGeom.PrimvarsAPI(mesh)
-    st = pv.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
-    st.Set(Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
-    att = pv.CreatePrimvar("skinWrinkles:attachment", Sdf.ValueTypeNames.FloatArray,
-                           UsdGeom.Tokens.vertex)
+    att = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+        "skinWrinkles:attachment", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
     att.Set(Vt.FloatArray.FromNumpy(attachment(rest).astype(np.float32)))
-
-    mat = UsdShade.Material.Define(stage, "/Forehead/Looks/SkinMat")
-    shader = UsdShade.Shader.Define(stage, "/Forehead/Looks/SkinMat/Surface")
-    shader.CreateIdAttr("UsdPreviewSurface")
-    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.85, 0.66, 0.56))
-    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.55)
-    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
+    bind_preview_material(stage, "/Forehead/Looks/SkinMat", prim, (0.85, 0.66, 0.56), 0.55)
 
     api = SkinWrinklesAPI.Apply(prim)
     api.CreateResolutionAttr(resolution)
@@ -163,11 +144,7 @@ def build_input(out_dir: str | Path, frames: int = FRAMES, resolution: int = 256
         for f in range(frames + 1):
             ca.Set(contraction(f, frames), f)
 
-    cam = UsdGeom.Camera.Define(stage, "/Forehead/Camera")
-    cam.CreateFocalLengthAttr(35.0)
-    cam.CreateHorizontalApertureAttr(36.0)
-    cam.CreateVerticalApertureAttr(24.0)
-    cam.AddTranslateOp().Set(Gf.Vec3d(0.0, HEIGHT / 2, 14.0))
+    add_camera(stage, "/Forehead/Camera", 35.0, (36.0, 24.0), (0.0, HEIGHT / 2, 14.0))
     stage.GetRootLayer().Save()
     return path
 

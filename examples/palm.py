@@ -22,6 +22,11 @@ import numpy as np
 
 import usdskin_wrinkles  # noqa: F401  (registers the schema plugin first)
 
+_HERE = str(Path(__file__).resolve().parent)
+if _HERE not in sys.path:  # loaded by file path (demo.py, tests): find _stage.py
+    sys.path.insert(0, _HERE)
+from _stage import add_camera, bind_preview_material, define_mesh, new_stage  # noqa: E402
+
 WIDTH, HEIGHT = 8.0, 9.0  # cm (x: thumb side at -x, y: wrist at 0, fingers at 9)
 NX, NY = 49, 55
 UV_SCALE = 0.9 / HEIGHT  # uniform planar UV scale (UV units per cm)
@@ -68,39 +73,17 @@ def grid() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 def build(out_dir: str | Path, resolution: int = 512) -> Path:
     """Write ``out_dir/palm.usda`` and return its path."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+    from pxr import Vt
 
     from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "palm.usda"
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetMetadata("upAxis", "Y")
-    stage.SetMetadata("metersPerUnit", 0.01)
-    stage.SetTimeCodesPerSecond(24)
-    stage.SetFramesPerSecond(24)
-    root = UsdGeom.Xform.Define(stage, "/Palm")
-    stage.SetDefaultPrim(root.GetPrim())
+    stage = new_stage(path, "/Palm")
     rest, counts, indices, uv = grid()
-    mesh = UsdGeom.Mesh.Define(stage, "/Palm/Skin")
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts.astype(np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(rest.astype(np.float32)))
-    mesh.CreateExtentAttr([tuple(rest.min(0)), tuple(rest.max(0))])
-    mesh.CreateDoubleSidedAttr(True)
-    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
-                                                 UsdGeom.Tokens.vertex)
-    st.Set(Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
-
-    mat = UsdShade.Material.Define(stage, "/Palm/Looks/SkinMat")
-    shader = UsdShade.Shader.Define(stage, "/Palm/Looks/SkinMat/Surface")
-    shader.CreateIdAttr("UsdPreviewSurface")
-    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.88, 0.68, 0.6))
-    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.5)
-    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
-    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    mesh = define_mesh(stage, "/Palm/Skin", counts, indices, rest, uv, double_sided=True)
+    bind_preview_material(stage, "/Palm/Looks/SkinMat", mesh.GetPrim(), (0.88, 0.68, 0.6), 0.5)
 
     api = SkinWrinklesAPI.Apply(mesh.GetPrim())
     api.CreateResolutionAttr(resolution)
@@ -129,11 +112,7 @@ def build(out_dir: str | Path, resolution: int = 512) -> Path:
         c.CreateDeviationAttr(0.015)
         c.CreateSeedAttr(k + 11)
 
-    cam = UsdGeom.Camera.Define(stage, "/Palm/Camera")
-    cam.CreateFocalLengthAttr(35.0)
-    cam.CreateHorizontalApertureAttr(36.0)
-    cam.CreateVerticalApertureAttr(36.0)
-    cam.AddTranslateOp().Set(Gf.Vec3d(0.0, HEIGHT / 2, 15.0))
+    add_camera(stage, "/Palm/Camera", 35.0, (36.0, 36.0), (0.0, HEIGHT / 2, 15.0))
     stage.GetRootLayer().Save()
     return path
 
