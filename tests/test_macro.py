@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fixtures_meshes import cylinder
 from scipy.spatial import ConvexHull
 
 from usdskin_wrinkles import macro as M
@@ -119,19 +120,6 @@ def test_deviation_is_smooth_seeded_and_of_given_amplitude():
 
 # -------------------------------------------------------------------------- projection
 
-def cylinder(n_around: int = 24, n_up: int = 6, radius: float = 1.0, height: float = 3.0):
-    """Cylinder about z with a UV seam: vertex columns 0..n_around (last duplicates 0)."""
-    ang = np.linspace(0, 2 * np.pi, n_around + 1)
-    z = np.linspace(0, height, n_up + 1)
-    aa, zz = np.meshgrid(ang, z)
-    pts = np.stack([radius * np.cos(aa), radius * np.sin(aa), zz], -1).reshape(-1, 3)
-    uv = np.stack([aa / (2 * np.pi), zz / height], -1).reshape(-1, 2)
-    cols = n_around + 1
-    i, j = np.meshgrid(np.arange(n_up), np.arange(n_around), indexing="ij")
-    v0 = (i * cols + j).ravel()
-    quads = np.stack([v0, v0 + 1, v0 + cols + 1, v0 + cols], 1)
-    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-    return pts, tris, uv[tris]
 
 
 def test_projection_lands_on_known_uv():

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from fixtures_meshes import one_joint_blend_shape_rig
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 import usdskin_wrinkles  # noqa: F401
@@ -717,20 +718,8 @@ def test_blend_shape_animation_drives_wrinkles(tmp_path):
     stage.SetTimeCodesPerSecond(24)
     root = stage.GetPrimAtPath("/World")
     root.SetTypeName("SkelRoot")
-    skel = UsdSkel.Skeleton.Define(stage, "/World/Skel")
-    skel.CreateJointsAttr(["root"])
-    skel.CreateBindTransformsAttr([Gf.Matrix4d(1)])
-    skel.CreateRestTransformsAttr([Gf.Matrix4d(1)])
-    anim = UsdSkel.Animation.Define(stage, "/World/Skel/Anim")
-    anim.CreateJointsAttr(["root"])
-    anim.CreateTranslationsAttr([Gf.Vec3f(0)])
-    anim.CreateRotationsAttr([Gf.Quatf(1)])
-    anim.CreateScalesAttr([Gf.Vec3h(1, 1, 1)])
-    anim.CreateBlendShapesAttr(["squash"])
-    for t, w in ((0, 0.0), (1, 0.5), (2, 1.0)):
-        anim.CreateBlendShapeWeightsAttr().Set(Vt.FloatArray([w]), t)
-    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
-        [anim.GetPath()])
+    skel, _anim = one_joint_blend_shape_rig(stage, "/World/Skel", ["squash"],
+                                            {0: 0.0, 1: 0.5, 2: 1.0})
     mesh = stage.GetPrimAtPath("/World/Patch")
     pts = np.asarray(UsdGeom.Mesh(mesh).GetPointsAttr().Get(), np.float64)
     binding = UsdSkel.BindingAPI.Apply(mesh)

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+from fixtures_meshes import one_joint_blend_shape_rig
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import usdskin_wrinkles  # noqa: F401
 from usdskin_wrinkles.process import process_stage
@@ -157,22 +158,9 @@ def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
     stage.SetTimeCodesPerSecond(24)
     root = UsdSkel.Root.Define(stage, "/Head")
     stage.SetDefaultPrim(root.GetPrim())
-    skel = UsdSkel.Skeleton.Define(stage, "/Head/Skel")
-    skel.CreateJointsAttr(["root"])
-    skel.CreateBindTransformsAttr([Gf.Matrix4d(1)])
-    skel.CreateRestTransformsAttr([Gf.Matrix4d(1)])
-    anim = UsdSkel.Animation.Define(stage, "/Head/Skel/Anim")
-    anim.CreateJointsAttr(["root"])
-    anim.CreateTranslationsAttr([Gf.Vec3f(0)])
-    anim.CreateRotationsAttr([Gf.Quatf(1)])
-    anim.CreateScalesAttr([Gf.Vec3h(1, 1, 1)])
     names = ["browInnerUp_L", "browInnerUp_R"]
-    anim.CreateBlendShapesAttr(names)
-    w = anim.CreateBlendShapeWeightsAttr()
-    for t, val in ((0, 0.0), (1, 0.5), (2, 1.0)):
-        w.Set(Vt.FloatArray([val, val]), t)
-    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
-        [anim.GetPath()])
+    skel, _anim = one_joint_blend_shape_rig(stage, "/Head/Skel", names,
+                                            {0: 0.0, 1: 0.5, 2: 1.0})
     mesh, v, used = obj_mesh(stage, "/Head/Face", ict / "generic_neutral_mesh.obj", "M_Face")
     binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
     binding.CreateSkeletonRel().SetTargets([skel.GetPath()])

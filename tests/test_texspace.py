@@ -6,6 +6,7 @@ import logging
 
 import numpy as np
 import pytest
+from fixtures_meshes import cylinder
 
 from usdskin_wrinkles import macro as M
 from usdskin_wrinkles import texspace as T
@@ -198,23 +199,10 @@ def test_pad_fills_outside_with_nearest_inside_value():
         T.pad(img, mask[:4])
 
 
-def cylinder(n_around: int = 32, n_up: int = 6, radius: float = 1.0, height: float = 3.0):
-    """Cylinder about z, UV s = angle / 2 pi with the seam at angle 0 (x = +radius)."""
-    ang = np.linspace(0, 2 * np.pi, n_around + 1)
-    z = np.linspace(0, height, n_up + 1)
-    aa, zz = np.meshgrid(ang, z)
-    pts = np.stack([radius * np.cos(aa), radius * np.sin(aa), zz], -1).reshape(-1, 3)
-    uv = np.stack([aa / (2 * np.pi), zz / height], -1).reshape(-1, 2)
-    cols = n_around + 1
-    i, j = np.meshgrid(np.arange(n_up), np.arange(n_around), indexing="ij")
-    v0 = (i * cols + j).ravel()
-    quads = np.stack([v0, v0 + 1, v0 + cols + 1, v0 + cols], 1)
-    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-    return pts, tris, uv[tris]
 
 
 def test_curve_across_a_wraparound_seam_is_cut_and_baked_on_both_sides():
-    pts, tris, tri_uv = cylinder()
+    pts, tris, tri_uv = cylinder(n_around=32)
     res = 128
     isl = T.uv_islands(tri_uv, tris)
     assert len(np.unique(isl)) == 1  # one chart, with a seam inside it

@@ -1,0 +1,52 @@
+"""Small meshes and rigs shared by several test files (importable: pytest puts tests/
+on ``sys.path``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def cylinder(n_around: int = 24, n_up: int = 6, radius: float = 1.0, height: float = 3.0):
+    """Cylinder about z with a UV seam at angle 0 (x = +radius): vertex columns
+    0..n_around, the last duplicating the first. UV s = angle / 2π, t = z / height.
+
+    Returns ``(points (V,3), tris (F,3), tri_uv (F,3,2))``.
+    """
+    ang = np.linspace(0, 2 * np.pi, n_around + 1)
+    z = np.linspace(0, height, n_up + 1)
+    aa, zz = np.meshgrid(ang, z)
+    pts = np.stack([radius * np.cos(aa), radius * np.sin(aa), zz], -1).reshape(-1, 3)
+    uv = np.stack([aa / (2 * np.pi), zz / height], -1).reshape(-1, 2)
+    cols = n_around + 1
+    i, j = np.meshgrid(np.arange(n_up), np.arange(n_around), indexing="ij")
+    v0 = (i * cols + j).ravel()
+    quads = np.stack([v0, v0 + 1, v0 + cols + 1, v0 + cols], 1)
+    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    return pts, tris, uv[tris]
+
+
+def one_joint_blend_shape_rig(stage, skel_path: str, shapes: list[str],
+                              weights: dict[float, float]):
+    """A one-joint identity UsdSkel.Skeleton at ``skel_path`` with an Animation child
+    that animates every blend shape in ``shapes`` by ``weights`` ``{time: weight}``.
+
+    Returns ``(skeleton, animation)``; bind meshes to the skeleton yourself.
+    """
+    from pxr import Gf, UsdSkel, Vt
+
+    skel = UsdSkel.Skeleton.Define(stage, skel_path)
+    skel.CreateJointsAttr(["root"])
+    skel.CreateBindTransformsAttr([Gf.Matrix4d(1)])
+    skel.CreateRestTransformsAttr([Gf.Matrix4d(1)])
+    anim = UsdSkel.Animation.Define(stage, f"{skel_path}/Anim")
+    anim.CreateJointsAttr(["root"])
+    anim.CreateTranslationsAttr([Gf.Vec3f(0)])
+    anim.CreateRotationsAttr([Gf.Quatf(1)])
+    anim.CreateScalesAttr([Gf.Vec3h(1, 1, 1)])
+    anim.CreateBlendShapesAttr(shapes)
+    attr = anim.CreateBlendShapeWeightsAttr()
+    for t, w in weights.items():
+        attr.Set(Vt.FloatArray([w] * len(shapes)), t)
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+        [anim.GetPath()])
+    return skel, anim
