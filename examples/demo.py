@@ -80,41 +80,25 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
 
-    # 1. time-sampled forehead
-    t0 = time.perf_counter()
-    forehead = _example("forehead")
-    src = forehead.build(out / "forehead")
-    result = out / "forehead" / "forehead_wrinkles.usda"
-    summary = process_stage(src, result, resolution=args.resolution, quiet=False)
-    frames = [f for f in summary.frames if f is not None]
-    pick = [frames[0], frames[len(frames) // 2]] if frames else [None]
-    previews = _render(result, out / "forehead" / "preview", pick, "forehead")
-    _report("forehead (time-sampled points)", summary, previews, t0)
-    docs = {"storm_forehead_relaxed.png": previews[0] if previews else None,
-            "storm_forehead_compressed.png": previews[-1] if len(previews) > 1 else None}
-
-    # 2. muscle-driven forehead (biomechanical simulator)
-    if (HERE / "forehead_muscles.py").exists():
+    def scene(name: str, title: str, prefix: str, animated: bool) -> list[Path]:
+        """Build example ``name`` into ``out/name``, process it, render, report."""
         t0 = time.perf_counter()
-        muscles = _example("forehead_muscles")
-        simulated = muscles.build(out / "forehead_muscles")
-        result = out / "forehead_muscles" / "forehead_muscles_wrinkles.usda"
-        summary = process_stage(simulated, result, resolution=args.resolution, quiet=False)
-        frames = [f for f in summary.frames if f is not None]
-        pick = [frames[0], frames[len(frames) // 2]] if frames else [None]
-        previews = _render(result, out / "forehead_muscles" / "preview", pick, "muscles")
-        _report("forehead driven by muscles (simulate + process)", summary, previews, t0)
-
-    # 3. static palm lines
-    if (HERE / "palm.py").exists():
-        t0 = time.perf_counter()
-        palm = _example("palm")
-        src = palm.build(out / "palm")
-        result = out / "palm" / "palm_wrinkles.usda"
+        src = _example(name).build(out / name)
+        result = out / name / f"{name}_wrinkles.usda"
         summary = process_stage(src, result, resolution=args.resolution, quiet=False)
-        previews = _render(result, out / "palm" / "preview", [None], "palm")
-        _report("palm lines (static bake)", summary, previews, t0)
-        docs["storm_palm.png"] = previews[0] if previews else None
+        frames = [f for f in summary.frames if f is not None]
+        pick = [frames[0], frames[len(frames) // 2]] if animated and frames else [None]
+        previews = _render(result, out / name / "preview", pick, prefix)
+        _report(title, summary, previews, t0)
+        return previews
+
+    shots = scene("forehead", "forehead (time-sampled points)", "forehead", True)
+    scene("forehead_muscles", "forehead driven by muscles (simulate + process)",
+          "muscles", True)
+    palm = scene("palm", "palm lines (static bake)", "palm", False)
+    docs = {"storm_forehead_relaxed.png": shots[0] if shots else None,
+            "storm_forehead_compressed.png": shots[-1] if len(shots) > 1 else None,
+            "storm_palm.png": palm[0] if palm else None}
 
     if args.docs_images:
         target = Path(args.docs_images)
