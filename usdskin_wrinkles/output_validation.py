@@ -3,8 +3,8 @@
 The output stage is validated with our validators and every UsdValidation validator.
 Errors the output *adds* are errors; errors the input already had are reported
 separately (not blamed on the bake). usd-core's normal-map validator cannot resolve
-``<UDIM>`` paths; the processor checks every tile file itself, so that one false
-positive is dropped.
+``<UDIM>`` paths; ``validation.validate_stage`` checks every tile file itself and
+drops that one false positive.
 """
 
 from __future__ import annotations
@@ -15,30 +15,15 @@ from pathlib import Path
 __all__ = ["validate_output"]
 
 
-def _udim_false_positive(line: str) -> bool:
-    """usd-core's NormalMapTextureValidator cannot resolve ``<UDIM>`` asset paths.
-
-    The processor checks every tile file itself before writing the layer, so an
-    'unresolvable inputs:file' error on a ``<UDIM>`` path of ours is dropped.
-    """
-    return "<UDIM>" in line and "unresolvable" in line and "skinWrinkles_" in line
-
-
 def _validation_errors(stage) -> list[str]:
-    """Error lines of UsdValidation (our validators and USD's standard ones)."""
-    try:
-        from .validation import validate_stage
+    """Error lines of UsdValidation (our validators and USD's standard ones).
 
-        issues = validate_stage(stage)
-        lines = [str(i) for i in issues if getattr(i, "is_error", False)]
-    except ImportError:  # pragma: no cover - validation.py is part of the package
-        from pxr import UsdValidation
+    ``validation.validate_stage`` already drops usd-core's ``<UDIM>`` false positive
+    when every tile file exists.
+    """
+    from .validation import validate_stage
 
-        ctx = UsdValidation.ValidationContext(
-            UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
-        lines = [e.GetErrorAsString() for e in ctx.Validate(stage)
-                 if e.GetType() == UsdValidation.ValidationErrorType.Error]
-    return [ln for ln in lines if not _udim_false_positive(ln)]
+    return [str(i) for i in validate_stage(stage) if i.is_error]
 
 
 def _normalise(line: str) -> str:
