@@ -27,14 +27,56 @@ def texel_centres(w: int, h: int) -> np.ndarray:
     return np.stack([xx.ravel() + 0.5, yy.ravel() + 0.5], axis=1)
 
 
+def locate_brute(tri, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle and barycentrics ``(N, 3)`` of each point of ``pts`` in ``tri``, by brute
+    force over every triangle whose bounding box holds the point (grid buckets of 4
+    texels), independent of the code under test; the triangle the point is deepest in
+    (on a shared edge either neighbour will do)."""
+    pts = np.asarray(pts, dtype=np.float64)
+    tp = tri.points[tri.simplices]                                   # (T, 3, 2)
+    cell = 4.0
+    lo = np.floor((tp.min(axis=1) - 1e-9) / cell).astype(np.int64)
+    hi = np.floor((tp.max(axis=1) + 1e-9) / cell).astype(np.int64)
+    qlo = np.floor(pts.min(axis=0) / cell).astype(np.int64)
+    qhi = np.floor(pts.max(axis=0) / cell).astype(np.int64)
+    keep = np.all((hi >= qlo) & (lo <= qhi), axis=1)      # boxes that meet the queries'
+    tid = np.nonzero(keep)[0]
+    lo, hi = np.maximum(lo[keep], qlo) - qlo, np.minimum(hi[keep], qhi) - qlo
+    nx, ny = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
+    cnt = nx * ny
+    t_rep = np.repeat(np.arange(len(tid)), cnt)
+    r = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    cx = lo[t_rep, 0] + r % nx[t_rep]
+    cy = lo[t_rep, 1] + r // nx[t_rep]
+    width = 1 << 20
+    key = (cy + 4) * width + (cx + 4)
+    order = np.argsort(key, kind="stable")
+    key, t_rep = key[order], tid[t_rep[order]]
+    qc = np.floor(pts / cell).astype(np.int64) - qlo
+    qk = (qc[:, 1] + 4) * width + (qc[:, 0] + 4)
+    first = np.searchsorted(key, qk)
+    n = np.searchsorted(key, qk, side="right") - first
+    assert n.min() > 0, "a point lies in no triangle's bounding box"
+    qi = np.repeat(np.arange(len(pts)), n)
+    cand = t_rep[np.repeat(first, n) + np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)]
+    a, b, c = (tri.points[tri.simplices[cand, k]] for k in range(3))
+    p = pts[qi]
+
+    def cross(u, v, w):
+        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0])
+
+    d = cross(a, b, c)
+    bary = np.stack([cross(p, b, c), cross(a, p, c), cross(a, b, p)], axis=1) / d[:, None]
+    depth = bary.min(axis=1)
+    order = np.lexsort((-depth, qi))
+    best = order[np.searchsorted(qi[order], np.arange(len(pts)))]
+    assert depth[best].min() > -1e-9, "a point lies in no triangle"
+    return cand[best], bary[best]
+
+
 def barycentrics(tri, pts: np.ndarray) -> np.ndarray:
-    """Barycentrics ``(N, 3)`` of ``pts`` in ``tri`` from scipy's own point location."""
-    pm = pts @ tri.metric.T
-    s = tri.delaunay.find_simplex(pm)
-    assert np.all(s >= 0)
-    t = tri.delaunay.transform[s]
-    b = np.einsum("nij,nj->ni", t[:, :2], pm - t[:, 2])
-    return np.concatenate([b, 1 - b.sum(axis=1, keepdims=True)], axis=1)
+    """Barycentrics ``(N, 3)`` of ``pts`` in their triangles of ``tri`` (brute force)."""
+    return locate_brute(tri, pts)[1]
 
 
 def closed_form(bary: np.ndarray, shape: str, n: float) -> np.ndarray:
@@ -145,9 +187,7 @@ def test_more_levels_more_local_maxima():
 
 def test_finer_levels_nest_inside_parent_triangles():
     """Level r+1 triangulates the inside of each level-r triangle: the parent edges are
-    (chains of) child edges, so no child triangle straddles a parent furrow. scipy has no
-    constrained Delaunay; the conforming construction may drop a handful (< 0.5 %) of
-    parent sub-segments next to parent vertices."""
+    (chains of) child edges, so no child triangle straddles a parent furrow."""
     size = 160
     p = MicroParams(levels=3, cell_size=32, seed=4)
     tris = furrow_triangulations(size, p)
@@ -159,17 +199,35 @@ def test_finer_levels_nest_inside_parent_triangles():
         a, b = a[inside], b[inside]
         q = (a[:, None] + u[None, :, None] * (b - a)[:, None]).reshape(-1, 2)
         on_edge = np.abs(barycentrics(child, q)).min(axis=1) < 1e-6
-        assert on_edge.mean() > 0.995, f"level {child.level}: {on_edge.mean():.4f}"
+        assert on_edge.all(), f"level {child.level}: {on_edge.mean():.4f}"
         # child triangles: points near each corner lie in the same parent triangle
         pts = child.points[child.simplices]
         cen = pts.mean(axis=1)
         ok = np.all((cen > 0) & (cen < size), axis=1)
-        s_cen = parent.delaunay.find_simplex(cen[ok] @ parent.metric.T)
-        same = np.ones(ok.sum(), bool)
+        s_cen = locate_brute(parent, cen[ok])[0]
         for k in range(3):
             qk = pts[ok, k] * 0.98 + cen[ok] * 0.02
-            same &= parent.delaunay.find_simplex(qk @ parent.metric.T) == s_cen
-        assert same.mean() > 0.995
+            assert np.array_equal(locate_brute(parent, qk)[0], s_cen)
+
+
+def test_locate_matches_brute_force():
+    """``Triangulation.locate`` (scipy at level 1, parent then children below) finds the
+    triangle that holds each point at every level."""
+    p = MicroParams(levels=3, cell_size=24, seed=13, anisotropy=2.0, orientation=35.0)
+    tris = furrow_triangulations(SIZE, p)
+    q = np.random.default_rng(0).random((4000, 2)) * SIZE
+    for tri in tris:
+        ids = tri.locate(q)
+        assert (ids >= 0).all()
+        a, b, c = (tri.points[tri.simplices[ids, k]] for k in range(3))
+        ref_ids, ref = locate_brute(tri, q)
+        d = ((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0])
+        mine = np.stack([((b - q)[:, 0] * (c - q)[:, 1] - (b - q)[:, 1] * (c - q)[:, 0]),
+                         ((q - a)[:, 0] * (c - a)[:, 1] - (q - a)[:, 1] * (c - a)[:, 0]),
+                         ((b - a)[:, 0] * (q - a)[:, 1] - (b - a)[:, 1] * (q - a)[:, 0])],
+                        axis=1) / d[:, None]
+        assert mine.min() > -1e-9                  # the point is in the triangle found
+        assert (ids == ref_ids).mean() > 0.999     # ties only on shared edges
 
 
 # ------------------------------------------------------------------ seeds and tiling

@@ -70,6 +70,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from . import convex_delaunay as cdt
+
 log = logging.getLogger("usdskin_wrinkles.micro")
 
 SHAPES = ("product", "min")
@@ -146,8 +148,21 @@ class Triangulation:
     simplices: np.ndarray
     constraint_edges: np.ndarray
     metric: np.ndarray
-    delaunay: Delaunay = field(repr=False)
+    delaunay: Delaunay | None = field(repr=False)
     user_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    parent: Triangulation | None = field(default=None, repr=False)
+    parent_ptr: np.ndarray | None = field(default=None, repr=False)
+
+    def locate(self, q: np.ndarray) -> np.ndarray:
+        """``(Q,)`` int64: the simplex holding each pixel point of ``q`` ``(Q, 2)``, ``-1``
+        where none does. Level 1 asks scipy's Delaunay; a child level locates in its
+        parent and then among that parent's children (a handful of triangles)."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, 2)
+        if self.parent is None:
+            _barycentric_transform(self.delaunay)
+            return self.delaunay.find_simplex(q @ self.metric.T).astype(np.int64)
+        return cdt.locate_among(self.points, self.simplices.astype(np.int64),
+                                self.parent_ptr, self.parent.locate(q), q)
 
     def edges(self) -> np.ndarray:
         """Unique undirected edges ``(E, 2)`` int64, smaller index first."""
@@ -480,54 +495,6 @@ def _split_at(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray, sid: np.nd
             np.concatenate([flags[keep]] + pf))
 
 
-def _fix_corners(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray,
-                 edges: np.ndarray, simplices: np.ndarray, m: np.ndarray, h: float
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pre-empt encroachment at parent corners (after a uniform :func:`_subdivide` of
-    ``edges`` with ``h``): where the first sample ``Q`` on one edge of a corner ``V`` lies
-    inside the diametral circle of the first sub-segment ``VP`` of the other edge
-    (``|VQ| < |VP|·cos θ``), split ``VP`` at ``|VQ|`` from ``V``, which makes the pair
-    isosceles ("concentric shells"). Saves most conforming rounds."""
-    n = len(fixed)
-    fm = fixed @ m.T
-    lm = np.linalg.norm(fm[edges[:, 1]] - fm[edges[:, 0]], axis=1)
-    k = np.maximum(np.ceil(lm / h - 1e-9).astype(np.int64), 1)
-    piece_len = lm / k
-    fp = np.cumsum(k) - k
-    lp = np.cumsum(k) - 1
-    keys = edges[:, 0].astype(np.int64) * n + edges[:, 1]
-    order = np.argsort(keys)
-    skeys = keys[order]
-
-    def edge_id(i, j):
-        q = np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j)
-        pos = np.minimum(np.searchsorted(skeys, q), len(skeys) - 1)
-        return np.where(skeys[pos] == q, order[pos], -1)
-
-    req_sid, req_t = [], []
-    for c in range(3):
-        v = simplices[:, c]
-        p, q = simplices[:, (c + 1) % 3], simplices[:, (c + 2) % 3]
-        e1, e2 = edge_id(v, p), edge_id(v, q)
-        ok = (e1 >= 0) & (e2 >= 0)
-        v, p, q, e1, e2 = v[ok], p[ok], q[ok], e1[ok], e2[ok]
-        d1, d2 = fm[p] - fm[v], fm[q] - fm[v]
-        cos = (d1 * d2).sum(1) / (np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1))
-        a, b = piece_len[e1], piece_len[e2]
-        for ea, la, lb in ((e1, a, b), (e2, b, a)):
-            bad = lb < la * cos
-            e = ea[bad]
-            at_start = edges[e, 0] == v[bad]
-            sid = np.where(at_start, fp[e], lp[e])
-            frac = lb[bad] / la[bad]
-            req_sid.append(sid)
-            req_t.append(np.where(at_start, frac, 1.0 - frac))
-    sid = np.concatenate(req_sid)
-    if len(sid) == 0:
-        return fixed, segs, flags
-    return _split_at(fixed, segs, flags, sid, np.concatenate(req_t))
-
-
 def _prepare_constraints(polylines: Sequence[np.ndarray] | None, w: int, h: int,
                          tileable: bool, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """Constraint points ``(Nc, 2)`` and segments ``(E, 2)``: the polylines' vertices
@@ -736,8 +703,57 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
                          segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
 
 
+def _clear_lattice(lat: np.ndarray, parent: Triangulation, corners: np.ndarray,
+                   sel_of: np.ndarray, clear: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lattice points ``lat`` ``(L, 2)`` (pixels) lying in a selected parent triangle and at
+    least ``clear`` (metric) from each of its edges, and that parent (index into
+    ``corners`` ``(P, 3)``, counter-clockwise; ``sel_of`` maps parent simplices to it).
+
+    Such a point lies in the parent's inner offset triangle, which exists only where the
+    inradius ``r`` exceeds ``clear`` and lies within ``(r - clear)/r`` times the largest
+    incentre-vertex distance of the incentre: only the points that near some incentre
+    are located (the rest, most of them, are next to parent edges)."""
+    pm = parent.points @ parent.metric.T
+    a, b, c = pm[corners[:, 0]], pm[corners[:, 1]], pm[corners[:, 2]]
+    la = np.linalg.norm(c - b, axis=1)
+    lb = np.linalg.norm(a - c, axis=1)
+    lc = np.linalg.norm(b - a, axis=1)
+    per = np.maximum(la + lb + lc, 1e-300)
+    r_in = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+            - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / per
+    cand = np.nonzero(r_in > clear)[0]
+    none = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+    if len(cand) == 0 or len(lat) == 0:
+        return none
+    inc = (a[cand] * la[cand, None] + b[cand] * lb[cand, None]
+           + c[cand] * lc[cand, None]) / per[cand, None]
+    far = np.max([((v[cand] - inc) ** 2).sum(axis=1) for v in (a, b, c)], axis=0)
+    reach = float(np.max((r_in[cand] - clear) / r_in[cand] * np.sqrt(far)))
+    lm = lat @ parent.metric.T
+    d, _ = cKDTree(inc).query(lm, distance_upper_bound=reach + 1e-9)
+    near = np.nonzero(np.isfinite(d))[0]
+    loc = parent.locate(lat[near])
+    own = np.where(loc >= 0, sel_of[np.maximum(loc, 0)], -1)
+    near, own = near[own >= 0], own[own >= 0]
+    q = lm[near]
+    dist = np.full(len(q), np.inf)
+    for u, v in ((a, b), (b, c), (c, a)):
+        e = v[own] - u[own]
+        cr = e[:, 0] * (q[:, 1] - u[own, 1]) - e[:, 1] * (q[:, 0] - u[own, 0])
+        np.minimum(dist, cr / np.maximum(np.linalg.norm(e, axis=1), 1e-300), out=dist)
+    ok = dist > clear
+    return lat[near[ok]], own[ok]
+
+
 def _child_level(parent: Triangulation, level: int, w: int, h: int, params: MicroParams,
                  tileable: bool) -> Triangulation:
+    """Level ``level`` ≥ 2: a Delaunay triangulation inside every parent triangle that
+    overlaps the image (paper §3.1.1, "Hierarchical structure"). Every parent edge is
+    split into sub-segments no longer than the level's cell; lattice points of the level
+    survive where they lie inside a parent and clear (``CLEARANCE·cell``) of its edges.
+    Each parent is then the convex polygon of its corners and side points, plus those
+    interior points, triangulated on its own (:mod:`.convex_delaunay`), so all parent
+    edges are chains of child edges, exactly."""
     cell = params.cell_at(level)
     m = parent.metric
     minv = np.linalg.inv(m)
@@ -749,37 +765,86 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
     lat = lat + _disk(rng, len(lat), JITTER * cell) @ minv.T
     if tileable:
         lat, _ = _replicate(lat, w, h, margin)
-    # keep lattice points inside the parent hull and clear of every parent edge
-    ptri = parent.delaunay
-    transform = _barycentric_transform(ptri)
-    pm = lat @ m.T
-    s = ptri.find_simplex(pm)
-    ok = s >= 0
-    pm, lat, s = pm[ok], lat[ok], s[ok]
-    tr = transform[s]
-    b01 = np.einsum("nij,nj->ni", tr[:, :2], pm - tr[:, 2])
-    g0, g1 = tr[:, 0], tr[:, 1]
-    g2 = -(g0 + g1)
-    b = np.concatenate([b01, 1 - b01.sum(axis=1, keepdims=True)], axis=1)
-    gn = np.stack([np.linalg.norm(g0, axis=1), np.linalg.norm(g1, axis=1),
-                   np.linalg.norm(g2, axis=1)], axis=1)
-    dist = (b / gn).min(axis=1)
-    lat = lat[dist > CLEARANCE * cell]
-    # parent edges near the image (the hull of the margin holds degenerate slivers)
-    edges = parent.edges()
-    lim = 0.6 * margin
-    pp = parent.points
-    near = np.all((pp[edges] >= -lim) & (pp[edges] <= np.array([w, h]) + lim), axis=(1, 2))
-    edges = edges[near]
+    pp, ps = parent.points, parent.simplices
     n = len(pp)
+    # parents overlapping the image, counter-clockwise in the metric frame
+    tx, ty = pp[:, 0][ps], pp[:, 1][ps]
+    sp = np.nonzero((tx.max(axis=1) > 0) & (tx.min(axis=1) < w)
+                    & (ty.max(axis=1) > 0) & (ty.min(axis=1) < h))[0]
+    corners = ps[sp].astype(np.int64)
+    pm_par = pp @ m.T
+    cw = cdt.signed_area2(pm_par, corners) < 0
+    corners[cw] = corners[cw][:, [0, 2, 1]]
+    npoly = len(sp)
+    # their edges, split uniformly into k sub-segments of at most one cell (metric)
+    side_key = [np.minimum(corners[:, s], corners[:, (s + 1) % 3]) * n
+                + np.maximum(corners[:, s], corners[:, (s + 1) % 3]) for s in range(3)]
+    ukeys = _unique1d(np.concatenate(side_key))
+    e0, e1 = ukeys // n, ukeys % n
+    lm = np.linalg.norm(pm_par[e1] - pm_par[e0], axis=1)
+    k = np.maximum(np.ceil(lm / cell - 1e-9).astype(np.int64), 1)
+    inner = k - 1
+    start = np.cumsum(inner) - inner
+    seg, pos = cdt.ragged_arange(inner)
+    t = ((pos + 1) / k[seg])[:, None]
+    fixed = np.concatenate([pp, pp[e0[seg]] + t * (pp[e1[seg]] - pp[e0[seg]])])
+    # polygon of each parent: corner, side points (in order), next corner, ...
+    eid = np.stack([np.searchsorted(ukeys, side_key[s]) for s in range(3)], axis=1)
+    ks = k[eid]
+    off = np.concatenate([[0], np.cumsum(ks.sum(axis=1))])
+    lead = np.concatenate([np.zeros((npoly, 1), np.int64), np.cumsum(ks, axis=1)[:, :2]], 1)
+    verts = np.empty(int(off[-1]), dtype=np.int64)
+    for s in range(3):
+        verts[off[:-1] + lead[:, s]] = corners[:, s]
+        cnt = ks[:, s] - 1
+        q, j = cdt.ragged_arange(cnt)
+        e = eid[q, s]
+        fwd = corners[q, s] == e0[e]
+        verts[off[q] + lead[q, s] + 1 + j] = n + start[e] + np.where(fwd, j, cnt[q] - 1 - j)
+    sel_of = np.full(len(ps), -1, dtype=np.int64)
+    sel_of[sp] = np.arange(npoly)
+    lat, owner = _clear_lattice(lat, parent, corners, sel_of, CLEARANCE * cell)
+    pts = np.concatenate([fixed, lat])
+    pm = pts @ m.T
+    special = np.zeros(npoly, dtype=bool)
+    special[owner] = True
+    nv = np.diff(off)
+
+    def subset(group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q, j = cdt.ragged_arange(nv[group])
+        return verts[off[group][q] + j], np.concatenate([[0], np.cumsum(nv[group])])
+
+    plain = np.nonzero(~special)[0]
+    tri_a, own_a = cdt.triangulate_convex_polygons(pm, *subset(plain))
+    parts_t, parts_o = [tri_a], [sp[plain[own_a]]]
+    held = np.nonzero(special)[0]
+    if len(held):
+        local = np.full(npoly, -1, dtype=np.int64)
+        local[held] = np.arange(len(held))
+        tri_b, own_b, dropped = cdt.triangulate_polygons_with_points(
+            pm, *subset(held), len(fixed) + np.arange(len(lat)), local[owner])
+        if dropped.any():
+            log.warning("micro level %d: %d parent triangles triangulated without their "
+                        "interior points", level, int(dropped.sum()))
+        parts_t.append(tri_b)
+        parts_o.append(sp[held[own_b]])
+    simp = np.concatenate(parts_t)
+    par = np.concatenate(parts_o)
+    order = np.argsort(par, kind="stable")
+    simp, par = simp[order], par[order]
+    ptr = np.searchsorted(par, np.arange(len(ps) + 1))
+    # sub-segments of the parent edges (all of them child edges), those of the user lines
+    q, j = cdt.ragged_arange(k)
+    chain = [np.where(jj == 0, e0[q], np.where(jj == k[q], e1[q], n + start[q] + jj - 1))
+             for jj in (j, j + 1)]
+    segs = np.stack(chain, axis=1)
     ue = np.sort(parent.user_edges.astype(np.int64), axis=1)
-    user = np.isin(edges[:, 0] * n + edges[:, 1], _unique1d(ue[:, 0] * n + ue[:, 1]),
-                   assume_unique=True)
-    fixed, segs, must = _subdivide(pp, edges, m, cell, flags=user)
-    fixed, segs, must = _fix_corners(fixed, segs, must, edges, parent.simplices, m, cell)
-    pts, segs, must, tri, simp = _conform(fixed, segs, must, lat, m, level, 0.02 * cell)
-    return Triangulation(level, cell, pts, simp.astype(np.int32),
-                         segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
+    user = np.isin(ukeys, _unique1d(ue[:, 0] * n + ue[:, 1]), assume_unique=True)
+    log.debug("micro level %d: %d points (%d lattice), %d parents (%d with lattice points), "
+              "%d triangles", level, len(pts), len(lat), npoly, int(special.sum()), len(simp))
+    return Triangulation(level, cell, pts, simp.astype(np.int32), segs.astype(np.int32), m,
+                         None, segs[user[q]].astype(np.int32), parent=parent,
+                         parent_ptr=ptr)
 
 
 def furrow_triangulations(size: Size, params: MicroParams,
@@ -1014,8 +1079,7 @@ def micro_height(size: Size, params: MicroParams,
         if (ids_img < 0).any():  # not expected: fall back to a point location
             miss = np.nonzero(ids_img.ravel() < 0)[0]
             c = np.stack([miss % w + 0.5, miss // w + 0.5], axis=1)
-            _barycentric_transform(tri.delaunay)
-            ids_img.ravel()[miss] = np.maximum(tri.delaunay.find_simplex(c @ tri.metric.T), 0)
+            ids_img.ravel()[miss] = np.maximum(tri.locate(c), 0)
         for r0 in range(0, h, rows):
             r1 = min(h, r0 + rows)
             cnt = (r1 - r0) * w

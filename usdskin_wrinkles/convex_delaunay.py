@@ -1,0 +1,259 @@
+"""Delaunay triangulations of many convex polygons at once (pure numpy/scipy).
+
+The child levels of the micro hierarchy (paper §3.1.1, "Hierarchical structure") are a
+Delaunay triangulation *inside each parent triangle*: the parent's corners, the points
+that split its sides, and (rarely) lattice points inside it. A global qhull of all those
+points is slow (almost all of them are collinear on the parent edges) and only
+*conforming*; triangulating every parent on its own is exact (every parent sub-segment
+is an edge, by construction) and, vectorized over all parents, much faster:
+
+* :func:`triangulate_convex_polygons`: polygons with no interior point. The Delaunay
+  triangle on a polygon chord ``(v_i, v_j)`` has as apex the chain vertex ``v_k``
+  (``i < k < j``) that sees the chord under the largest angle (its circumcircle is the
+  only one through ``v_i, v_j`` and a chain vertex that holds no other chain vertex);
+  recursing on ``(i, k)`` and ``(k, j)`` from the closing side ``(v_{n-1}, v_0)`` gives the
+  whole triangulation. Every recursion depth is one vectorized round over all polygons.
+* :func:`triangulate_polygons_with_points`: polygons with interior points. Each polygon
+  is moved into a slot of its own, far from the others, and one qhull call triangulates
+  all of them; the triangles within one slot are that polygon's Delaunay triangles. A
+  slot whose triangles do not tile its polygon exactly (triangle count ``nb + 2·ni - 2``
+  and area) is redone with a qhull call of its own.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError
+
+log = logging.getLogger("usdskin_wrinkles.convex_delaunay")
+
+_TIE = 1e-9          # relative tolerance under which two apex angles count as equal
+
+
+def ragged_arange(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For ``counts`` ``(S,)``: the segment of every element and its position in it."""
+    tot = int(counts.sum())
+    seg = np.repeat(np.arange(len(counts)), counts)
+    start = np.cumsum(counts) - counts
+    return seg, np.arange(tot) - start[seg]
+
+
+def triangulate_convex_polygons(points: np.ndarray, verts: np.ndarray, offsets: np.ndarray
+                                ) -> tuple[np.ndarray, np.ndarray]:
+    """Delaunay triangulation of each convex polygon.
+
+    ``points`` ``(N, 2)`` float64 (metric frame: the Delaunay criterion is evaluated in
+    these coordinates); ``verts`` ``(V,)`` int, the polygons' vertices concatenated, each
+    polygon counter-clockwise (collinear vertices along a side allowed: they become
+    vertices of the triangulation); ``offsets`` ``(P+1,)``: polygon ``p`` is
+    ``verts[offsets[p]:offsets[p+1]]``. Returns ``simplices`` ``(T, 3)`` int64 indices
+    into ``points`` (counter-clockwise) and ``owner`` ``(T,)`` the polygon of each, with
+    ``T = Σ (n_p - 2)``. Cocircular ties go to the first chain vertex, so the result is
+    deterministic. Polygons of fewer than 3 vertices yield nothing.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    verts = np.asarray(verts, dtype=np.int64)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    n = np.diff(offsets)
+    vx = np.ascontiguousarray(pts[verts, 0])          # polygon vertex coordinates, flat
+    vy = np.ascontiguousarray(pts[verts, 1])
+    act = np.nonzero(n >= 3)[0]
+    gi = offsets[act]                                 # chord ends, flat vertex positions
+    gj = offsets[act] + n[act] - 1
+    out_t = []
+    while len(gi):
+        c = gj - gi - 1                               # apex candidates, >= 1
+        tot = int(c.sum())
+        start = np.cumsum(c) - c
+        rep = np.repeat(np.arange(len(c)), c)
+        gk = np.arange(tot) - np.repeat(start - gi - 1, c)
+        xk, yk = vx[gk], vy[gk]
+        ax = np.repeat(vx[gi], c) - xk
+        ay = np.repeat(vy[gi], c) - yk
+        bx = np.repeat(vx[gj], c) - xk
+        by = np.repeat(vy[gj], c) - yk
+        dot = ax * bx + ay * by
+        cross = bx * ay - by * ax                     # > 0: k on the inner side
+        norm = np.sqrt((ax * ax + ay * ay) * (bx * bx + by * by))
+        ok = cross > 1e-12 * norm
+        cot = np.divide(dot, cross, out=np.full(tot, np.inf), where=ok)
+        best = np.minimum.reduceat(cot, start)
+        lim = best + _TIE * (1.0 + np.abs(np.where(np.isfinite(best), best, 0.0)))
+        hit = np.flatnonzero(cot <= lim[rep])
+        k = gk[hit[np.searchsorted(hit, start)]]
+        out_t.append(np.stack([gi, k, gj], axis=1))
+        left = k - gi >= 2
+        right = gj - k >= 2
+        gi, gj = np.concatenate([gi[left], k[right]]), np.concatenate([k[left], gj[right]])
+    if not out_t:
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    flat = np.concatenate(out_t)
+    owner = np.searchsorted(offsets, flat[:, 0], side="right") - 1
+    return verts[flat], owner
+
+
+def signed_area2(pts: np.ndarray, simp: np.ndarray) -> np.ndarray:
+    a, b, c = pts[simp[:, 0]], pts[simp[:, 1]], pts[simp[:, 2]]
+    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+
+
+def polygon_area2(pts: np.ndarray, verts: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Twice the signed area of each polygon (shoelace)."""
+    n = np.diff(offsets)
+    seg, pos = ragged_arange(n)
+    nxt = offsets[seg] + (pos + 1) % n[seg]
+    p, q = pts[verts], pts[verts[nxt]]
+    return np.bincount(seg, p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0], minlength=len(n))
+
+
+def _qhull_local(xy: np.ndarray) -> np.ndarray | None:
+    try:
+        return Delaunay(xy, qhull_options="Qbb Qc Qz Q12").simplices.astype(np.int64)
+    except QhullError:
+        return None
+
+
+def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
+                                     offsets: np.ndarray, inner: np.ndarray,
+                                     inner_owner: np.ndarray
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Delaunay triangulation of each convex polygon together with points inside it.
+
+    ``points``, ``verts``, ``offsets`` as in :func:`triangulate_convex_polygons`;
+    ``inner`` ``(M,)`` indices of interior points (each strictly inside its polygon, clear
+    of its sides), ``inner_owner`` ``(M,)`` their polygon. Returns ``simplices`` ``(T, 3)``
+    (counter-clockwise, indices into ``points``), ``owner`` ``(T,)``, and a boolean ``(P,)``
+    marking polygons whose interior points had to be left out (qhull failed on them even
+    alone; they are triangulated without them).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    verts = np.asarray(verts, dtype=np.int64)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    inner = np.asarray(inner, dtype=np.int64)
+    inner_owner = np.asarray(inner_owner, dtype=np.int64)
+    npoly = len(offsets) - 1
+    nb = np.diff(offsets)
+    ni = np.bincount(inner_owner, minlength=npoly)
+    vseg, _ = ragged_arange(nb)
+    mem = np.concatenate([verts, inner])
+    slot = np.concatenate([vseg, inner_owner])
+    order = np.argsort(slot, kind="stable")
+    mem, slot = mem[order], slot[order]
+    xy = pts[mem]
+    lo = np.full((npoly, 2), np.inf)
+    hi = np.full((npoly, 2), -np.inf)
+    np.minimum.at(lo, slot, xy)
+    np.maximum.at(hi, slot, xy)
+    size = float(np.max(hi - lo)) if npoly else 1.0
+    pitch = 8.0 * max(size, 1e-9)
+    cols = max(1, int(np.ceil(np.sqrt(npoly))))
+    centre = np.stack([np.arange(npoly) % cols, np.arange(npoly) // cols], axis=1) * pitch
+    local = xy - 0.5 * (lo + hi)[slot] + centre[slot]
+    expect = nb + 2 * ni - 2
+    area = polygon_area2(pts, verts, offsets)
+    simp_l = _qhull_local(local) if len(local) >= 3 else None
+    good = np.zeros(npoly, dtype=bool)
+    parts_t, parts_p = [], []
+    if simp_l is not None:
+        s_slot = slot[simp_l]
+        same = (s_slot[:, 0] == s_slot[:, 1]) & (s_slot[:, 1] == s_slot[:, 2])
+        simp_l, own = simp_l[same], s_slot[same, 0]
+        tri = mem[simp_l]
+        a2 = signed_area2(pts, tri)
+        flat = np.abs(a2) <= 1e-9 * area[own]        # qhull's slivers along the sides
+        tri, own, a2 = tri[~flat], own[~flat], a2[~flat]
+        flip = a2 < 0
+        tri[flip] = tri[flip][:, [0, 2, 1]]
+        a2 = np.abs(a2)
+        cnt = np.bincount(own, minlength=npoly)
+        tot = np.bincount(own, a2, minlength=npoly)
+        good = (cnt == expect) & (np.abs(tot - area) <= 1e-9 * np.maximum(area, 1e-300))
+        keep = good[own]
+        parts_t.append(tri[keep])
+        parts_p.append(own[keep])
+    dropped = np.zeros(npoly, dtype=bool)
+    starts = np.searchsorted(slot, np.arange(npoly + 1))
+    for q in np.nonzero(~good)[0]:  # rare: slots disturbed by a neighbour, degenerate input
+        m = mem[starts[q]:starts[q + 1]]
+        s = _qhull_local(pts[m])
+        if s is not None:
+            tri = m[s]
+            a2 = signed_area2(pts, tri)
+            tri, a2 = tri[np.abs(a2) > 1e-9 * area[q]], a2[np.abs(a2) > 1e-9 * area[q]]
+            flip = a2 < 0
+            tri[flip] = tri[flip][:, [0, 2, 1]]
+            if len(tri) == expect[q] and abs(np.abs(a2).sum() - area[q]) <= 1e-9 * area[q]:
+                parts_t.append(tri)
+                parts_p.append(np.full(len(tri), q, dtype=np.int64))
+                continue
+        dropped[q] = True
+    if dropped.any():
+        log.debug("convex_delaunay: %d polygons triangulated without their interior points",
+                  int(dropped.sum()))
+        sub = np.nonzero(dropped)[0]
+        nsub = nb[sub]
+        soff = np.concatenate([[0], np.cumsum(nsub)])
+        seg, pos = ragged_arange(nsub)
+        t, p = triangulate_convex_polygons(pts, verts[offsets[sub][seg] + pos], soff)
+        parts_t.append(t)
+        parts_p.append(sub[p])
+    if not parts_t:
+        return np.zeros((0, 3), np.int64), np.zeros(0, np.int64), dropped
+    return np.concatenate(parts_t), np.concatenate(parts_p), dropped
+
+
+def locate_among(points: np.ndarray, simplices: np.ndarray, ptr: np.ndarray,
+                 group: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Point location among a few candidate triangles per query.
+
+    ``simplices`` ``(T, 3)`` sorted so that group ``g`` is ``simplices[ptr[g]:ptr[g+1]]``;
+    ``group`` ``(Q,)`` the group of each query point ``q`` ``(Q, 2)`` (``-1``: none).
+    Returns ``(Q,)`` int64: the simplex holding each point (the one it is deepest inside
+    when it lies on a shared edge or in none by rounding), ``-1`` where the group is
+    ``-1`` or empty.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    group = np.asarray(group, dtype=np.int64)
+    out = np.full(len(q), -1, dtype=np.int64)
+    valid = np.nonzero(group >= 0)[0]
+    g = group[valid]
+    c = ptr[g + 1] - ptr[g]
+    seg, pos = ragged_arange(c)
+    if len(seg) == 0:
+        return out
+    cand = ptr[g][seg] + pos
+    s = simplices[cand]
+    p = q[valid][seg]
+    a, b, cc = points[s[:, 0]], points[s[:, 1]], points[s[:, 2]]
+    d = signed_area2(points, s)
+    d = np.where(np.abs(d) > 0, d, 1e-300)
+
+    def edge(u, v):
+        return ((v[:, 0] - u[:, 0]) * (p[:, 1] - u[:, 1])
+                - (v[:, 1] - u[:, 1]) * (p[:, 0] - u[:, 0])) / d
+
+    score = np.minimum(np.minimum(edge(a, b), edge(b, cc)), edge(cc, a))
+    start = np.cumsum(c) - c
+    has = c > 0
+    best = np.full(len(c), -np.inf)
+    best[has] = np.maximum.reduceat(score, start[has])
+    hit = np.flatnonzero(score >= np.repeat(best, c))
+    first = hit[np.searchsorted(hit, start[has])]
+    out[valid[has]] = cand[first]
+    return out
+
+
+def barycentric(points: np.ndarray, simplices: np.ndarray, ids: np.ndarray,
+                q: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates ``(Q, 3)`` of ``q`` ``(Q, 2)`` in ``simplices[ids]``."""
+    s = simplices[ids]
+    a, b, c = points[s[:, 0]], points[s[:, 1]], points[s[:, 2]]
+    d = signed_area2(points, s)
+    d = np.where(np.abs(d) > 0, d, 1e-300)
+
+    def cr(u, v, w):
+        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0])
+
+    return np.stack([cr(q, b, c) / d, cr(a, q, c) / d, cr(a, b, q) / d], axis=1)
