@@ -151,10 +151,21 @@ def test_nonsquare_size():
 
 # ------------------------------------------------------------------ hierarchy (eq. 3)
 
-def test_alpha_zero_level_r_equals_level_r_minus_1():
-    p2 = MicroParams(levels=2, cell_size=32, alpha=0.0, seed=5)
+@pytest.mark.parametrize("seed", [5, 6])
+def test_alpha_zero_level_r_equals_level_r_minus_1(seed):
+    """Eq. 3 with α = 0: H(r) = H(r-1), bit for bit, except at texels within float32
+    rounding of a level-1 furrow, which either neighbouring triangle may hold (seed 6 at
+    256² has one): there the two values differ by less than the furrow's filtered depth."""
+    size = 256
+    p2 = MicroParams(levels=2, cell_size=32, alpha=0.0, seed=seed)
     p3 = replace(p2, levels=3)
-    assert np.array_equal(micro_height(SIZE, p2), micro_height(SIZE, p3))
+    h2, h3 = micro_height(size, p2), micro_height(size, p3)
+    tri1 = furrow_triangulations(size, p2)[0]
+    on_furrow = (barycentrics(tri1, texel_centres(size, size)).min(axis=1) < 1e-4)
+    on_furrow = on_furrow.reshape(size, size)
+    assert on_furrow.mean() < 1e-3
+    assert np.array_equal(h2[~on_furrow], h3[~on_furrow])
+    assert np.abs(h2 - h3).max() < 0.02 * p2.ridge_height
 
 
 def test_alpha_one_heights_vanish_on_finer_furrows():

@@ -901,38 +901,42 @@ def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 15) 
     its endpoints in vertex-index order, so two triangles sharing an edge compute
     identical bits and their spans meet exactly (half-open rule: no texel is lost or
     doubled). Triangles are processed in cache-sized chunks."""
-    out = np.full(h * w, -1, dtype=np.int32)
-    pts, simp = tri.points, tri.simplices
-    py = pts[:, 1][simp]
-    px = pts[:, 0][simp]
-
-    def lo3(a):  # elementwise (much faster than reductions along a length-3 axis)
-        return np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2])
-
-    def hi3(a):
-        return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
-
-    ymin, ymax = lo3(py), hi3(py)
-    cand = np.nonzero((ymax > 0) & (ymin < h) & (hi3(px) > 0) & (lo3(px) < w))[0]
+    xs, ys = np.ascontiguousarray(tri.points[:, 0]), np.ascontiguousarray(tri.points[:, 1])
+    v = [np.ascontiguousarray(tri.simplices[:, k]) for k in range(3)]
+    y = [ys[i] for i in v]
+    x = [xs[i] for i in v]
+    ymin = np.minimum(np.minimum(y[0], y[1]), y[2])
+    ymax = np.maximum(np.maximum(y[0], y[1]), y[2])
+    cand = np.nonzero((ymax > 0) & (ymin < h)
+                      & (np.maximum(np.maximum(x[0], x[1]), x[2]) > 0)
+                      & (np.minimum(np.minimum(x[0], x[1]), x[2]) < w))[0]
     if len(cand) == 0:
-        return out.reshape(h, w)
-    sv = simp[cand]
-    order = np.argsort(py[cand], axis=1, kind="stable")
-    top, mid, bot = (np.take_along_axis(sv, order[:, i:i + 1], axis=1)[:, 0] for i in range(3))
+        return np.full((h, w), -1, dtype=np.int32)
+    ymin, ymax = ymin[cand], ymax[cand]
+    # corners sorted by y (a stable sorting network: top, mid, bot)
+    c = [vk[cand] for vk in v]
+    cy = [yk[cand] for yk in y]
+    for i, j in ((0, 1), (1, 2), (0, 1)):
+        sw = cy[i] > cy[j]
+        c[i], c[j] = np.where(sw, c[j], c[i]), np.where(sw, c[i], c[j])
+        cy[i], cy[j] = np.where(sw, cy[j], cy[i]), np.where(sw, cy[i], cy[j])
+    top, mid, bot = c
 
     def line(i, j):
         a, b = np.minimum(i, j), np.maximum(i, j)
-        xa, ya = pts[a, 0], pts[a, 1]
+        xa, ya = xs[a], ys[a]
         with np.errstate(divide="ignore", invalid="ignore"):
-            slope = (pts[b, 0] - xa) / (pts[b, 1] - ya)
-        return xa, ya, np.where(np.isfinite(slope), slope, 0.0)
+            slope = (xs[b] - xa) / (ys[b] - ya)
+        slope = np.where(np.isfinite(slope), slope, 0.0)
+        return xa.astype(np.float32), ya.astype(np.float32), slope.astype(np.float32)
 
     long_, up, down = line(top, bot), line(top, mid), line(mid, bot)
-    r0 = np.clip(np.ceil(ymin[cand] - 0.5), 0, h).astype(np.int64)
-    r1 = np.clip(np.ceil(ymax[cand] - 0.5), 0, h).astype(np.int64)
+    r0 = np.clip(np.ceil(ymin - 0.5), 0, h).astype(np.int64)
+    r1 = np.clip(np.ceil(ymax - 0.5), 0, h).astype(np.int64)
     # rows with centre above the middle vertex (yc < y_mid) use the upper short edge
-    rm = np.clip(np.ceil(pts[mid, 1] - 0.5), r0, r1).astype(np.int64)
+    rm = np.clip(np.ceil(cy[1] - 0.5), r0, r1).astype(np.int64)
     tid = cand.astype(np.int32)
+    out = np.full(h * w, -1, dtype=np.int32)
     for c0 in range(0, len(cand), chunk):
         sl = slice(c0, c0 + chunk)
         for rs, re, short in ((r0[sl], rm[sl], up), (rm[sl], r1[sl], down)):
@@ -942,17 +946,18 @@ def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 15) 
                 continue
             first = np.cumsum(n) - n
             row = np.arange(tot) - np.repeat(first - rs, n)
-            yc = row + 0.5
+            yc = row.astype(np.float32)
+            yc += np.float32(0.5)
             xl = yc - np.repeat(long_[1][sl], n)
             xl *= np.repeat(long_[2][sl], n)
             xl += np.repeat(long_[0][sl], n)
-            xs = yc - np.repeat(short[1][sl], n)
-            xs *= np.repeat(short[2][sl], n)
-            xs += np.repeat(short[0][sl], n)
-            lo = np.minimum(xl, xs)
-            np.maximum(xl, xs, out=xl)
-            lo -= 0.5
-            xl -= 0.5
+            xr = yc - np.repeat(short[1][sl], n)
+            xr *= np.repeat(short[2][sl], n)
+            xr += np.repeat(short[0][sl], n)
+            lo = np.minimum(xl, xr)
+            np.maximum(xl, xr, out=xl)
+            lo -= np.float32(0.5)
+            xl -= np.float32(0.5)
             j0 = np.clip(np.ceil(lo), 0, w).astype(np.int64)
             ln = np.clip(np.ceil(xl), 0, w).astype(np.int64)
             ln -= j0
@@ -1019,7 +1024,6 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
         t = np.multiply(g[3 * k + 1], y)
         dk += t
         dk += g[3 * k + 2]
-        np.maximum(dk, np.float32(1e-4), out=dk)
         d.append(dk)
     if shape == "product":
         kk = d[0] * d[1]
@@ -1039,10 +1043,11 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
             half = np.float32(0.5) * gp + np.float32(1e-12)
             filt = np.where(diff >= half, diff, (diff * diff + half * half) / (2 * half))
             kk = np.float32(1.5) * (pair - filt)
-            np.maximum(kk, np.float32(0.0), out=kk)
         else:
             kk = np.float32(3.0) * bmin
-    np.minimum(kk, np.float32(1.0), out=kk)
+    # the distances are exact only up to float32 rounding (a texel on an edge may get
+    # a neighbour's triangle and a distance of -1e-4): K is clipped to [0, 1]
+    np.clip(kk, np.float32(0.0), np.float32(1.0), out=kk)
     f = kk if n == 1.0 else np.power(kk, np.float32(n), out=kk)
     if antialias:
         # the furrow profile model needs the triangle to be wider than the texel:
@@ -1050,6 +1055,7 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
         # offset row pushes the distance far beyond the filter's reach)
         dmin = np.minimum(d[0], d[1], out=d[0])
         np.minimum(dmin, d[2], out=dmin)
+        np.maximum(dmin, np.float32(1e-4), out=dmin)
         dmin += g[9]
         f *= _box_gain(dmin, n)
         np.minimum(f, np.float32(1.0), out=f)
@@ -1067,36 +1073,48 @@ def micro_height(size: Size, params: MicroParams,
     check_micro_params(params, size)
     w, h = parse_size(size)
     tris = triangulations or furrow_triangulations((w, h), params, constraints, tileable)
+    for child, par in zip(tris[1:], tris, strict=False):
+        if child.parent is not par:
+            raise ValueError("triangulations must be one furrow_triangulations() hierarchy")
     n = float(params.exponent)
     alpha = np.float32(params.alpha)
+    ridge = np.float32(params.ridge_height)
+    tables = [_level_table(tri, params.shape) for tri in tris]
+    # every texel's triangle at the finest level; the coarser ones are its ancestors (a
+    # child triangle lies inside its parent), so one scan conversion serves all levels
+    # and each texel's triangles nest exactly
+    finest = tris[-1]
+    ids_img = triangle_id_image(finest, w, h)
+    if (ids_img < 0).any():  # not expected: fall back to a point location
+        miss = np.nonzero(ids_img.ravel() < 0)[0]
+        c = np.stack([miss % w + 0.5, miss // w + 0.5], axis=1)
+        ids_img.ravel()[miss] = np.maximum(finest.locate(c), 0)
+    up = [np.repeat(np.arange(len(par.simplices), dtype=np.int32), np.diff(child.parent_ptr))
+          for child, par in zip(tris[1:], tris, strict=False)]
     out = np.empty((h, w), dtype=np.float32)
     rows = max(1, min(h, _ROWS_TARGET // w))
     xs = np.tile(np.arange(w, dtype=np.float32) + np.float32(0.5), rows)
-    total = len(tris) * h
-    for li, tri in enumerate(tris):
-        table = _level_table(tri, params.shape)
-        ids_img = triangle_id_image(tri, w, h)
-        if (ids_img < 0).any():  # not expected: fall back to a point location
-            miss = np.nonzero(ids_img.ravel() < 0)[0]
-            c = np.stack([miss % w + 0.5, miss // w + 0.5], axis=1)
-            ids_img.ravel()[miss] = np.maximum(tri.locate(c), 0)
-        for r0 in range(0, h, rows):
-            r1 = min(h, r0 + rows)
-            cnt = (r1 - r0) * w
-            ids = ids_img[r0:r1].ravel()
-            x = xs[:cnt]
-            y = np.repeat(np.arange(r0, r1, dtype=np.float32) + np.float32(0.5), w)
-            f = _level_factor(np.take(table, ids, axis=1), x, y, params.shape, n, antialias)
-            blk = out[r0:r1].reshape(-1)
-            if li == 0:
-                np.multiply(f, np.float32(params.ridge_height), out=blk)
-            else:  # eq. 3: H_r = H_{r-1} (1 - α (1 - f_r))
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        cnt = (r1 - r0) * w
+        ids = ids_img[r0:r1].ravel()
+        x = xs[:cnt]
+        y = np.repeat(np.arange(r0, r1, dtype=np.float32) + np.float32(0.5), w)
+        blk = out[r0:r1].reshape(-1)
+        for li in range(len(tris) - 1, -1, -1):
+            f = _level_factor(np.take(tables[li], ids, axis=1), x, y, params.shape, n,
+                              antialias)
+            if li > 0:  # eq. 3: H_r = H_{r-1} (1 - α (1 - f_r)), one factor per level
                 f *= alpha
                 f += np.float32(1.0) - alpha
+                ids = up[li - 1][ids]
+            if li == len(tris) - 1:
+                blk[:] = f
+            else:
                 blk *= f
-            if progress is not None:
-                progress((li * h + r1) / total)
-        del ids_img
+        blk *= ridge
+        if progress is not None:
+            progress(r1 / h)
     np.clip(out, 0.0, np.float32(params.ridge_height), out=out)
     return out
 
