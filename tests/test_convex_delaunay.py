@@ -14,14 +14,13 @@ import pytest
 from scipy.spatial import Delaunay
 
 from usdskin_wrinkles.convex_delaunay import (
-    barycentric,
-    locate_among,
     polygon_area2,
     ragged_arange,
     signed_area2,
     triangulate_convex_polygons,
     triangulate_polygons_with_points,
 )
+from usdskin_wrinkles.point_location import barycentric, locate_among
 
 INCIRCLE_TOL = 1e-9      # relative to the determinant's magnitude bound
 

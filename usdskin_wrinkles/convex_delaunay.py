@@ -13,11 +13,12 @@ is an edge, by construction) and, vectorized over all parents, much faster:
   only one through ``v_i, v_j`` and a chain vertex that holds no other chain vertex);
   recursing on ``(i, k)`` and ``(k, j)`` from the closing side ``(v_{n-1}, v_0)`` gives the
   whole triangulation. Every recursion depth is one vectorized round over all polygons.
-* :func:`triangulate_polygons_with_points`: polygons with interior points. Each polygon
-  is moved into a slot of its own, far from the others, and one qhull call triangulates
-  all of them; the triangles within one slot are that polygon's Delaunay triangles. A
-  slot whose triangles do not tile its polygon exactly (triangle count ``nb + 2·ni - 2``
-  and area) is redone with a qhull call of its own.
+* :func:`triangulate_polygons_with_points`: polygons with interior points. One qhull
+  call triangulates all their points in place; a triangle whose three vertices belong to
+  one polygon is that polygon's (its circumcircle holds no point at all, so it is one of
+  the polygon's own Delaunay triangles). A polygon whose triangles do not tile it
+  exactly (triangle count ``nb + 2·ni - 2`` and area), because a neighbour's point lies
+  in one of its circumcircles, is redone with a qhull call of its own.
 """
 
 from __future__ import annotations
@@ -108,11 +109,23 @@ def polygon_area2(pts: np.ndarray, verts: np.ndarray, offsets: np.ndarray) -> np
     return np.bincount(seg, p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0], minlength=len(n))
 
 
+def _has(sorted_keys: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Boolean ``(Q,)``: which of ``q`` occur in ``sorted_keys``."""
+    pos = np.minimum(np.searchsorted(sorted_keys, q), max(len(sorted_keys) - 1, 0))
+    return (sorted_keys[pos] == q) if len(sorted_keys) else np.zeros(len(q), dtype=bool)
+
+
 def _qhull_local(xy: np.ndarray) -> np.ndarray | None:
+    """Delaunay simplices of ``xy`` ``(N, 2)`` (indices into it), ``None`` if qhull fails.
+    qhull runs faster on spatially coherent input: the points go in row-band order. The
+    options are scipy's 2-D defaults plus ``Q5`` (skip the final outer-plane check)."""
+    band = max(float(np.ptp(xy[:, 1])) / 256.0, 1e-9) if len(xy) else 1.0
+    order = np.lexsort((xy[:, 0], np.floor(xy[:, 1] / band)))
     try:
-        return Delaunay(xy, qhull_options="Qbb Qc Qz Q12").simplices.astype(np.int64)
+        simp = Delaunay(xy[order], qhull_options="Qbb Qc Qz Q12 Q5").simplices
     except QhullError:
         return None
+    return order[simp]
 
 
 def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
@@ -141,29 +154,29 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
     slot = np.concatenate([vseg, inner_owner])
     order = np.argsort(slot, kind="stable")
     mem, slot = mem[order], slot[order]
-    xy = pts[mem]
-    lo = np.full((npoly, 2), np.inf)
-    hi = np.full((npoly, 2), -np.inf)
-    np.minimum.at(lo, slot, xy)
-    np.maximum.at(hi, slot, xy)
-    size = float(np.max(hi - lo)) if npoly else 1.0
-    pitch = 8.0 * max(size, 1e-9)
-    cols = max(1, int(np.ceil(np.sqrt(npoly))))
-    centre = np.stack([np.arange(npoly) % cols, np.arange(npoly) // cols], axis=1) * pitch
-    local = xy - 0.5 * (lo + hi)[slot] + centre[slot]
     expect = nb + 2 * ni - 2
     area = polygon_area2(pts, verts, offsets)
-    simp_l = _qhull_local(local) if len(local) >= 3 else None
+    # one qhull of all their points in place; a triangle belongs to the polygon that has
+    # all three of its vertices (two polygons share at most one side, and three points
+    # of one side are collinear), the others (across gaps between the polygons) go
+    member = np.sort(mem * npoly + slot)
+    uniq = np.unique(mem)
+    simp_l = _qhull_local(pts[uniq]) if len(uniq) >= 3 else None
     good = np.zeros(npoly, dtype=bool)
     parts_t, parts_p = [], []
     if simp_l is not None:
-        s_slot = slot[simp_l]
-        same = (s_slot[:, 0] == s_slot[:, 1]) & (s_slot[:, 1] == s_slot[:, 2])
-        simp_l, own = simp_l[same], s_slot[same, 0]
-        tri = mem[simp_l]
+        tri = uniq[simp_l]
         a2 = signed_area2(pts, tri)
-        flat = np.abs(a2) <= 1e-9 * area[own]        # qhull's slivers along the sides
-        tri, own, a2 = tri[~flat], own[~flat], a2[~flat]
+        span2 = np.max([((pts[tri[:, i]] - pts[tri[:, (i + 1) % 3]]) ** 2).sum(axis=1)
+                        for i in range(3)], axis=0)
+        tri, a2 = tri[np.abs(a2) > 1e-10 * span2], a2[np.abs(a2) > 1e-10 * span2]
+        first = np.searchsorted(member, tri[:, 0] * npoly)
+        cnt = np.searchsorted(member, (tri[:, 0] + 1) * npoly) - first
+        t_of, pos = ragged_arange(cnt)
+        cand = member[first[t_of] + pos] - tri[t_of, 0] * npoly
+        ok = _has(member, tri[t_of, 1] * npoly + cand) & _has(member, tri[t_of, 2] * npoly + cand)
+        t_of, own = t_of[ok], cand[ok]
+        tri, a2 = tri[t_of], a2[t_of]
         flip = a2 < 0
         tri[flip] = tri[flip][:, [0, 2, 1]]
         a2 = np.abs(a2)
@@ -175,7 +188,7 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
         parts_p.append(own[keep])
     dropped = np.zeros(npoly, dtype=bool)
     starts = np.searchsorted(slot, np.arange(npoly + 1))
-    for q in np.nonzero(~good)[0]:  # rare: slots disturbed by a neighbour, degenerate input
+    for q in np.nonzero(~good)[0]:  # rare: a neighbour's point in a circumcircle, degenerate input
         m = mem[starts[q]:starts[q + 1]]
         s = _qhull_local(pts[m])
         if s is not None:
@@ -202,58 +215,3 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
     if not parts_t:
         return np.zeros((0, 3), np.int64), np.zeros(0, np.int64), dropped
     return np.concatenate(parts_t), np.concatenate(parts_p), dropped
-
-
-def locate_among(points: np.ndarray, simplices: np.ndarray, ptr: np.ndarray,
-                 group: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Point location among a few candidate triangles per query.
-
-    ``simplices`` ``(T, 3)`` sorted so that group ``g`` is ``simplices[ptr[g]:ptr[g+1]]``;
-    ``group`` ``(Q,)`` the group of each query point ``q`` ``(Q, 2)`` (``-1``: none).
-    Returns ``(Q,)`` int64: the simplex holding each point (the one it is deepest inside
-    when it lies on a shared edge or in none by rounding), ``-1`` where the group is
-    ``-1`` or empty.
-    """
-    q = np.asarray(q, dtype=np.float64)
-    group = np.asarray(group, dtype=np.int64)
-    out = np.full(len(q), -1, dtype=np.int64)
-    valid = np.nonzero(group >= 0)[0]
-    g = group[valid]
-    c = ptr[g + 1] - ptr[g]
-    seg, pos = ragged_arange(c)
-    if len(seg) == 0:
-        return out
-    cand = ptr[g][seg] + pos
-    s = simplices[cand]
-    p = q[valid][seg]
-    a, b, cc = points[s[:, 0]], points[s[:, 1]], points[s[:, 2]]
-    d = signed_area2(points, s)
-    d = np.where(np.abs(d) > 0, d, 1e-300)
-
-    def edge(u, v):
-        return ((v[:, 0] - u[:, 0]) * (p[:, 1] - u[:, 1])
-                - (v[:, 1] - u[:, 1]) * (p[:, 0] - u[:, 0])) / d
-
-    score = np.minimum(np.minimum(edge(a, b), edge(b, cc)), edge(cc, a))
-    start = np.cumsum(c) - c
-    has = c > 0
-    best = np.full(len(c), -np.inf)
-    best[has] = np.maximum.reduceat(score, start[has])
-    hit = np.flatnonzero(score >= np.repeat(best, c))
-    first = hit[np.searchsorted(hit, start[has])]
-    out[valid[has]] = cand[first]
-    return out
-
-
-def barycentric(points: np.ndarray, simplices: np.ndarray, ids: np.ndarray,
-                q: np.ndarray) -> np.ndarray:
-    """Barycentric coordinates ``(Q, 3)`` of ``q`` ``(Q, 2)`` in ``simplices[ids]``."""
-    s = simplices[ids]
-    a, b, c = points[s[:, 0]], points[s[:, 1]], points[s[:, 2]]
-    d = signed_area2(points, s)
-    d = np.where(np.abs(d) > 0, d, 1e-300)
-
-    def cr(u, v, w):
-        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0])
-
-    return np.stack([cr(q, b, c) / d, cr(a, q, c) / d, cr(a, b, q) / d], axis=1)

@@ -71,6 +71,7 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from . import convex_delaunay as cdt
+from .point_location import locate_among
 
 log = logging.getLogger("usdskin_wrinkles.micro")
 
@@ -161,8 +162,8 @@ class Triangulation:
         if self.parent is None:
             _barycentric_transform(self.delaunay)
             return self.delaunay.find_simplex(q @ self.metric.T).astype(np.int64)
-        return cdt.locate_among(self.points, self.simplices.astype(np.int64),
-                                self.parent_ptr, self.parent.locate(q), q)
+        return locate_among(self.points, self.simplices.astype(np.int64), self.parent_ptr,
+                            self.parent.locate(q), q)
 
     def edges(self) -> np.ndarray:
         """Unique undirected edges ``(E, 2)`` int64, smaller index first."""
@@ -704,15 +705,20 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
 
 
 def _clear_lattice(lat: np.ndarray, parent: Triangulation, corners: np.ndarray,
-                   sel_of: np.ndarray, clear: float) -> tuple[np.ndarray, np.ndarray]:
-    """Lattice points ``lat`` ``(L, 2)`` (pixels) lying in a selected parent triangle and at
-    least ``clear`` (metric) from each of its edges, and that parent (index into
-    ``corners`` ``(P, 3)``, counter-clockwise; ``sel_of`` maps parent simplices to it).
+                   clear: float, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lattice points ``lat`` ``(L, 2)`` (pixels) that lie in a parent triangle
+    ``corners`` ``(P, 3)`` (indices into ``parent.points``, counter-clockwise in the metric
+    frame) at least ``clear`` (metric) from each of its edges, and that parent (row of
+    ``corners``). Returns the points ``(M, 2)`` and their parents ``(M,)``.
 
-    Such a point lies in the parent's inner offset triangle, which exists only where the
-    inradius ``r`` exceeds ``clear`` and lies within ``(r - clear)/r`` times the largest
-    incentre-vertex distance of the incentre: only the points that near some incentre
-    are located (the rest, most of them, are next to parent edges)."""
+    Such a point lies in the parent's inner offset triangle (the parent shrunk about its
+    incentre by ``(r - clear)/r``, ``r`` its inradius), which exists only where
+    ``r > clear``. The lattice points are bucketed on a grid of side ``cell`` (metric) and
+    every inner triangle tests the points of the buckets its bounding box meets, so no
+    point location is needed."""
+    none = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+    if len(lat) == 0 or len(corners) == 0:
+        return none
     pm = parent.points @ parent.metric.T
     a, b, c = pm[corners[:, 0]], pm[corners[:, 1]], pm[corners[:, 2]]
     la = np.linalg.norm(c - b, axis=1)
@@ -722,27 +728,43 @@ def _clear_lattice(lat: np.ndarray, parent: Triangulation, corners: np.ndarray,
     r_in = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
             - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / per
     cand = np.nonzero(r_in > clear)[0]
-    none = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-    if len(cand) == 0 or len(lat) == 0:
+    if len(cand) == 0:
         return none
     inc = (a[cand] * la[cand, None] + b[cand] * lb[cand, None]
            + c[cand] * lc[cand, None]) / per[cand, None]
-    far = np.max([((v[cand] - inc) ** 2).sum(axis=1) for v in (a, b, c)], axis=0)
-    reach = float(np.max((r_in[cand] - clear) / r_in[cand] * np.sqrt(far)))
+    s = ((r_in[cand] - clear) / r_in[cand])[:, None]
+    inner = [inc + s * (v[cand] - inc) for v in (a, b, c)]
+    lo = np.minimum(np.minimum(inner[0], inner[1]), inner[2])
+    hi = np.maximum(np.maximum(inner[0], inner[1]), inner[2])
+    # buckets of the lattice points (metric frame)
     lm = lat @ parent.metric.T
-    d, _ = cKDTree(inc).query(lm, distance_upper_bound=reach + 1e-9)
-    near = np.nonzero(np.isfinite(d))[0]
-    loc = parent.locate(lat[near])
-    own = np.where(loc >= 0, sel_of[np.maximum(loc, 0)], -1)
-    near, own = near[own >= 0], own[own >= 0]
-    q = lm[near]
-    dist = np.full(len(q), np.inf)
-    for u, v in ((a, b), (b, c), (c, a)):
-        e = v[own] - u[own]
-        cr = e[:, 0] * (q[:, 1] - u[own, 1]) - e[:, 1] * (q[:, 0] - u[own, 0])
-        np.minimum(dist, cr / np.maximum(np.linalg.norm(e, axis=1), 1e-300), out=dist)
-    ok = dist > clear
-    return lat[near[ok]], own[ok]
+    origin = lm.min(axis=0)
+    g = np.floor((lm - origin) / cell).astype(np.int64)
+    nxg = int(g[:, 0].max()) + 1
+    nbk = nxg * (int(g[:, 1].max()) + 1)
+    key = g[:, 1] * nxg + g[:, 0]
+    order = np.argsort(key, kind="stable")
+    ptr = np.searchsorted(key[order], np.arange(nbk + 1))
+    # (candidate, bucket) pairs over each inner triangle's bounding box, then its points
+    glo = np.floor((lo - origin) / cell).astype(np.int64)
+    ghi = np.floor((hi - origin) / cell).astype(np.int64)
+    glo = np.maximum(glo, 0)
+    ghi = np.minimum(ghi, [nxg - 1, nbk // nxg - 1])
+    nx = np.maximum(ghi[:, 0] - glo[:, 0] + 1, 0)
+    ny = np.maximum(ghi[:, 1] - glo[:, 1] + 1, 0)
+    ci, pos = cdt.ragged_arange(nx * ny)
+    bk = (glo[ci, 1] + pos // nx[ci]) * nxg + glo[ci, 0] + pos % nx[ci]
+    n_in = ptr[bk + 1] - ptr[bk]
+    pair, j = cdt.ragged_arange(n_in)
+    pt = order[ptr[bk[pair]] + j]
+    own = ci[pair]
+    q = lm[pt]
+    inside = np.ones(len(pt), dtype=bool)
+    for u, v in ((0, 1), (1, 2), (2, 0)):
+        e = inner[v][own] - inner[u][own]
+        d = q - inner[u][own]
+        inside &= e[:, 0] * d[:, 1] - e[:, 1] * d[:, 0] > 0
+    return lat[pt[inside]], cand[own[inside]]
 
 
 def _child_level(parent: Triangulation, level: int, w: int, h: int, params: MicroParams,
@@ -801,9 +823,7 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
         e = eid[q, s]
         fwd = corners[q, s] == e0[e]
         verts[off[q] + lead[q, s] + 1 + j] = n + start[e] + np.where(fwd, j, cnt[q] - 1 - j)
-    sel_of = np.full(len(ps), -1, dtype=np.int64)
-    sel_of[sp] = np.arange(npoly)
-    lat, owner = _clear_lattice(lat, parent, corners, sel_of, CLEARANCE * cell)
+    lat, owner = _clear_lattice(lat, parent, corners, CLEARANCE * cell, cell)
     pts = np.concatenate([fixed, lat])
     pm = pts @ m.T
     special = np.zeros(npoly, dtype=bool)
