@@ -31,27 +31,31 @@ Method (all in pixel coordinates ``x = s·W``, ``y = (1-t)·H``, see docs/archit
   metric frame) is below ``minAngle`` have the jitter of their vertices halved, and the
   lattice is re-triangulated, until none is left (after 6 rounds the jitter of offending
   vertices is set to 0: the bare lattice has 60° angles). ``minAngle`` must be < 60°.
-* **Constraints / hierarchy (conforming Delaunay).** scipy has no constrained Delaunay, so
-  constraint polylines (and, at levels ≥ 2, every parent edge) are split into
-  sub-segments no longer than the level's cell, lattice points closer than
-  ``0.55·cell`` to a constraint are removed, and at every parent corner where the first
-  sample of one edge would lie in the diametral circle of the other edge's first
-  sub-segment, that sub-segment is split to make the pair isosceles (concentric shells).
-  A constraint-polyline sub-segment that Delaunay still does not produce is split at its
-  midpoint, repeatedly, until every one is an edge: each polyline vertex is a
-  triangulation vertex and each of its segments a chain of collinear edges at every
-  level, so the constraint lines are furrows (height 0, the minimum) everywhere. Parent
-  edges get no such extra rounds (each costs a full Delaunay): ≈0.1 % of their
-  sub-segments, next to parent vertices, are not child edges; eq. 3 still makes the
-  height vanish on every parent furrow.
+* **Constraints (level 1, conforming Delaunay).** scipy has no constrained Delaunay, so
+  constraint polylines are split into sub-segments no longer than the cell, lattice
+  points closer than ``0.55·cell`` to them are removed, and a sub-segment that Delaunay
+  still does not produce is split at its midpoint, repeatedly, until every one is an
+  edge: each polyline vertex is a triangulation vertex and each of its segments a chain
+  of collinear edges, so the constraint lines are furrows (height 0, the minimum).
+* **Hierarchy (levels ≥ 2, a Delaunay triangulation inside each parent).** Every parent
+  edge is split into ``k`` equal sub-segments no longer than the level's cell; lattice
+  points of the level survive where they lie inside a parent at least ``0.55·cell`` from
+  its edges. Each parent triangle that overlaps the image is then the convex polygon of
+  its corners and side points (plus, rarely at ``levelRatio 0.5``, those interior points)
+  and is triangulated on its own (:mod:`.convex_delaunay`: a vectorized recursion over
+  all polygons, one qhull call for the few with interior points). So every parent edge,
+  and every constraint polyline, is a chain of child edges exactly, at every level.
 * **Tiling.** With ``tileable=True`` the lattice is made periodic (its basis is rounded so
   that the tile periods are lattice vectors) and points are replicated across the borders,
   so the pattern wraps seamlessly.
-* **Evaluation.** Per level, triangles are scan-converted into a triangle-id image
-  (vectorized span filling, each triangle split at its middle vertex, exact shared-edge
-  rule, no texel is lost or doubled), and every texel's distances to its triangle's
-  three edges come from per-triangle linear forms, gathered and evaluated in float32
-  blocks of 32 k texels (they stay in the CPU cache).
+* **Evaluation.** The finest level's triangles are scan-converted into a triangle-id
+  image (vectorized span filling, each triangle split at its middle vertex, exact
+  shared-edge rule: no texel is lost or doubled); a texel's triangle at every coarser
+  level is the ancestor of that one (a child lies inside its parent), so the texel's
+  triangles nest exactly and one scan conversion serves all levels. Every texel's
+  distances to its triangles' edges come from per-triangle linear forms, gathered and
+  evaluated for all levels at once in float32 blocks of 32 k texels (they stay in the
+  CPU cache).
 * **Filtering.** Furrows are V-shaped kinks (with infinite slope when ``n < 1``) that
   point sampling aliases. Near an edge ``f ≈ c·d**n`` in the distance ``d`` (texels) to the
   nearest furrow; the texel value is the analytic box filter of that profile across the
@@ -133,14 +137,16 @@ class Triangulation:
     """One level of the furrow pattern.
 
     ``points`` ``(N, 2)`` float64 pixel coordinates (for tileable patterns including the
-    copies replicated across the borders); ``simplices`` ``(T, 3)`` int32 indices;
-    ``constraint_edges`` ``(E, 2)`` int32 index pairs: sub-segments of the constraint
-    polylines and, at level ≥ 2, of the parent edges that are edges of ``simplices``
-    (all of the polylines', all but ≈0.1 % of the parent edges'); ``user_edges`` the
-    subset on the constraint polylines. ``metric`` ``(2, 2)`` maps pixel to metric
-    coordinates (``p @ metric.T``). ``delaunay`` is scipy's triangulation of the metric
-    points (in another point order): its simplex ``k`` is ``simplices[k]``, so
-    ``delaunay.find_simplex(q @ metric.T)`` indexes ``simplices``.
+    copies replicated across the borders; at level ≥ 2 also the parent's points, not all
+    of them used); ``simplices`` ``(T, 3)`` int32 indices; ``constraint_edges`` ``(E, 2)``
+    int32 index pairs, all edges of ``simplices``: the sub-segments of the constraint
+    polylines and, at level ≥ 2, of the parent edges; ``user_edges`` the subset on the
+    constraint polylines. ``metric`` ``(2, 2)`` maps pixel to metric coordinates
+    (``p @ metric.T``). Level 1: ``delaunay`` is scipy's triangulation of the metric
+    points (in another point order; its simplex ``k`` is ``simplices[k]``). Level ≥ 2:
+    ``parent`` is the level above and the children of parent simplex ``p`` are
+    ``simplices[parent_ptr[p]:parent_ptr[p+1]]`` (parents away from the image have none).
+    :meth:`locate` finds the simplex of pixel points at any level.
     """
 
     level: int
@@ -920,7 +926,9 @@ def triangle_id_image(tri: Triangulation, w: int, h: int, chunk: int = 1 << 15) 
     edge and one short edge; every edge's line ``x(y) = x_a + (y - y_a)·slope`` comes from
     its endpoints in vertex-index order, so two triangles sharing an edge compute
     identical bits and their spans meet exactly (half-open rule: no texel is lost or
-    doubled). Triangles are processed in cache-sized chunks."""
+    doubled). The span ends are computed in float32 (like the evaluation): a texel centre
+    within ≈3·10⁻⁴ texel of an edge may go to either neighbour. Triangles are processed
+    in cache-sized chunks."""
     xs, ys = np.ascontiguousarray(tri.points[:, 0]), np.ascontiguousarray(tri.points[:, 1])
     v = [np.ascontiguousarray(tri.simplices[:, k]) for k in range(3)]
     y = [ys[i] for i in v]
