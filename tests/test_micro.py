@@ -221,6 +221,52 @@ def test_finer_levels_nest_inside_parent_triangles():
             assert np.array_equal(locate_brute(parent, qk)[0], s_cen)
 
 
+def incircle(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Incircle determinant of ``d`` against counter-clockwise ``(a, b, c)``, relative to
+    its magnitude bound: > 0 strictly inside the circumcircle."""
+    m = np.stack([a - d, b - d, c - d], axis=1)
+    m = np.concatenate([m, (m ** 2).sum(axis=2, keepdims=True)], axis=2)
+    return np.linalg.det(m) / np.maximum(np.abs(m).max(axis=(1, 2)) ** 4, 1e-300)
+
+
+@pytest.mark.parametrize("ratio", [0.5, 0.3])
+def test_child_levels_are_delaunay_inside_each_parent(ratio):
+    """Paper §3.1.1: level r+1 is a Delaunay triangulation of the inside of each level-r
+    triangle. Every child triangle lies in the parent it is filed under (brute-force
+    location of its centroid), the children of a parent tile it (areas), and no point of
+    that parent's child triangulation lies inside a child's circumcircle."""
+    size = 160
+    p = MicroParams(levels=3, cell_size=40, level_ratio=ratio, seed=21)
+    tris = furrow_triangulations(size, p)
+    for parent, child in zip(tris, tris[1:], strict=False):
+        m = child.metric
+        pm = child.points @ m.T
+        owner = np.repeat(np.arange(len(parent.simplices)), np.diff(child.parent_ptr))
+        cen = child.points[child.simplices].mean(axis=1)
+        assert np.array_equal(locate_brute(parent, cen)[0], owner)
+        s = child.simplices.astype(np.int64)
+        a, b, c = pm[s[:, 0]], pm[s[:, 1]], pm[s[:, 2]]
+        area = 0.5 * ((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0])
+        pp = parent.points[parent.simplices] @ m.T
+        parea = 0.5 * np.abs((pp[:, 1] - pp[:, 0])[:, 0] * (pp[:, 2] - pp[:, 0])[:, 1]
+                             - (pp[:, 1] - pp[:, 0])[:, 1] * (pp[:, 2] - pp[:, 0])[:, 0])
+        has = np.diff(child.parent_ptr) > 0
+        tiled = np.bincount(owner, np.abs(area), minlength=len(parent.simplices))
+        assert np.allclose(tiled[has], parea[has], rtol=1e-9)
+        ccw = np.where(area[:, None] > 0, s, s[:, [0, 2, 1]])
+        # every (triangle, vertex of a sibling) pair
+        lo, hi = child.parent_ptr[owner], child.parent_ptr[owner + 1]
+        cnt = hi - lo
+        t = np.repeat(np.arange(len(s)), cnt)
+        sib = np.repeat(lo, cnt) + np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        for k in range(3):
+            v = s[sib, k]
+            other = np.all(ccw[t] != v[:, None], axis=1)
+            det = incircle(pm[ccw[t[other], 0]], pm[ccw[t[other], 1]], pm[ccw[t[other], 2]],
+                           pm[v[other]])
+            assert det.max() < 1e-9, f"level {child.level}: a sibling vertex in a circumcircle"
+
+
 def test_locate_matches_brute_force():
     """``Triangulation.locate`` (scipy at level 1, parent then children below) finds the
     triangle that holds each point at every level."""
