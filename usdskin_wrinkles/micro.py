@@ -399,107 +399,34 @@ def _missing(segs: np.ndarray, simp: np.ndarray, n: int) -> np.ndarray:
     return keys[pos] != q
 
 
-def _split_segments(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray,
-                    which: np.ndarray, parts: int = 2
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split ``segs[which]`` into ``parts`` equal pieces (new points appended to
-    ``fixed``); ``flags`` follow their segments."""
+def _split_segments(fixed: np.ndarray, segs: np.ndarray, which: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Split ``segs[which]`` at their midpoints (new points appended to ``fixed``)."""
     bad = segs[which]
-    a, b = fixed[bad[:, 0]], fixed[bad[:, 1]]
-    t = np.arange(1, parts) / parts
-    mid = (a[:, None] + t[None, :, None] * (b - a)[:, None]).reshape(-1, 2)
-    idx = (len(fixed) + np.arange(len(mid))).reshape(len(bad), parts - 1)
-    chain = np.concatenate([bad[:, :1], idx, bad[:, 1:]], axis=1)
-    pieces = np.stack([chain[:, :-1], chain[:, 1:]], axis=2).reshape(-1, 2)
-    return (np.concatenate([fixed, mid]), np.concatenate([segs[~which], pieces]),
-            np.concatenate([flags[~which], np.repeat(flags[which], parts)]))
+    mid = 0.5 * (fixed[bad[:, 0]] + fixed[bad[:, 1]])
+    idx = len(fixed) + np.arange(len(bad))
+    pieces = np.concatenate([np.stack([bad[:, 0], idx], 1), np.stack([idx, bad[:, 1]], 1)])
+    return np.concatenate([fixed, mid]), np.concatenate([segs[~which], pieces])
 
 
-def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float,
-               graded: bool = False, flags: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split each edge ``(E, 2)`` (indices into ``fixed``) into sub-segments no longer
-    than ``h`` (metric length). Returns the points (``fixed`` first), the sub-segments and
-    their ``flags`` (each sub-segment inherits its edge's flag; default True).
-
-    ``graded``: the first sub-segment at every vertex has the same length ``δ_v`` on all
-    edges incident to it (``δ_v = min(0.45·h, shortest incident edge / 3)``), so samples
-    of two edges meeting at ``v`` form isosceles pairs and never lie in each other's
-    diametral circles (the "concentric shells" of conforming Delaunay); the middle part
-    is split uniformly.
-    """
-    if flags is None:
-        flags = np.ones(len(edges), dtype=bool)
+def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Split each edge ``(E, 2)`` (indices into ``fixed``) into equal sub-segments no
+    longer than ``h`` (metric length). Returns the points (``fixed`` first) and the
+    sub-segments ``(S, 2)``."""
     if len(edges) == 0:
-        return fixed, edges.reshape(0, 2), flags
+        return fixed, edges.reshape(0, 2)
     a, b = fixed[edges[:, 0]], fixed[edges[:, 1]]
     lm = np.linalg.norm((b - a) @ m.T, axis=1)
-    ne = len(edges)
-    if graded:
-        lmin = np.full(len(fixed), np.inf)
-        np.minimum.at(lmin, edges[:, 0], lm)
-        np.minimum.at(lmin, edges[:, 1], lm)
-        dv = np.minimum(0.45 * h, lmin / 3.0)
-        da, db = dv[edges[:, 0]] / lm, dv[edges[:, 1]] / lm          # as fractions
-        mid = np.maximum(np.ceil((1.0 - da - db) * lm / h - 1e-9).astype(np.int64), 1)
-        k = mid + 2
-    else:
-        da = db = np.zeros(ne)
-        mid = np.maximum(np.ceil(lm / h - 1e-9).astype(np.int64), 1)
-        k = mid
-    inner = k - 1                                     # new points per edge
-    tot = int(inner.sum())
-    eid = np.repeat(np.arange(ne), inner)
-    start = np.cumsum(inner) - inner
-    i = np.arange(tot) - np.repeat(start, inner) + 1  # 1..k-1
-    if graded:
-        # t_1 = da, t_i = da + (i-1)/mid (1-da-db), t_{k-1} = 1 - db
-        t = np.repeat(da, inner) + (i - 1) / np.repeat(mid, inner) * np.repeat(1 - da - db, inner)
-    else:
-        t = i / np.repeat(k, inner)
-    pts = a[eid] + t[:, None] * (b[eid] - a[eid])
-    new_idx = len(fixed) + np.arange(tot)
-    # chain per edge: a, p1, ..., p_{k-1}, b  (k+1 nodes)
-    nn = k + 1
-    pos = np.arange(int(nn.sum())) - np.repeat(np.cumsum(nn) - nn, nn)
-    kk = np.repeat(k, nn)
-    inner_at = np.clip(np.repeat(start, nn) + pos - 1, 0, max(tot - 1, 0))
-    node = np.where(pos == 0, np.repeat(edges[:, 0], nn),
-                    np.where(pos == kk, np.repeat(edges[:, 1], nn),
-                             new_idx[inner_at] if tot else 0))
-    link = pos[:-1] < kk[:-1]
-    segs = np.stack([node[:-1][link], node[1:][link]], axis=1)
-    return np.concatenate([fixed, pts]), segs, np.repeat(flags, k)
-
-
-def _split_at(fixed: np.ndarray, segs: np.ndarray, flags: np.ndarray, sid: np.ndarray,
-              t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split segments ``segs[sid]`` at fractions ``t`` (from ``segs[sid, 0]``); several
-    fractions per segment allowed."""
-    if len(sid) == 0:
-        return fixed, segs, flags
-    t = np.round(t, 9)
-    order = np.lexsort((t, sid))                 # rows sorted by (sid, t), duplicates out
-    sid, t = np.asarray(sid, dtype=np.int64)[order], t[order]
-    keep = np.ones(len(sid), dtype=bool)
-    keep[1:] = (sid[1:] != sid[:-1]) | (t[1:] != t[:-1])
-    sid, t = sid[keep], t[keep]
-    a, b = fixed[segs[sid, 0]], fixed[segs[sid, 1]]
-    newp = a + t[:, None] * (b - a)
-    idx = len(fixed) + np.arange(len(sid))
-    # chains: start, sorted new points, end (key is sorted by sid then t)
-    touched = _unique1d(sid)
-    first = np.searchsorted(sid, touched)
-    last = np.searchsorted(sid, touched, side="right") - 1
-    pieces = [np.stack([segs[touched, 0], idx[first]], 1),
-              np.stack([idx[last], segs[touched, 1]], 1)]
-    inner = sid[1:] == sid[:-1]
-    pieces.append(np.stack([idx[:-1][inner], idx[1:][inner]], 1))
-    pf = [flags[touched], flags[touched], flags[sid[1:][inner]]]
-    keep = np.ones(len(segs), bool)
-    keep[touched] = False
-    return (np.concatenate([fixed, newp]), np.concatenate([segs[keep]] + pieces),
-            np.concatenate([flags[keep]] + pf))
+    k = np.maximum(np.ceil(lm / h - 1e-9).astype(np.int64), 1)
+    eid, j = cdt.ragged_arange(k - 1)                # inner points, in edge order
+    pts = a[eid] + ((j + 1) / k[eid])[:, None] * (b[eid] - a[eid])
+    start = np.cumsum(k - 1) - (k - 1)
+    q, jj = cdt.ragged_arange(k)                     # sub-segment jj of edge q
+    node = [np.where(i == 0, edges[q, 0], np.where(i == k[q], edges[q, 1],
+                                                   len(fixed) + start[q] + i - 1))
+            for i in (jj, jj + 1)]
+    return np.concatenate([fixed, pts]), np.stack(node, axis=1)
 
 
 def _prepare_constraints(polylines: Sequence[np.ndarray] | None, w: int, h: int,
@@ -613,17 +540,13 @@ def _barycentric_transform(tri: Delaunay) -> np.ndarray:
     return t
 
 
-def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.ndarray,
-             m: np.ndarray, level: int, min_len: float, free_rounds: int = 0
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Delaunay]:
-    """Delaunay of ``fixed ∪ free`` (metric frame) in which the segments ``segs`` are
-    edges, by splitting missing ones. Segments flagged ``must`` (constraint polylines)
-    are split until they all are edges; the others (parent edges of the hierarchy) get
-    ``free_rounds`` rounds (default none: after :func:`_fix_corners` only ≈0.1 % are
-    missing, next to parent vertices, and each round costs a full Delaunay), after which
-    those left are dropped. Segments shorter than ``min_len`` (metric) are not split further.
-    Returns points (fixed first), the segments that are edges, their flags, the scipy
-    triangulation (of the points reordered) and its simplices in ``pts`` indices."""
+def _conform(fixed: np.ndarray, segs: np.ndarray, free: np.ndarray, m: np.ndarray,
+             min_len: float) -> tuple[np.ndarray, np.ndarray, Delaunay, np.ndarray]:
+    """Delaunay of ``fixed ∪ free`` (metric frame) in which the constraint segments
+    ``segs`` are edges, by splitting missing ones at their midpoints until none is
+    missing (segments shorter than ``min_len``, metric, are not split further).
+    Returns points (fixed first), the segments that are edges, the scipy triangulation
+    (of the points reordered) and its simplices in ``pts`` indices."""
     for rnd in range(_MAX_ROUNDS):
         pts = np.concatenate([fixed, free])
         pm = pts @ m.T
@@ -636,25 +559,21 @@ def _conform(fixed: np.ndarray, segs: np.ndarray, must: np.ndarray, free: np.nda
         miss = _missing(segs, simp, len(pts))
         if len(segs):
             ln = np.linalg.norm((fixed[segs[:, 1]] - fixed[segs[:, 0]]) @ m.T, axis=1)
-            splittable = miss & (ln > min_len)
+            todo = miss & (ln > min_len)
         else:
-            splittable = miss
-        log.debug("micro level %d round %d: %d of %d sub-segments missing", level, rnd,
+            todo = miss
+        log.debug("micro level 1 round %d: %d of %d sub-segments missing", rnd,
                   int(miss.sum()), len(segs))
-        todo = splittable if rnd < free_rounds else splittable & must
         if not todo.any():
             break
-        fixed, segs, must = _split_segments(fixed, segs, must, todo)
+        fixed, segs = _split_segments(fixed, segs, todo)
     else:
-        log.warning("micro level %d: %d constraint sub-segments could not be made Delaunay "
-                    "edges", level, int((miss & must).sum()))
-    if (miss & must).any() and rnd < _MAX_ROUNDS - 1:
-        log.debug("micro level %d: %d short constraint sub-segments are not edges", level,
-                  int((miss & must).sum()))
-    log.debug("micro level %d: %d points, %d conforming rounds, %d parent sub-segments "
-              "dropped", level, len(pts), rnd, int((miss & ~must).sum()))
-    keep = ~miss
-    return pts, segs[keep], must[keep], tri, simp
+        log.warning("micro level 1: %d constraint sub-segments could not be made Delaunay "
+                    "edges", int(miss.sum()))
+    if miss.any() and rnd < _MAX_ROUNDS - 1:
+        log.debug("micro level 1: %d short constraint sub-segments are not edges",
+                  int(miss.sum()))
+    return pts, segs[~miss], tri, simp
 
 
 # --------------------------------------------------------------------------- levels
@@ -680,7 +599,7 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
     base = _lattice(w, h, cell, minv, rot, tileable, margin, offset)
     jit = _disk(rng, len(base), JITTER * cell)           # metric frame
     fixed, segs = _prepare_constraints(constraints, w, h, tileable, margin)
-    fixed, segs, must = _subdivide(fixed, segs, m, cell)
+    fixed, segs = _subdivide(fixed, segs, m, cell)
     tree, err = _dist_tree(fixed, segs, m, 0.1 * cell)
     clear = CLEARANCE * cell
     for rnd in range(_MAX_ROUNDS):
@@ -693,7 +612,7 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
             d, _ = tree.query(lat @ m.T, distance_upper_bound=clear + err + 1e-9)
             keep = d > clear + err
             lat, orig = lat[keep], orig[keep]
-        pts, segs, must, tri, simp = _conform(fixed, segs, must, lat, m, 1, 0.02 * cell)
+        pts, segs, tri, simp = _conform(fixed, segs, lat, m, 0.02 * cell)
         nfix = len(pts) - len(lat)
         fixed = pts[:nfix]
         cen = pts[simp].mean(axis=1)
@@ -706,8 +625,8 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
         jit[verts] *= 0.0 if rnd >= 6 else 0.5
     else:  # pragma: no cover - the bare lattice always satisfies minAngle < 60
         log.warning("micro level 1: %d triangles below minAngle remain", int(bad.sum()))
-    return Triangulation(1, cell, pts, simp.astype(np.int32),
-                         segs.astype(np.int32), m, tri, segs[must].astype(np.int32))
+    segs = segs.astype(np.int32)
+    return Triangulation(1, cell, pts, simp.astype(np.int32), segs, m, tri, segs)
 
 
 def _clear_lattice(lat: np.ndarray, parent: Triangulation, corners: np.ndarray,
