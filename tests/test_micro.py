@@ -520,7 +520,7 @@ def test_bad_input_rejected_before_work(change, size, needle, monkeypatch):
     def no_work(*a, **k):  # pragma: no cover - reaching it is the failure
         raise AssertionError("work started before validation")
 
-    monkeypatch.setattr(micro, "_level_one", no_work)
+    monkeypatch.setattr(micro, "build_levels", no_work)
     p = replace(MicroParams(), **change)
     with pytest.raises(ValueError, match=needle):
         check_micro_params(p, size)
