@@ -104,7 +104,7 @@ def test_shape_function_zero_on_edges_one_at_centroid(shape, n):
 @pytest.mark.parametrize("shape", ["product", "min"])
 @pytest.mark.parametrize("n", [0.25, 1.0, 3.0])
 def test_texture_is_eq1_eq2_on_every_texel(shape, n):
-    """Point-sampled texture = H(C)·K(u,v,w)^n with barycentrics from scipy."""
+    """Point-sampled texture = H(C)·K(u,v,w)^n with barycentrics located by brute force."""
     p = replace(BASE, shape=shape, exponent=n)
     tris = furrow_triangulations(SIZE, p)
     h = micro_height(SIZE, p, triangulations=tris, antialias=False)
@@ -155,7 +155,8 @@ def test_nonsquare_size():
 def test_alpha_zero_level_r_equals_level_r_minus_1(seed):
     """Eq. 3 with α = 0: H(r) = H(r-1), bit for bit, except at texels within float32
     rounding of a level-1 furrow, which either neighbouring triangle may hold (seed 6 at
-    256² has one): there the two values differ by less than the furrow's filtered depth."""
+    256² has one): there both values are the filtered furrow (one side's slope or the
+    other's), far below the ridges."""
     size = 256
     p2 = MicroParams(levels=2, cell_size=32, alpha=0.0, seed=seed)
     p3 = replace(p2, levels=3)
@@ -165,7 +166,7 @@ def test_alpha_zero_level_r_equals_level_r_minus_1(seed):
     on_furrow = on_furrow.reshape(size, size)
     assert on_furrow.mean() < 1e-3
     assert np.array_equal(h2[~on_furrow], h3[~on_furrow])
-    assert np.abs(h2 - h3).max() < 0.02 * p2.ridge_height
+    assert np.maximum(h2, h3)[on_furrow].max() < 0.15 * p2.ridge_height < h2.mean()
 
 
 def test_alpha_one_heights_vanish_on_finer_furrows():
@@ -229,16 +230,24 @@ def incircle(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.n
     return np.linalg.det(m) / np.maximum(np.abs(m).max(axis=(1, 2)) ** 4, 1e-300)
 
 
-@pytest.mark.parametrize("ratio", [0.5, 0.3])
-def test_child_levels_are_delaunay_inside_each_parent(ratio):
+@pytest.mark.parametrize("ratio,aniso,tileable,lines", [
+    (0.5, 1.0, False, False), (0.3, 1.0, False, False), (0.5, 3.0, True, True),
+    (0.4, 0.5, False, True)])
+def test_child_levels_are_delaunay_inside_each_parent(ratio, aniso, tileable, lines):
     """Paper §3.1.1: level r+1 is a Delaunay triangulation of the inside of each level-r
-    triangle. Every child triangle lies in the parent it is filed under (brute-force
-    location of its centroid), the children of a parent tile it (areas), and no point of
-    that parent's child triangulation lies inside a child's circumcircle."""
+    triangle. Every parent that overlaps the image has children, every child triangle
+    lies in the parent it is filed under (brute-force location of its centroid), the
+    children of a parent tile it (areas), and no point of that parent's child
+    triangulation lies inside a child's circumcircle (metric frame)."""
     size = 160
-    p = MicroParams(levels=3, cell_size=40, level_ratio=ratio, seed=21)
-    tris = furrow_triangulations(size, p)
+    p = MicroParams(levels=3, cell_size=40, level_ratio=ratio, seed=21, anisotropy=aniso,
+                    orientation=25.0)
+    tris = furrow_triangulations(size, p, constraints=constraint_lines(128) if lines else None,
+                                 tileable=tileable)
     for parent, child in zip(tris, tris[1:], strict=False):
+        tp = parent.points[parent.simplices]
+        overlaps = (np.all(tp.max(axis=1) > 0, axis=1) & np.all(tp.min(axis=1) < size, axis=1))
+        assert np.all(np.diff(child.parent_ptr)[overlaps] > 0)
         m = child.metric
         pm = child.points @ m.T
         owner = np.repeat(np.arange(len(parent.simplices)), np.diff(child.parent_ptr))
@@ -489,6 +498,24 @@ def test_antialiasing_approaches_box_filtered_reference(shape, n):
     err_aa = np.sqrt(((aa - ref) ** 2).mean())
     err_pt = np.sqrt(((point - ref) ** 2).mean())
     assert err_aa < 0.6 * err_pt
+
+
+@pytest.mark.parametrize("shape", ["product", "min"])
+def test_furrow_through_texel_centres_keeps_its_filtered_value(shape):
+    """A furrow (here a constraint line) running exactly through a row of texel centres:
+    the box filter gives those texels a finite value (≈ slope/4), which a point sample or
+    a clamp to 0 would lose. Compared with a 16x16 supersampled reference."""
+    size = 96
+    t = np.linspace(0, 1, 9)
+    line = [np.stack([4 + t * 88, np.full_like(t, 48.5)], 1)]
+    p = MicroParams(levels=1, cell_size=16, seed=8, shape=shape)
+    tris = furrow_triangulations(size, p, constraints=line)
+    aa = micro_height(size, p, triangulations=tris)
+    ref = supersampled_reference(tris[0], p, size, ss=16)
+    j = slice(12, 84)
+    assert abs(aa[48, j].mean() - ref[48, j].mean()) < 0.25 * ref[48, j].mean()
+    # texel by texel too (corners, where other furrows meet the line, included)
+    assert np.all(np.abs(aa[48, j] - ref[48, j]) < 0.5 * ref[48, j] + 0.01)
 
 
 # ------------------------------------------------------------------ bad input

@@ -445,7 +445,7 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
             break
         verts = orig[np.unique(simp[bad]) - nfix]
         jit[verts] *= 0.0 if rnd >= 6 else 0.5
-    else:  # pragma: no cover - the bare lattice always satisfies minAngle < 60
+    else:  # the bare lattice has 60° angles, but a tiny tileable tile rounds it unevenly
         log.warning("micro level 1: %d triangles below minAngle remain", int(bad.sum()))
     segs = segs.astype(np.int32)
     return Triangulation(1, cell, pts, simp.astype(np.int32), segs, m, tri, segs)

@@ -33,11 +33,13 @@ Method (all in pixel coordinates ``x = s·W``, ``y = (1-t)·H``, see docs/archit
   point sampling aliases. Near an edge ``f ≈ c·d**n`` in the distance ``d`` (texels) to the
   nearest furrow; the texel value is the analytic box filter of that profile across the
   furrow, ``f·G(d)/d**n`` with ``G(d) = ∫_{d-1/2}^{d+1/2} |t|**n dt`` (exact for the
-  ``min`` family with n=1 away from the triangle corners and median creases).
+  ``min`` family with n=1 away from the triangle corners and median creases). The
+  ``min`` family's creases are box-filtered too, and the two corrections add.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from collections.abc import Callable, Sequence
@@ -47,6 +49,8 @@ import numpy as np
 
 from .furrows import Triangulation, build_levels
 from .scan_convert import triangle_id_image
+
+log = logging.getLogger("usdskin_wrinkles.micro")
 
 SHAPES = ("product", "min")
 MAX_LEVELS = 6
@@ -79,8 +83,6 @@ class MicroParams:
     def cell_at(self, level: int) -> float:
         """Cell size (texels) of 1-based ``level``: ``cellSize·levelRatio**(level-1)``."""
         return float(self.cell_size) * float(self.level_ratio) ** (level - 1)
-
-
 
 
 # --------------------------------------------------------------------------- checks
@@ -200,8 +202,6 @@ def shape_function(bary: np.ndarray, shape: str = "product", exponent: float = 1
     return np.clip(k, 0.0, 1.0) ** float(exponent)
 
 
-
-
 def furrow_triangulations(size: Size, params: MicroParams,
                           constraints: Sequence[np.ndarray] | None = None,
                           tileable: bool = False) -> list[Triangulation]:
@@ -243,8 +243,6 @@ def _edge_forms(tri: Triangulation) -> tuple[np.ndarray, np.ndarray]:
         forms[k, 2] = (ey * cx[i] - ex * cy[i]) * s
         inv_alt[k] = np.minimum(ln / area, 1e30)
     return forms, inv_alt
-
-
 
 
 def _level_table(tri: Triangulation, shape: str) -> np.ndarray:
@@ -300,7 +298,11 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
         t = np.multiply(g[3 * k + 1], y)
         dk += t
         dk += g[3 * k + 2]
+        # a texel centre on an edge (or given to the neighbour by float32 rounding)
+        # keeps a tiny positive distance: its filtered value is the furrow's, not 0
+        np.maximum(dk, np.float32(1e-4), out=dk)
         d.append(dk)
+    point = None                     # min family, filtered: its crease-free point sample
     if shape == "product":
         kk = d[0] * d[1]
         kk *= d[2]
@@ -319,10 +321,11 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
             half = np.float32(0.5) * gp + np.float32(1e-12)
             filt = np.where(diff >= half, diff, (diff * diff + half * half) / (2 * half))
             kk = np.float32(1.5) * (pair - filt)
+            point = np.minimum(np.float32(3.0) * bmin, np.float32(1.0))
+            if n != 1.0:
+                np.power(point, np.float32(n), out=point)
         else:
             kk = np.float32(3.0) * bmin
-    # the distances are exact only up to float32 rounding (a texel on an edge may get
-    # a neighbour's triangle and a distance of -1e-4): K is clipped to [0, 1]
     np.clip(kk, np.float32(0.0), np.float32(1.0), out=kk)
     f = kk if n == 1.0 else np.power(kk, np.float32(n), out=kk)
     if antialias:
@@ -331,9 +334,17 @@ def _level_factor(g: np.ndarray, x: np.ndarray, y: np.ndarray, shape: str, n: fl
         # offset row pushes the distance far beyond the filter's reach)
         dmin = np.minimum(d[0], d[1], out=d[0])
         np.minimum(dmin, d[2], out=dmin)
-        np.maximum(dmin, np.float32(1e-4), out=dmin)
         dmin += g[9]
-        f *= _box_gain(dmin, n)
+        gain = _box_gain(dmin, n)
+        if point is None:
+            f *= gain
+        else:
+            # the two filters add (the box filter is linear): the crease-filtered value
+            # plus the furrow's excess over the point sample, so that near a triangle
+            # corner, where crease and furrow meet, neither cancels the other
+            gain -= np.float32(1.0)
+            gain *= point
+            f += gain
         np.minimum(f, np.float32(1.0), out=f)
     return f
 
@@ -348,10 +359,14 @@ def micro_height(size: Size, params: MicroParams,
     to reuse :func:`furrow_triangulations` output of the same size and parameters."""
     check_micro_params(params, size)
     w, h = parse_size(size)
-    tris = triangulations or furrow_triangulations((w, h), params, constraints, tileable)
-    for child, par in zip(tris[1:], tris, strict=False):
-        if child.parent is not par:
-            raise ValueError("triangulations must be one furrow_triangulations() hierarchy")
+    if triangulations is None:
+        tris = furrow_triangulations((w, h), params, constraints, tileable)
+    else:
+        tris = list(triangulations)
+        if len(tris) != params.levels or any(
+                c.parent is not p for c, p in zip(tris[1:], tris, strict=False)):
+            raise ValueError(f"triangulations must be the {params.levels} levels of one "
+                             "furrow_triangulations() call")
     n = float(params.exponent)
     alpha = np.float32(params.alpha)
     ridge = np.float32(params.ridge_height)
@@ -361,10 +376,15 @@ def micro_height(size: Size, params: MicroParams,
     # and each texel's triangles nest exactly
     finest = tris[-1]
     ids_img = triangle_id_image(finest.points, finest.simplices, w, h)
-    if (ids_img < 0).any():  # not expected: fall back to a point location
+    if (ids_img < 0).any():  # not expected (the levels cover the image): locate them
         miss = np.nonzero(ids_img.ravel() < 0)[0]
-        c = np.stack([miss % w + 0.5, miss // w + 0.5], axis=1)
-        ids_img.ravel()[miss] = np.maximum(finest.locate(c), 0)
+        log.warning("micro: %d texels outside the scan conversion, located one by one",
+                    len(miss))
+        found = finest.locate(np.stack([miss % w + 0.5, miss // w + 0.5], axis=1))
+        if (found < 0).any():
+            raise RuntimeError(f"micro: {int((found < 0).sum())} texels lie in no "
+                               f"level-{finest.level} triangle")
+        ids_img.ravel()[miss] = found
     up = [np.repeat(np.arange(len(par.simplices), dtype=np.int32), np.diff(child.parent_ptr))
           for child, par in zip(tris[1:], tris, strict=False)]
     out = np.empty((h, w), dtype=np.float32)

@@ -33,17 +33,7 @@ def locate_among(points: np.ndarray, simplices: np.ndarray, ptr: np.ndarray,
     if len(seg) == 0:
         return out
     cand = ptr[g][seg] + pos
-    s = simplices[cand]
-    p = q[valid][seg]
-    a, b, cc = points[s[:, 0]], points[s[:, 1]], points[s[:, 2]]
-    d = signed_area2(points, s)
-    d = np.where(np.abs(d) > 0, d, 1e-300)
-
-    def edge(u, v):
-        return ((v[:, 0] - u[:, 0]) * (p[:, 1] - u[:, 1])
-                - (v[:, 1] - u[:, 1]) * (p[:, 0] - u[:, 0])) / d
-
-    score = np.minimum(np.minimum(edge(a, b), edge(b, cc)), edge(cc, a))
+    score = barycentric(points, simplices, cand, q[valid][seg]).min(axis=1)
     start = np.cumsum(c) - c
     has = c > 0
     best = np.full(len(c), -np.inf)

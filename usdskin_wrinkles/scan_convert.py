@@ -17,8 +17,9 @@ def triangle_id_image(points: np.ndarray, simplices: np.ndarray, w: int, h: int,
     its endpoints in vertex-index order, so two triangles sharing an edge compute
     identical bits and their spans meet exactly (half-open rule: no texel is lost or
     doubled). The span ends are computed in float32 (like the evaluation): a texel centre
-    within ≈3·10⁻⁴ texel of an edge may go to either neighbour. Triangles are processed
-    in cache-sized chunks."""
+    within about half a float32 step of the image size of an edge (2.4·10⁻⁴ texel at
+    4096, 10⁻³ at 16384) may go to either neighbour. Triangles are processed in
+    cache-sized chunks."""
     xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
     v = [np.ascontiguousarray(simplices[:, k]) for k in range(3)]
     y = [ys[i] for i in v]
