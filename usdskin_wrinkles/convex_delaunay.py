@@ -159,8 +159,10 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
     # one qhull of all their points in place; a triangle belongs to the polygon that has
     # all three of its vertices (two polygons share at most one side, and three points
     # of one side are collinear), the others (across gaps between the polygons) go
-    member = np.sort(mem * npoly + slot)
-    uniq = np.unique(mem)
+    member = np.sort(mem * npoly + slot)          # (point, polygon) pairs, by point
+    deg = np.bincount(mem, minlength=len(pts))     # polygons holding each point
+    pstart = np.concatenate([[0], np.cumsum(deg)])
+    uniq = np.flatnonzero(deg)
     simp_l = _qhull_local(pts[uniq]) if len(uniq) >= 3 else None
     good = np.zeros(npoly, dtype=bool)
     parts_t, parts_p = [], []
@@ -170,11 +172,14 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
         span2 = np.max([((pts[tri[:, i]] - pts[tri[:, (i + 1) % 3]]) ** 2).sum(axis=1)
                         for i in range(3)], axis=0)
         tri, a2 = tri[np.abs(a2) > 1e-10 * span2], a2[np.abs(a2) > 1e-10 * span2]
-        first = np.searchsorted(member, tri[:, 0] * npoly)
-        cnt = np.searchsorted(member, (tri[:, 0] + 1) * npoly) - first
-        t_of, pos = ragged_arange(cnt)
-        cand = member[first[t_of] + pos] - tri[t_of, 0] * npoly
-        ok = _has(member, tri[t_of, 1] * npoly + cand) & _has(member, tri[t_of, 2] * npoly + cand)
+        # candidates: the polygons of the vertex in fewest (an interior point is in one)
+        pick = np.argmin(deg[tri], axis=1)
+        rows = np.arange(len(tri))
+        v = tri[rows, pick]
+        o1, o2 = tri[rows, (pick + 1) % 3], tri[rows, (pick + 2) % 3]
+        t_of, pos = ragged_arange(deg[v])
+        cand = member[pstart[v][t_of] + pos] - v[t_of] * npoly
+        ok = _has(member, o1[t_of] * npoly + cand) & _has(member, o2[t_of] * npoly + cand)
         t_of, own = t_of[ok], cand[ok]
         tri, a2 = tri[t_of], a2[t_of]
         flip = a2 < 0
