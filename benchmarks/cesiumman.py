@@ -32,18 +32,12 @@ MESH = "/CesiumMan/Geom/Z_UP/Armature/Skeleton_torso_joint_1_3/Cesium_Man_2"
 def wrapper(usdz: Path, out: Path) -> Path:
     from pxr import Sdf, Usd, Vt
 
+    from usdskin_wrinkles.authoring import new_sublayer
     from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
     from usdskin_wrinkles.stageio.deform import Deformer
 
-    layer = Sdf.Layer.CreateNew(str(out))
-    layer.subLayerPaths.append(str(usdz))
-    src = Sdf.Layer.FindOrOpen(str(usdz))
-    for key in ("upAxis", "metersPerUnit", "timeCodesPerSecond", "startTimeCode",
-                "endTimeCode", "defaultPrim"):
-        if src.pseudoRoot.HasInfo(key):
-            layer.pseudoRoot.SetInfo(key, src.pseudoRoot.GetInfo(key))
-    layer.Save()
-    stage = Usd.Stage.Open(layer)
+    new_sublayer(Sdf.Layer.FindOrOpen(str(usdz)), out).Export(str(out))
+    stage = Usd.Stage.Open(str(out))
     prim = stage.GetPrimAtPath(MESH)
     rest = Deformer(prim).rest_points()
     ring = rest[(np.abs(rest[:, 2] - 0.352) < 0.02) & (np.abs(rest[:, 1] - 0.082) < 0.07)]

@@ -555,6 +555,40 @@ def test_bad_input_rejected_before_work(change, size, needle, monkeypatch):
         micro.micro_height(size, p)
 
 
+def test_triangulations_must_match_the_parameters():
+    """Passing triangulations of another level count (or none at all) is refused."""
+    p = MicroParams(levels=2, cell_size=24, seed=1)
+    tris = furrow_triangulations(SIZE, p)
+    for wrong in (tris[:1], [], [tris[1], tris[0]]):
+        with pytest.raises(ValueError, match="triangulations"):
+            micro_height(SIZE, p, triangulations=wrong)
+
+
+def test_uncovered_texels_are_located_or_refused(monkeypatch, caplog):
+    """Texels the scan conversion missed (not expected) are located one by one, with a
+    warning and the same heights; if one lies in no triangle the run stops."""
+    import usdskin_wrinkles.micro as micro
+
+    p = MicroParams(levels=2, cell_size=24, seed=1)
+    tris = furrow_triangulations(SIZE, p)
+    ref = micro_height(SIZE, p, triangulations=tris)
+    real = micro.triangle_id_image
+
+    def holes(points, simplices, w, h):
+        ids = real(points, simplices, w, h)
+        ids[10:20, 30:50] = -1
+        return ids
+
+    monkeypatch.setattr(micro, "triangle_id_image", holes)
+    with caplog.at_level("WARNING", logger="usdskin_wrinkles.micro"):
+        h = micro_height(SIZE, p, triangulations=tris)
+    assert "200 texels outside the scan conversion" in caplog.text
+    assert np.allclose(h, ref, atol=1e-5)
+    monkeypatch.setattr(type(tris[1]), "locate", lambda self, q: np.full(len(q), -1))
+    with pytest.raises(RuntimeError, match="lie in no level-2 triangle"):
+        micro_height(SIZE, p, triangulations=tris)
+
+
 def test_bad_constraint_rejected():
     with pytest.raises(ValueError, match="polyline 0"):
         furrow_triangulations(64, BASE, constraints=[np.zeros((1, 2))])

@@ -410,6 +410,17 @@ def test_farm_chunks_then_merge_equal_one_run(tmp_path):
     assert digest(one / "out.usda") == digest(farm / "out.usda")
 
 
+def _wait_for_textures(p: subprocess.Popen, tdir: Path, n: int = 2, timeout: float = 60
+                       ) -> None:
+    """Wait until the running ``process`` command ``p`` has written ``n`` height
+    textures into ``tdir`` (or ended, or ``timeout`` seconds passed)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and p.poll() is None:
+        if tdir.is_dir() and len(list(tdir.glob("height.*.exr"))) >= n:
+            return
+        time.sleep(0.02)
+
+
 def test_interrupted_run_leaves_no_layer(tmp_path, monkeypatch):
     src = forehead.build(tmp_path / "in", frames=6, resolution=32)
     calls = {"n": 0}
@@ -437,11 +448,7 @@ def test_sigterm_mid_frames_never_leaves_a_dangling_layer(tmp_path):
                           "-o", str(out)], env=env,
                          stderr=subprocess.PIPE)
     tdir = tmp_path / "out_textures" / "Skin"
-    deadline = time.time() + 60
-    while time.time() < deadline and p.poll() is None:
-        if tdir.is_dir() and len(list(tdir.glob("height.*.exr"))) >= 2:
-            break
-        time.sleep(0.02)
+    _wait_for_textures(p, tdir)
     if p.poll() is None:
         p.send_signal(signal.SIGTERM)
     p.wait(60)
@@ -826,11 +833,7 @@ def test_sigterm_with_workers_stops_them_and_leaves_no_layer(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "usdskin_wrinkles", "-q", "process", str(src),
                           "-o", str(out), "--jobs", "2"], env=env, stderr=subprocess.PIPE)
     tdir = tmp_path / "out_textures" / "Skin"
-    deadline = time.time() + 60
-    while time.time() < deadline and p.poll() is None:
-        if tdir.is_dir() and len(list(tdir.glob("height.*.exr"))) >= 2:
-            break
-        time.sleep(0.02)
+    _wait_for_textures(p, tdir)
     interrupted = p.poll() is None
     if interrupted:
         assert len(_marked_pids(mark)) >= 2  # the CLI and its workers are seen

@@ -19,6 +19,7 @@ from fixtures_meshes import one_joint_blend_shape_rig
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import usdskin_wrinkles  # noqa: F401
+from usdskin_wrinkles.authoring import new_sublayer
 from usdskin_wrinkles.process import process_stage
 from usdskin_wrinkles.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
 
@@ -292,15 +293,9 @@ def _knee_angles(stage, times) -> np.ndarray:
 def test_cesiumman_knee_curve_follows_the_bend(assets_dir, tmp_path):
     usdz = assets_dir / "CesiumMan_usdz" / "CesiumMan.usdz"
     before = digest(usdz)
-    layer = Sdf.Layer.CreateNew(str(tmp_path / "cesium.usda"))
-    layer.subLayerPaths.append(str(usdz))
-    src = Sdf.Layer.FindOrOpen(str(usdz))
-    for key in ("upAxis", "metersPerUnit", "timeCodesPerSecond", "startTimeCode",
-                "endTimeCode", "defaultPrim"):
-        if src.pseudoRoot.HasInfo(key):
-            layer.pseudoRoot.SetInfo(key, src.pseudoRoot.GetInfo(key))
-    layer.Save()
-    stage = Usd.Stage.Open(layer)
+    new_sublayer(Sdf.Layer.FindOrOpen(str(usdz)), tmp_path / "cesium.usda").Export(
+        str(tmp_path / "cesium.usda"))
+    stage = Usd.Stage.Open(str(tmp_path / "cesium.usda"))
     mesh_path = "/CesiumMan/Geom/Z_UP/Armature/Skeleton_torso_joint_1_3/Cesium_Man_2"
     prim = stage.GetPrimAtPath(mesh_path)
     from usdskin_wrinkles.stageio.deform import Deformer

@@ -115,6 +115,27 @@ def _has(sorted_keys: np.ndarray, q: np.ndarray) -> np.ndarray:
     return (sorted_keys[pos] == q) if len(sorted_keys) else np.zeros(len(q), dtype=bool)
 
 
+def _proper(pts: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """qhull's triangles ``tri`` ``(T, 3)`` without its flat slivers along collinear
+    sides (twice the area below 1e-10 of the longest side squared), turned counter-
+    clockwise; and twice their areas ``(T',)``."""
+    a2 = signed_area2(pts, tri)
+    span2 = np.max([((pts[tri[:, i]] - pts[tri[:, (i + 1) % 3]]) ** 2).sum(axis=1)
+                    for i in range(3)], axis=0)
+    keep = np.abs(a2) > 1e-10 * span2
+    tri, a2 = tri[keep], a2[keep]
+    flip = a2 < 0
+    tri[flip] = tri[flip][:, [0, 2, 1]]
+    return tri, np.abs(a2)
+
+
+def _tiles(count: np.ndarray | int, total: np.ndarray | float, expect: np.ndarray | int,
+           area: np.ndarray | float) -> np.ndarray | bool:
+    """Whether triangles (``count`` of them, twice-areas summing to ``total``) tile
+    polygons of twice-area ``area`` with ``expect`` triangles (arrays or scalars)."""
+    return (count == expect) & (np.abs(total - area) <= 1e-9 * np.maximum(area, 1e-300))
+
+
 def _qhull_local(xy: np.ndarray) -> np.ndarray | None:
     """Delaunay simplices of ``xy`` ``(N, 2)`` (indices into it), ``None`` if qhull fails.
     qhull runs faster on spatially coherent input: the points go in row-band order. The
@@ -167,11 +188,7 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
     good = np.zeros(npoly, dtype=bool)
     parts_t, parts_p = [], []
     if simp_l is not None:
-        tri = uniq[simp_l]
-        a2 = signed_area2(pts, tri)
-        span2 = np.max([((pts[tri[:, i]] - pts[tri[:, (i + 1) % 3]]) ** 2).sum(axis=1)
-                        for i in range(3)], axis=0)
-        tri, a2 = tri[np.abs(a2) > 1e-10 * span2], a2[np.abs(a2) > 1e-10 * span2]
+        tri, a2 = _proper(pts, uniq[simp_l])
         # candidates: the polygons of the vertex in fewest (an interior point is in one)
         pick = np.argmin(deg[tri], axis=1)
         rows = np.arange(len(tri))
@@ -182,12 +199,8 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
         ok = _has(member, o1[t_of] * npoly + cand) & _has(member, o2[t_of] * npoly + cand)
         t_of, own = t_of[ok], cand[ok]
         tri, a2 = tri[t_of], a2[t_of]
-        flip = a2 < 0
-        tri[flip] = tri[flip][:, [0, 2, 1]]
-        a2 = np.abs(a2)
-        cnt = np.bincount(own, minlength=npoly)
-        tot = np.bincount(own, a2, minlength=npoly)
-        good = (cnt == expect) & (np.abs(tot - area) <= 1e-9 * np.maximum(area, 1e-300))
+        good = _tiles(np.bincount(own, minlength=npoly), np.bincount(own, a2, minlength=npoly),
+                      expect, area)
         keep = good[own]
         parts_t.append(tri[keep])
         parts_p.append(own[keep])
@@ -197,12 +210,8 @@ def triangulate_polygons_with_points(points: np.ndarray, verts: np.ndarray,
         m = mem[starts[q]:starts[q + 1]]
         s = _qhull_local(pts[m])
         if s is not None:
-            tri = m[s]
-            a2 = signed_area2(pts, tri)
-            tri, a2 = tri[np.abs(a2) > 1e-9 * area[q]], a2[np.abs(a2) > 1e-9 * area[q]]
-            flip = a2 < 0
-            tri[flip] = tri[flip][:, [0, 2, 1]]
-            if len(tri) == expect[q] and abs(np.abs(a2).sum() - area[q]) <= 1e-9 * area[q]:
+            tri, a2 = _proper(pts, m[s])
+            if _tiles(len(tri), a2.sum(), expect[q], area[q]):
                 parts_t.append(tri)
                 parts_p.append(np.full(len(tri), q, dtype=np.int64))
                 continue

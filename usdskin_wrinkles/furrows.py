@@ -232,12 +232,16 @@ def _split_segments(fixed: np.ndarray, segs: np.ndarray, which: np.ndarray
 
 
 def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Split each edge ``(E, 2)`` (indices into ``fixed``) into equal sub-segments no
-    longer than ``h`` (metric length). Returns the points (``fixed`` first) and the
-    sub-segments ``(S, 2)``."""
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Split each edge ``(E, 2)`` (indices into ``fixed``) into ``k`` equal sub-segments
+    no longer than ``h`` (metric length). Returns the points (``fixed`` first, then the
+    inner points edge by edge, from ``edges[:, 0]`` towards ``edges[:, 1]``), the
+    sub-segments ``(S, 2)`` in chain order, ``k`` ``(E,)``, the position of each edge's
+    first inner point among the new points ``(E,)``, and the edge of each sub-segment
+    ``(S,)``."""
     if len(edges) == 0:
-        return fixed, edges.reshape(0, 2)
+        none = np.zeros(0, dtype=np.int64)
+        return fixed, edges.reshape(0, 2), none, none, none
     a, b = fixed[edges[:, 0]], fixed[edges[:, 1]]
     lm = np.linalg.norm((b - a) @ m.T, axis=1)
     k = np.maximum(np.ceil(lm / h - 1e-9).astype(np.int64), 1)
@@ -248,7 +252,7 @@ def _subdivide(fixed: np.ndarray, edges: np.ndarray, m: np.ndarray, h: float
     node = [np.where(i == 0, edges[q, 0], np.where(i == k[q], edges[q, 1],
                                                    len(fixed) + start[q] + i - 1))
             for i in (jj, jj + 1)]
-    return np.concatenate([fixed, pts]), np.stack(node, axis=1)
+    return np.concatenate([fixed, pts]), np.stack(node, axis=1), k, start, q
 
 
 def _prepare_constraints(polylines: Sequence[np.ndarray] | None, w: int, h: int,
@@ -421,7 +425,7 @@ def _level_one(w: int, h: int, params: MicroParams, constraints, tileable: bool
     base = _lattice(w, h, cell, minv, rot, tileable, margin, offset)
     jit = _disk(rng, len(base), JITTER * cell)           # metric frame
     fixed, segs = _prepare_constraints(constraints, w, h, tileable, margin)
-    fixed, segs = _subdivide(fixed, segs, m, cell)
+    fixed, segs = _subdivide(fixed, segs, m, cell)[:2]
     tree, err = _dist_tree(fixed, segs, m, 0.1 * cell)
     clear = CLEARANCE * cell
     for rnd in range(_MAX_ROUNDS):
@@ -472,8 +476,7 @@ def _clear_lattice(lat: np.ndarray, parent: Triangulation, corners: np.ndarray,
     lb = np.linalg.norm(a - c, axis=1)
     lc = np.linalg.norm(b - a, axis=1)
     per = np.maximum(la + lb + lc, 1e-300)
-    r_in = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
-            - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / per
+    r_in = cdt.signed_area2(pm, corners) / per
     cand = np.nonzero(r_in > clear)[0]
     if len(cand) == 0:
         return none
@@ -550,13 +553,7 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
                 + np.maximum(corners[:, s], corners[:, (s + 1) % 3]) for s in range(3)]
     ukeys = _unique1d(np.concatenate(side_key))
     e0, e1 = ukeys // n, ukeys % n
-    lm = np.linalg.norm(pm_par[e1] - pm_par[e0], axis=1)
-    k = np.maximum(np.ceil(lm / cell - 1e-9).astype(np.int64), 1)
-    inner = k - 1
-    start = np.cumsum(inner) - inner
-    seg, pos = cdt.ragged_arange(inner)
-    t = ((pos + 1) / k[seg])[:, None]
-    fixed = np.concatenate([pp, pp[e0[seg]] + t * (pp[e1[seg]] - pp[e0[seg]])])
+    fixed, segs, k, start, seg_edge = _subdivide(pp, np.stack([e0, e1], axis=1), m, cell)
     # polygon of each parent: corner, side points (in order), next corner, ...
     eid = np.stack([np.searchsorted(ukeys, side_key[s]) for s in range(3)], axis=1)
     ks = k[eid]
@@ -600,17 +597,13 @@ def _child_level(parent: Triangulation, level: int, w: int, h: int, params: Micr
     order = np.argsort(par, kind="stable")
     simp, par = simp[order], par[order]
     ptr = np.searchsorted(par, np.arange(len(ps) + 1))
-    # sub-segments of the parent edges (all of them child edges), those of the user lines
-    q, j = cdt.ragged_arange(k)
-    chain = [np.where(jj == 0, e0[q], np.where(jj == k[q], e1[q], n + start[q] + jj - 1))
-             for jj in (j, j + 1)]
-    segs = np.stack(chain, axis=1)
+    # the sub-segments of the parent edges are all child edges; those of the user lines
     ue = np.sort(parent.user_edges.astype(np.int64), axis=1)
     user = np.isin(ukeys, _unique1d(ue[:, 0] * n + ue[:, 1]), assume_unique=True)
     log.debug("micro level %d: %d points (%d lattice), %d parents (%d with lattice points), "
               "%d triangles", level, len(pts), len(lat), npoly, int(special.sum()), len(simp))
     return Triangulation(level, cell, pts, simp.astype(np.int32), segs.astype(np.int32), m,
-                         None, segs[user[q]].astype(np.int32), parent=parent,
+                         None, segs[user[seg_edge]].astype(np.int32), parent=parent,
                          parent_ptr=ptr)
 
 
