@@ -40,3 +40,36 @@ class KillOnceMidBake(WorkerPlugin):
 
         bake_frame.__wrapped__ = real
         bake.bake_frame = bake_frame
+
+
+class KillOnceMidStrain(WorkerPlugin):
+    """The first strain chunk across the cluster SIGKILLs its worker after measuring
+    half its frames (``pipeline.strain_pass.strain_pass`` wrapped on the worker): the
+    scheduler reruns the chunk on a fresh worker, which opens INPUT again."""
+
+    name = "kill-once-mid-strain"
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def setup(self, worker) -> None:  # noqa: ARG002
+        from usdskin_wrinkles.pipeline import strain_pass as sp
+
+        real = getattr(sp.strain_pass, "__wrapped__", sp.strain_pass)
+        marker = self.marker
+
+        def strain_pass(meshes, ptimes, kept, *args, **kwargs):
+            try:
+                fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                yield from real(meshes, ptimes, kept, *args, **kwargs)
+                return
+            os.write(fd, str(os.getpid()).encode())
+            os.close(fd)
+            for i, rec in enumerate(real(meshes, ptimes, kept, *args, **kwargs)):
+                if i >= len(ptimes) // 2:
+                    os.kill(os.getpid(), signal.SIGKILL)
+                yield rec
+
+        strain_pass.__wrapped__ = real
+        sp.strain_pass = strain_pass

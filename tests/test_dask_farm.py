@@ -128,6 +128,53 @@ def test_worker_killed_mid_bake_is_retried_and_bytes_are_the_same(shot, tmp_path
     _same_as_jobs1(src, one, out)  # the half-written temporary was swept too
 
 
+def test_worker_killed_mid_strain_chunk_is_retried_and_bytes_are_the_same(shot, tmp_path):
+    from dask_faults import KillOnceMidStrain
+
+    src, one = shot
+    marker = tmp_path / "killed.pid"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as c:
+        c.register_plugin(KillOnceMidStrain(str(marker)))
+        out = _out(one, "killed-strain")
+        process_stage(src, out / "out.usda", resolution=RES,
+                      scheduler=cluster.scheduler_address, validate=False)
+    pid = int(marker.read_text())  # a worker really died inside a strain chunk
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+    _same_as_jobs1(src, one, out)
+
+
+def test_strain_chunks_run_on_the_workers_with_smoothing_carried_across_chunks(
+        shot, tmp_path, monkeypatch):
+    """Temporal smoothing spans chunks (one frame per chunk here: 5 frames, 2 workers):
+    the same bytes as ``--jobs 1 --smooth 3``, and the client measured no frame (its
+    own strain pass is made to fail; the workers are other processes)."""
+    from usdskin_wrinkles.pipeline import dask_strain
+    from usdskin_wrinkles.pipeline import strain_pass as sp
+
+    src, one = shot
+    ref = _out(one, "smooth-jobs1")
+    process_stage(src, ref / "out.usda", resolution=RES, jobs=1, smooth=3, validate=False)
+    assert dask_strain.chunk_size(5, 2) == 1  # so every frame is its own chunk
+
+    def no_local_pass(meshes, ptimes, *a, **k):
+        if ptimes != [None]:
+            raise AssertionError("the client measured strain")
+        yield from real(meshes, ptimes, *a, **k)
+
+    real = sp.strain_pass
+    monkeypatch.setattr(sp, "strain_pass", no_local_pass)
+    out = _out(one, "smooth-dask")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        process_stage(src, out / "out.usda", resolution=RES, smooth=3,
+                      scheduler=cluster.scheduler_address, validate=False)
+    assert _files(ref) == _files(out)
+    assert _files(ref) != _files(one)  # the smoothing changed the heights
+
+
 def test_local_cluster_scheduler_same_bytes(shot, tmp_path):
     src, one = shot
     out = _out(one, "local")

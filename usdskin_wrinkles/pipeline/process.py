@@ -438,7 +438,7 @@ def _write_frame(layer, meshes: list[MeshJob], rec, heights) -> None:
 
 def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, static: bool,
                       quiet: bool, on_frame=None, record: list | None = None,
-                      recorded=None):
+                      recorded=None, pass_fn=None):
     """Pass 1 over frames: curve heights of every frame (returned with the indices of
     the requested frames) and, with a layer, each requested frame written once.
 
@@ -449,9 +449,13 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
 
     ``record``: a list that receives every visited frame's record, with the layer's
     fields (a farm chunk's :mod:`.records`); ``recorded``: a :class:`.records.Recorded`
-    whose frames are replayed instead of measured (the final merge).
+    whose frames are replayed instead of measured (the final merge); ``pass_fn``: the
+    strain pass to run (default :func:`.strain_pass.strain_pass`; with Dask,
+    :func:`.dask_strain.dask_strain_pass`: frame chunks as tasks, same records).
     """
     from usdskin_wrinkles.pipeline.strain_pass import CurveHeights, UVStrains, strain_pass
+
+    run_pass = pass_fn or strain_pass  # the one seam choosing the backend
 
     ptimes, first_kept = pass1_times(times, [m.deformer for m in meshes], smooth)
     kept = range(first_kept, first_kept + len(times))
@@ -463,11 +467,11 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
     if recorded is not None and recorded.frames:
         from usdskin_wrinkles.pipeline.records import replay_strain_pass
 
-        visits = replay_strain_pass(strain_pass, [m.mech for m in meshes], ptimes, kept,
+        visits = replay_strain_pass(run_pass, [m.mech for m in meshes], ptimes, kept,
                                     fields, static, recorded, step=prog.step)
     else:
-        visits = strain_pass([m.mech for m in meshes], ptimes, kept, fields=fields,
-                             static=static, step=prog.step)
+        visits = run_pass([m.mech for m in meshes], ptimes, kept, fields=fields,
+                          static=static, step=prog.step)
     for rec in visits:
         heights.add(rec)
         uv_strains.add(rec)
@@ -731,9 +735,15 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         chunk_record = [] if key is not None and not write_layer else None
         recorded = (farm_records.load_records(paths.textures, key)
                     if key is not None and reuse_textures else None)
+        pass_fn = None
+        if client is not None:  # strain chunks as Dask tasks (workers read INPUT)
+            from usdskin_wrinkles.pipeline.dask_strain import dask_strain_pass
+
+            pass_fn = dask_strain_pass(client, str(paths.input))
         heights, kept, uv_strains = _strain_and_write(
             meshes, times, smooth, layer, static, quiet,
-            clip_writer and clip_writer.frame_done, record=chunk_record, recorded=recorded)
+            clip_writer and clip_writer.frame_done, record=chunk_record, recorded=recorded,
+            pass_fn=pass_fn)
         for mi, m in enumerate(meshes):
             for ci, c in enumerate(m.plan.curves):
                 h = heights.over(mi, ci, kept)
