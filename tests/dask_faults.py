@@ -73,3 +73,28 @@ class KillOnceMidStrain(WorkerPlugin):
 
         strain_pass.__wrapped__ = real
         sp.strain_pass = strain_pass
+
+
+class FailFrame(WorkerPlugin):
+    """Every bake of frame ``time`` raises (a bad frame, not a dead worker: Dask does
+    not retry it), so the run fails with some frames finished and some not."""
+
+    name = "fail-frame"
+
+    def __init__(self, time: float) -> None:
+        self.time = float(time)
+
+    def setup(self, worker) -> None:  # noqa: ARG002
+        from usdskin_wrinkles.core.errors import WrinkleError
+        from usdskin_wrinkles.pipeline import bake
+
+        real = getattr(bake.bake_frame, "__wrapped__", bake.bake_frame)
+        bad = self.time
+
+        def bake_frame(plan, t, heights, *args, **kwargs):
+            if t is not None and float(t) == bad:
+                raise WrinkleError("injected failure", prim=plan.path, frame=t)
+            return real(plan, t, heights, *args, **kwargs)
+
+        bake_frame.__wrapped__ = real
+        bake.bake_frame = bake_frame

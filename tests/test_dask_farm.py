@@ -175,6 +175,135 @@ def test_strain_chunks_run_on_the_workers_with_smoothing_carried_across_chunks(
     assert _files(ref) != _files(one)  # the smoothing changed the heights
 
 
+def _stamps(folder: Path) -> dict[str, tuple[int, int]]:
+    """``{texture name: (inode, mtime ns)}``: a texture written again changes both."""
+    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns)
+            for p in sorted(folder.glob("*.exr"))}
+
+
+def test_a_failed_dask_run_resumes_without_measuring_or_baking_again(shot, tmp_path,
+                                                                     monkeypatch,
+                                                                     caplog):
+    """Item 3: the Dask run that failed mid-bake recorded its strain pass and its finished
+    frames; the same command with --reuse-textures measures no frame (counted at the
+    strain pass's seam) and bakes only the frames that had not finished (counted by
+    the files written), to the bytes of --jobs 1; once it commits, no record is left."""
+    from dask_faults import FailFrame
+
+    from usdskin_wrinkles.pipeline import dask_strain
+    from usdskin_wrinkles.pipeline.records import RECORD_GLOB, load_records
+
+    src, one = shot
+    out = _out(one, "resume")
+    tex = out / "out_textures"
+    caplog.set_level("WARNING", logger="usdskin_wrinkles")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as c:
+        c.register_plugin(FailFrame(4.0))
+        with pytest.raises(WrinkleError, match="injected failure"):
+            process_stage(src, out / "out.usda", resolution=RES,
+                          scheduler=cluster.scheduler_address, validate=False)
+    assert not (out / "out.usda").exists()
+    assert "--reuse-textures resumes" in caplog.text
+    records = sorted(tex.glob(RECORD_GLOB))
+    assert records and all(".resume." in p.name for p in records)
+    rec = load_records(tex, next(iter(_keys(records))))
+    assert len(rec.frames) == 5 and "4.0" not in rec.textures
+    finished = {f"{kind}.{int(float(t)):04d}.exr" for t in rec.textures
+                for kind in ("height", "normal")}
+    before = _stamps(tex / "Skin")
+
+    measured = []
+    real = dask_strain.dask_strain_pass
+
+    def counting(client, input_path):
+        run = real(client, input_path)
+
+        def run_pass(meshes, ptimes, *a, **k):
+            measured.extend(ptimes)
+            return run(meshes, ptimes, *a, **k)
+
+        return run_pass
+
+    monkeypatch.setattr(dask_strain, "dask_strain_pass", counting)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        process_stage(src, out / "out.usda", resolution=RES, reuse_textures=True,
+                      scheduler=cluster.scheduler_address, validate=False)
+    assert measured == []  # every frame's strain replayed from the records
+    after = _stamps(tex / "Skin")
+    rebaked = {n for n in after if before.get(n) != after[n]}
+    assert rebaked == set(after) - finished and "height.0004.exr" in rebaked
+    assert not list(tex.glob(RECORD_GLOB))  # spent once the layer committed
+    _same_as_jobs1(src, one, out)
+
+
+def test_a_failed_rerun_resumes_in_its_own_folder_and_the_old_output_stays_whole(
+        shot, tmp_path):
+    """A complete OUTPUT exists (textures in Skin/); a Dask rerun writes beside it, in
+    Skin.1/, and fails mid-bake: the old output is untouched. The resume writes into
+    Skin.1/ too (the records' manifests name it), not over the old output's files, and
+    once it commits the old files are removed."""
+    from dask_faults import FailFrame
+
+    src, one = shot
+    out = _out(one, "resume-slot")
+    process_stage(src, out / "out.usda", resolution=RES, jobs=1, validate=False)
+    old = out / "out_textures" / "Skin"
+    stamps = _stamps(old)
+    layer_bytes = (out / "out.usda").read_bytes()
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as c:
+            c.register_plugin(FailFrame(4.0))
+            with pytest.raises(WrinkleError, match="injected failure"):
+                process_stage(src, out / "out.usda", resolution=RES,
+                              scheduler=cluster.scheduler_address, validate=False)
+        assert _stamps(old) == stamps and (out / "out.usda").read_bytes() == layer_bytes
+        assert (out / "out_textures" / "Skin.1").is_dir()
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        process_stage(src, out / "out.usda", resolution=RES, reuse_textures=True,
+                      scheduler=cluster.scheduler_address, validate=False)
+    new = out / "out_textures" / "Skin.1"
+    ref = one / "out_textures" / "Skin"
+    assert {p.name: p.read_bytes() for p in new.glob("*.exr")} == \
+        {p.name: p.read_bytes() for p in ref.glob("*.exr")}
+    assert _named_folders(out / "out.data.usdc") == {"Skin.1"}
+    assert not list(old.glob("*.exr"))  # the old output's files, spent after the commit
+
+
+def _named_folders(layer_file: Path) -> set[str]:
+    """The folder names of every texture asset path a layer holds (any time sample)."""
+    from pxr import Sdf
+
+    layer = Sdf.Layer.OpenAsAnonymous(str(layer_file))
+    found: set[str] = set()
+
+    def visit(path):
+        if path.IsPropertyPath() and layer.GetAttributeAtPath(path) is not None:
+            for t in layer.ListTimeSamplesForPath(path):
+                v = layer.QueryTimeSample(path, t)
+                if isinstance(v, Sdf.AssetPath) and v.path.endswith(".exr"):
+                    found.add(Path(v.path).parent.name)
+
+    layer.Traverse(Sdf.Path.absoluteRootPath, visit)
+    return found
+
+
+def _keys(records: list[Path]) -> set[str]:
+    import json
+
+    import numpy as np
+
+    out = set()
+    for p in records:
+        with np.load(p) as z:
+            out.add(json.loads(bytes(z["header"]).decode())["key"])
+    return out
+
+
 def test_local_cluster_scheduler_same_bytes(shot, tmp_path):
     src, one = shot
     out = _out(one, "local")

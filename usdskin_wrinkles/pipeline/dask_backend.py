@@ -220,7 +220,8 @@ def _threads_per_host(client) -> dict[str, int]:
 def bake_frames_dask(client, plans: Sequence, times: Sequence,
                      heights: Sequence[Sequence[Sequence]], skip_existing: bool = False,
                      step: Callable[[], None] | None = None,
-                     strains: Sequence[Sequence] | None = None) -> None:
+                     strains: Sequence[Sequence] | None = None,
+                     done: list | None = None) -> None:
     """Bake every frame of every mesh as Dask tasks (one task per frame).
 
     Args:
@@ -233,6 +234,8 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
         step: called once per finished frame (progress).
         strains: ``strains[frame][mesh]`` ``(F, 3)`` texture-space strain tensors
             (dynamic micro structure) or None; sent with the frame's task.
+        done: receives the time of every frame whose textures are all written (what a
+            failed run records for its resume, ``records.ResumeRecorder``).
     """
     import uuid
 
@@ -245,9 +248,12 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
                              strains[fi] if strains is not None else None,
                              key=f"bake-frame-{fi}-{run}", pure=False)
                for fi, (t, hs) in enumerate(zip(times, heights, strict=True))]
+    frame_of = {fut.key: times[fi] for fi, fut in enumerate(futures)}
     try:
         for fut in distributed.as_completed(futures):
             fut.result()  # a task's WrinkleError (NaN, unwritable) re-raised here
+            if done is not None:
+                done.append(frame_of[fut.key])
             if step:
                 step()
     except BaseException:

@@ -277,12 +277,18 @@ def _previous_texture_dirs(paths: _Paths, write_layer: bool) -> set[Path]:
 SLOT_SUFFIX = ".1"
 
 
-def _slot(folder: Path, previous: set[Path], reuse: bool) -> Path:
+def _slot(folder: Path, previous: set[Path], reuse: bool,
+          recorded: set[Path] | None = None) -> Path:
     """The texture folder of a mesh for this run: ``folder``, or ``folder.1`` when the
     existing OUTPUT names ``folder`` (and not ``folder.1``). With ``reuse`` (a farm
-    merge) always ``folder``, where the chunks wrote."""
+    merge, or a failed run resumed) the folder the records' manifests name (``recorded``):
+    ``folder.1`` where a failed rerun wrote beside a complete output, else ``folder``,
+    where farm chunks write."""
     other = folder.with_name(folder.name + SLOT_SUFFIX)
-    if reuse or folder not in previous:
+    if reuse:
+        return other if (recorded and other in recorded and folder not in recorded
+                         and other not in previous) else folder
+    if folder not in previous:
         return folder
     return other if other not in previous else folder
 
@@ -343,8 +349,8 @@ def _check_uv_overlap(prim, md, face_subset: str):
 
 
 def _read(mesh_prims: list, mesh_params: list[MeshParams], resolution, tex_root: Path,
-          made_dirs: list[Path], previous: set[Path] | None = None, reuse: bool = False
-          ) -> list[MeshJob]:
+          made_dirs: list[Path], previous: set[Path] | None = None, reuse: bool = False,
+          recorded: set[Path] | None = None) -> list[MeshJob]:
     """Rest pose, mesh data, resolution and texture folder (created) of every mesh."""
     from usdskin_wrinkles.core.naming import mesh_folders
     from usdskin_wrinkles.usd.deform import Deformer
@@ -363,7 +369,7 @@ def _read(mesh_prims: list, mesh_params: list[MeshParams], resolution, tex_root:
                                prim=md.path, attr=d.rest_source)
         subset = _check_uv_overlap(prim, md, params.face_subset)
         res = int(resolution if resolution is not None else params.resolution)
-        mtex = _slot(tex_root / folders[md.path], previous or set(), reuse)
+        mtex = _slot(tex_root / folders[md.path], previous or set(), reuse, recorded)
         made_dirs += [p for p in _missing_dirs(mtex) if p not in made_dirs]
         mtex.mkdir(parents=True, exist_ok=True)
         meshes.append(MeshJob(prim=prim, params=params, deformer=d, md=md, rest=rest, res=res,
@@ -493,9 +499,10 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
 
 def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
           reuse_textures: bool, quiet: bool, strains: list | None = None,
-          client=None) -> list[Path]:
+          client=None, done: list | None = None) -> list[Path]:
     """The texture pass (``jobs`` workers, or Dask tasks with a ``client``; SIGTERM
-    stops it); returns every file, checked to exist."""
+    stops it); returns every file, checked to exist. With Dask, ``done`` receives the
+    time of every finished frame."""
     from usdskin_wrinkles.pipeline.workers import bake_frames
 
     if client is not None:  # the one seam choosing the backend
@@ -504,7 +511,7 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
         def bake_frames(plans, times, heights, jobs, skip_existing, step,  # noqa: ARG001
                         strains=None):
             bake_frames_dask(client, plans, times, heights, skip_existing=skip_existing,
-                             step=step, strains=strains)
+                             step=step, strains=strains, done=done)
     plans = [m.plan for m in meshes]
     prog = _Progress(len(times), quiet, "bake")
     old_term = signal.getsignal(signal.SIGTERM)
@@ -537,7 +544,7 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
 
 def _bake_reusing(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
                   quiet: bool, client, tex_root: Path, recorded,
-                  strains: list | None = None) -> list[Path]:
+                  strains: list | None = None, done: list | None = None) -> list[Path]:
     """The texture pass of a merge over recorded chunks: only frames whose files match
     their manifest entry (size and SHA-256, under a key that hashes every input) are
     reused; every other frame is baked again (issue 11: reuse only what is provably
@@ -552,10 +559,13 @@ def _bake_reusing(meshes: list[MeshJob], times: list, frame_heights: list, jobs:
     if unlisted:
         log.info("bake: %d frame(s) no manifest names are baked again", len(unlisted))
     todo = sorted([fi for fi in listed if times[fi] not in ok] + unlisted)
+    if done is not None:
+        done.extend(t for t in times if t in ok)
     if todo:
         _bake(meshes, [times[fi] for fi in todo], [frame_heights[fi] for fi in todo],
               jobs, False, quiet,
-              [strains[fi] for fi in todo] if strains is not None else None, client)
+              [strains[fi] for fi in todo] if strains is not None else None, client,
+              done)
     log.info("bake: %d of %d frames reused (manifest matches)", len(ok), len(times))
     return [p for plan in plans for t in times for p in plan.texture_files(t)]
 
@@ -693,6 +703,7 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
     lock = OutputLock(paths.output) if with_layer else None
     if with_layer:
         made_dirs += [p for p in _missing_dirs(paths.output.parent) if p not in made_dirs]
+    resume, baking, done = None, False, []  # a Dask run's record for a rerun
     try:
         _check_texture_dir(paths.textures)
         if with_layer:
@@ -702,8 +713,12 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
 
         clock = _time.perf_counter()
         previous = _previous_texture_dirs(paths, write_layer)
+        from usdskin_wrinkles.pipeline import records as farm_records
+
         meshes = _read(mesh_prims, mesh_params, resolution, paths.textures, made_dirs,
-                       previous, reuse_textures)
+                       previous, reuse_textures,
+                       farm_records.manifest_folders(paths.textures)
+                       if reuse_textures else None)
         if client is not None:  # one line naming the path and the worker, before the plan
             from usdskin_wrinkles.pipeline.dask_backend import check_workers
 
@@ -727,12 +742,14 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
 
             clip_writer = ClipWriter(layer, times, clips)
         # farm chunks record their per-frame results; a merge replays them (issue 15)
-        from usdskin_wrinkles.pipeline import records as farm_records
-
         key = (farm_records.run_key(stage, meshes, f"{opts.texfmt!r}|masks={opts.masks}",
                                       smooth, smooth_radius)
                if not static else None)
         chunk_record = [] if key is not None and not write_layer else None
+        # a layered Dask run records its own work, so that a rerun resumes after a
+        # failure (records.ResumeRecorder); removed once the layer commits
+        resume = (farm_records.ResumeRecorder(paths.textures, key)
+                  if key is not None and with_layer and client is not None else None)
         recorded = (farm_records.load_records(paths.textures, key)
                     if key is not None and reuse_textures else None)
         pass_fn = None
@@ -742,8 +759,11 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
             pass_fn = dask_strain_pass(client, str(paths.input))
         heights, kept, uv_strains = _strain_and_write(
             meshes, times, smooth, layer, static, quiet,
-            clip_writer and clip_writer.frame_done, record=chunk_record, recorded=recorded,
+            clip_writer and clip_writer.frame_done,
+            record=chunk_record if resume is None else resume, recorded=recorded,
             pass_fn=pass_fn)
+        if resume is not None:
+            resume.flush()
         for mi, m in enumerate(meshes):
             for ci, c in enumerate(m.plan.curves):
                 h = heights.over(mi, ci, kept)
@@ -759,16 +779,18 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         clock = _time.perf_counter()
         frame_heights = [[heights.frame(mi, fi) for mi in range(len(meshes))] for fi in kept]
         strains = uv_strains.frames(kept, len(meshes))
+        baking = True
         if recorded is not None and recorded.textures:
             summary.textures = _bake_reusing(meshes, times, frame_heights, jobs, quiet,
-                                             client, paths.textures, recorded, strains)
+                                             client, paths.textures, recorded, strains,
+                                             done)
         else:
             if reuse_textures:
                 log.warning("--reuse-textures: no farm record matches these inputs "
                             "(no manifest proves a texture the same): every frame is "
                             "baked again")
             summary.textures = _bake(meshes, times, frame_heights, jobs, False,
-                                     quiet, strains, client)
+                                     quiet, strains, client, done)
         if chunk_record is not None:
             rpath = farm_records.write_record(paths.textures, key, chunk_record,
                                               [m.plan for m in meshes], times)
@@ -780,11 +802,16 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         clock = _time.perf_counter()
         if layer is not None:
             _save_layer(layer, paths, validate, summary, clip_writer)
-            if not reuse_textures:  # committed: now the old run's textures are stale
-                _remove_stale(meshes, paths, previous, summary)
+            # committed: now the old run's textures are stale (a merge's too: only files
+            # this OUTPUT claims that the new layer does not name; the chunks' are kept)
+            _remove_stale(meshes, paths, previous, summary)
+            if key is not None:  # committed: a failed run's resume records are spent
+                farm_records.discard_resume_records(paths.textures, key)
         summary.timings["layer"] = _time.perf_counter() - clock
         return summary
     except BaseException:
+        if resume is not None:
+            _keep_for_resume(resume, baking, meshes, done)
         if clip_writer is not None:
             clip_writer.abandon()
         for cpath in new_claims:  # a run that wrote no texture leaves no claim
@@ -794,6 +821,22 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
     finally:
         if lock is not None:
             lock.release()
+
+
+def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) -> None:
+    """A Dask run failed or was interrupted: once its bake had started, record the
+    finished frames' textures beside its strain records and say how to resume; before
+    that (bad input found by the strain pass, or nothing baked), remove its records."""
+    if not baking:
+        resume.discard()
+        return
+    try:
+        resume.write_manifest([m.plan for m in meshes], sorted(done))
+    except (OSError, ValueError) as exc:  # a best effort: the run has already failed
+        log.warning("resume record not written (%s)", exc)
+        return
+    log.warning("%d frame(s) finished; the same command with --reuse-textures resumes "
+                "(replays the strain pass, bakes only the rest)", len(done))
 
 
 def _is_main_thread() -> bool:

@@ -35,7 +35,8 @@ from usdskin_wrinkles.core.atomic import atomic_path
 log = logging.getLogger("usdskin_wrinkles.pipeline.process")
 
 __all__ = ["RECORD_GLOB", "run_key", "write_record", "load_records", "replay_strain_pass",
-           "verified_frames", "file_digest"]
+           "verified_frames", "file_digest", "ResumeRecorder", "discard_resume_records",
+           "manifest_folders"]
 
 RECORD_GLOB = ".usdskin-wrinkles.frames.*.npz"
 #: the layer's fields (computed for requested frames with a layer or a record)
@@ -81,9 +82,10 @@ def _label(t) -> str:
 
 
 def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
-                 times: Sequence) -> Path:
+                 times: Sequence, name: str | None = None) -> Path:
     """Write a chunk's record (``records``: its ``strain_pass.FrameRecord`` s in order;
-    ``times``: the requested frames, baked; ``plans``: per mesh) atomically."""
+    ``times``: the requested frames, baked; ``plans``: per mesh) atomically, as
+    ``name`` in ``tex_root`` (default: named after the key and the chunk's frames)."""
     tex_root = Path(tex_root)
     arrays: dict[str, np.ndarray] = {}
     frames = []
@@ -99,11 +101,11 @@ def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
                 arrays[f"{pre}.h{ci}"] = np.asarray(hh)
                 arrays[f"{pre}.s{ci}"] = np.asarray(ss)
             present = []
-            for name in _ARRAYS:
-                v = getattr(mf, name, None)
+            for field in _ARRAYS:
+                v = getattr(mf, field, None)
                 if v is not None:
-                    arrays[f"{pre}.{name}"] = np.asarray(v)
-                    present.append(name)
+                    arrays[f"{pre}.{field}"] = np.asarray(v)
+                    present.append(field)
             fr["meshes"].append({"curves": len(mf.curve_heights), "fields": present})
         frames.append(fr)
     manifest = {}
@@ -113,12 +115,99 @@ def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
     head = {"key": key, "frames": frames, "textures": manifest}
     arrays["header"] = np.frombuffer(json.dumps(head).encode("utf-8"), np.uint8)
     kept = [r.time for r in records if r.kept] or [None]
-    name = (f".usdskin-wrinkles.frames.{key[:12]}."
-            f"{_label(kept[0])}_{_label(kept[-1])}.npz")
+    name = name or (f".usdskin-wrinkles.frames.{key[:12]}."
+                    f"{_label(kept[0])}_{_label(kept[-1])}.npz")
     path = tex_root / name
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, **arrays)
     return path
+
+
+class ResumeRecorder:
+    """A Dask run's record of its own work, so that a rerun after a failure resumes.
+
+    The strain pass's records are written in batches of ``batch`` visited frames as they
+    arrive (memory stays flat); when the run fails or is interrupted after the strain
+    pass, :meth:`write_manifest` records the frames whose textures were finished. The
+    same command with ``--reuse-textures`` then replays the strain results and bakes
+    only the frames no manifest proves (the merge of farm chunks, :func:`load_records`).
+    After the layer commits, :func:`discard_resume_records` removes every resume record
+    of this key.
+
+    Files: ``TEXTURES/.usdskin-wrinkles.frames.<key>.resume.<run>.<part>.npz``.
+    """
+
+    def __init__(self, tex_root: Path, key: str, batch: int = 64) -> None:
+        import uuid
+
+        self.tex_root, self.key, self.batch = Path(tex_root), key, int(batch)
+        self.run = uuid.uuid4().hex[:8]
+        self._buf: list = []
+        self.files: list[Path] = []
+
+    def _name(self, part: str) -> str:
+        return f".usdskin-wrinkles.frames.{self.key[:12]}.resume.{self.run}.{part}.npz"
+
+    def append(self, rec) -> None:
+        """Keep one visited frame's record (a ``strain_pass.FrameRecord``)."""
+        self._buf.append(rec)
+        if len(self._buf) >= self.batch:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the frames kept so far (no manifest)."""
+        if self._buf:
+            self.files.append(write_record(self.tex_root, self.key, self._buf, [], [],
+                                           name=self._name(f"{len(self.files):05d}")))
+            self._buf = []
+
+    def write_manifest(self, plans: Sequence, times: Sequence) -> Path:
+        """Record the finished textures of ``times`` (size and SHA-256)."""
+        path = write_record(self.tex_root, self.key, [], plans, times,
+                            name=self._name("textures"))
+        self.files.append(path)
+        return path
+
+    def discard(self) -> int:
+        """Remove this run's own records (a run that failed before its bake: those of
+        an earlier run it was resuming are kept). Returns the number removed."""
+        n = 0
+        for p in self.files:
+            try:
+                p.unlink()
+                n += 1
+            except OSError:
+                pass
+        self.files, self._buf = [], []
+        return n
+
+
+def discard_resume_records(tex_root: Path, key: str) -> int:
+    """Remove the resume records (:class:`ResumeRecorder`) of ``key`` in ``tex_root``:
+    once a layer commits they are spent. Returns the number removed."""
+    n = 0
+    for p in Path(tex_root).glob(f".usdskin-wrinkles.frames.{key[:12]}.resume.*.npz"):
+        try:
+            p.unlink()
+            n += 1
+        except OSError:
+            pass
+    return n
+
+
+def manifest_folders(tex_root: Path) -> set[Path]:
+    """The folders (absolute) of every texture the records in ``tex_root`` list, of any
+    key (only their headers are read; an unreadable record is skipped)."""
+    out: set[Path] = set()
+    for path in Path(tex_root).glob(RECORD_GLOB):
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                head = json.loads(bytes(z["header"]).decode("utf-8"))
+            for entry in head.get("textures", {}).values():
+                out |= {Path(os.path.abspath(Path(tex_root) / rel)).parent for rel in entry}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            continue
+    return out
 
 
 class Recorded:
