@@ -14,8 +14,8 @@ byte-identical to the ``--jobs 1`` one (``tools.compare_outputs``).
 - ``merge``: two ``--no-layer`` chunks (untimed), then the final ``--reuse-textures``
   run that writes the layer (timed), against the full ``--jobs 1`` run.
 
-Also printed: the run's own split (plan, strain pass, bake, layer) of ``--jobs 1``,
-which is why the strain pass stays on the client (docs/farm.md).
+Also printed: the run's own split (plan, strain pass, bake, layer) of ``--jobs 1`` and
+of the widest Dask run (whose strain pass runs as frame-chunk tasks on the workers).
 
 Run: ``.venv/bin/python benchmarks/scaling.py [--quick] [--frames N] [--res N]
 [--workers 1,2,4]`` (needs ``pip install 'usdskin-wrinkles[dask]'``).
@@ -121,6 +121,9 @@ def main(argv: list[str] | None = None) -> int:
         full = results["jobs 1"]
         print(f"merge over 2 recorded chunks: {results['merge']:.2f} s = "
               f"{results['merge'] / full:.3f} × the full --jobs 1 run")
+        d = run.summaries[f"dask{counts[-1]}"].timings
+        print(f"dask {counts[-1]} split: plan {d['plan']:.2f} s, strain pass (tasks) "
+              f"{d['strain']:.2f} s, bake {d['bake']:.2f} s, layer {d['layer']:.2f} s")
         print("every output byte-identical to --jobs 1 (compare_outputs)")
     finally:
         shutil.rmtree(root, ignore_errors=True)
