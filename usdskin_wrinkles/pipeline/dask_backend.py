@@ -6,8 +6,8 @@ processes (one thread each) for this run. The static plans (:meth:`.compose.Mesh
 for_frames`: numpy arrays and core classes, no pxr) are shipped to every worker once
 with ``client.scatter(..., broadcast=True)``; each frame is one task that bakes that
 frame's textures of every mesh (:func:`.bake.bake_frame`) into the texture folder,
-which workers see on a shared filesystem (the farm norm). The client keeps the strain
-pass and writes the layer (see docs/farm.md for why the strain pass stays there).
+which workers see on a shared filesystem (the farm norm). The strain pass runs on the
+workers too, as frame-chunk tasks (:mod:`.dask_strain`); the client writes the layer.
 
 A frame's bytes depend only on the plan and its heights, so the output is byte-identical
 to ``--jobs 1`` whatever worker bakes it. A worker that dies mid-task is restarted by
