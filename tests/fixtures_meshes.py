@@ -50,3 +50,25 @@ def one_joint_blend_shape_rig(stage, skel_path: str, shapes: list[str],
     UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
         [anim.GetPath()])
     return skel, anim
+
+
+def define_grid_mesh(stage, prim_path: str, n: int, size: float, scale: float = 1.0,
+                     offset=(0.0, 0.0, 0.0)):
+    """A flat ``n × n``-vertex quad grid in z = 0, ``size`` scene units a side (times
+    ``scale``, moved by ``offset``), defined at ``prim_path`` with points, face counts
+    and indices. Returns ``(mesh, pts (n², 3) float64, xx, yy)``, ``xx``/``yy`` the
+    ``(n, n)`` unscaled grid coordinates (for UVs)."""
+    from pxr import UsdGeom, Vt
+
+    mesh = UsdGeom.Mesh.Define(stage, prim_path)
+    x = np.linspace(0.0, size, n)
+    xx, yy = np.meshgrid(x, x)
+    pts = np.stack([xx, yy, np.zeros_like(xx)], -1).reshape(-1, 3) * scale + offset
+    i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+    v0 = (i * n + j).reshape(-1)
+    quads = np.stack([v0, v0 + 1, v0 + n + 1, v0 + n], 1)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
+    mesh.CreateFaceVertexIndicesAttr(
+        Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
+    return mesh, pts, xx, yy

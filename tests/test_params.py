@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures_meshes import define_grid_mesh
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401  (registers the schema plugin)
@@ -46,16 +47,7 @@ def build(path: Path, values: dict | None = None, n: int = 9) -> Path:
     stage.SetEndTimeCode(1)
     UsdGeom.Xform.Define(stage, "/World")
     stage.SetDefaultPrim(stage.GetPrimAtPath("/World"))
-    mesh = UsdGeom.Mesh.Define(stage, PRIM)
-    x = np.linspace(0.0, 2.0, n)
-    xx, yy = np.meshgrid(x, x)
-    pts = np.stack([xx, yy, np.zeros_like(xx)], -1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
-    v0 = (i * n + j).reshape(-1)
-    quads = np.stack([v0, v0 + 1, v0 + n + 1, v0 + n], 1)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
+    mesh, pts, xx, yy = define_grid_mesh(stage, PRIM, n, 2.0)
     pv = UsdGeom.PrimvarsAPI(mesh)
     uv = np.stack([xx.reshape(-1), yy.reshape(-1)], 1) / 2.0 * 0.98 + 0.01
     pv.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex").Set(

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from fixtures_meshes import one_joint_blend_shape_rig
+from fixtures_meshes import define_grid_mesh, one_joint_blend_shape_rig
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
@@ -51,16 +51,7 @@ def patch_stage(path: Path, *, material=True, uv_span=1.0, curve_uv=None, band=0
     stage.SetMetadata("upAxis", "Y")
     root = UsdGeom.Xform.Define(stage, "/World")
     stage.SetDefaultPrim(root.GetPrim())
-    mesh = UsdGeom.Mesh.Define(stage, "/World/Patch")
-    x = np.linspace(0, 4.0, n)
-    xx, yy = np.meshgrid(x, x)
-    pts = np.stack([xx, yy, np.zeros_like(xx)], -1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
-    v0 = (i * n + j).reshape(-1)
-    quads = np.stack([v0, v0 + 1, v0 + n + 1, v0 + n], 1)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
+    mesh, pts, xx, yy = define_grid_mesh(stage, "/World/Patch", n, 4.0)
     uv = np.stack([xx.reshape(-1) / 4.0 * 0.98 * uv_span + 0.01,
                    yy.reshape(-1) / 4.0 * 0.98 + 0.01], 1)
     UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(

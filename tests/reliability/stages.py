@@ -7,6 +7,7 @@ import hashlib
 from pathlib import Path
 
 import numpy as np
+from fixtures_meshes import define_grid_mesh
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401  (registers the schema plugin)
@@ -36,16 +37,7 @@ def patch(path: Path, *, n: int = 5, frames: int = 0, res: int = RES, prim: str 
 
 def add_mesh(stage, prim: str, *, n: int = 5, frames: int = 0, res: int = RES,
              scale: float = 1.0, offset=(0.0, 0.0, 0.0)):
-    mesh = UsdGeom.Mesh.Define(stage, prim)
-    x = np.linspace(0, 4.0, n)
-    xx, yy = np.meshgrid(x, x)
-    pts = np.stack([xx, yy, np.zeros_like(xx)], -1).reshape(-1, 3) * scale + offset
-    i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
-    v0 = (i * n + j).reshape(-1)
-    quads = np.stack([v0, v0 + 1, v0 + n + 1, v0 + n], 1)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
+    mesh, pts, xx, yy = define_grid_mesh(stage, prim, n, 4.0, scale, offset)
     uv = np.stack([xx.reshape(-1) / 4.0 * 0.98 + 0.01, yy.reshape(-1) / 4.0 * 0.98 + 0.01], 1)
     UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
         "st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex").Set(

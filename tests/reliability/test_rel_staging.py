@@ -9,6 +9,8 @@ rerun overwrote the old layer's textures in place before its own layer was writt
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from checks import assert_output_complete
 from pxr import Usd
@@ -84,3 +86,29 @@ def test_cleanup_never_removes_another_outputs_textures(tmp_path):
     process_stage(src, b, textures_dir=shared, resolution=24)
     assert_output_complete(a)
     assert_output_complete(b)
+
+
+def test_sweeping_temporaries_removes_only_those_of_the_given_files(tmp_path):
+    """A writer killed mid-write leaves ``atomic_path``'s temporary; the sweep after a
+    failed texture pass removes those of this run's files only (farm chunks share a
+    folder), whatever the suffix and UDIM tile."""
+    import os
+    import tempfile
+
+    from usdskin_wrinkles.core.atomic import atomic_path, sweep_temporaries
+
+    def left_behind(dest):  # what atomic_path leaves when its process is killed
+        fd, tmp = tempfile.mkstemp(prefix=f".{dest.stem}.", suffix=dest.suffix,
+                                   dir=dest.parent)
+        os.close(fd)
+        return Path(tmp)
+
+    ours = [tmp_path / "height.0004.exr", tmp_path / "normal.0004.1001.png"]
+    theirs = [tmp_path / "height.0005.exr", tmp_path / "height.0004.png"]
+    dead = [left_behind(p) for p in ours]
+    alive = [left_behind(p) for p in theirs]
+    with atomic_path(tmp_path / "height.0005.exr") as tmp:  # a finished write
+        Path(tmp).write_bytes(b"done")
+    assert sweep_temporaries(ours) == 2
+    assert not any(p.exists() for p in dead)
+    assert all(p.exists() for p in alive) and (tmp_path / "height.0005.exr").exists()

@@ -50,7 +50,7 @@ def test_image_writes_take_signals_after_the_file_is_closed():
     an interrupted PNG write made libpng print 'No IDATs written into file'."""
     import os
 
-    from usdskin_wrinkles.core.imagefiles import _signals_deferred
+    from usdskin_wrinkles.core.signals import signals_deferred
 
     seen: list[str] = []
 
@@ -59,7 +59,7 @@ def test_image_writes_take_signals_after_the_file_is_closed():
 
     old = signal.signal(signal.SIGTERM, handler)
     try:
-        with _signals_deferred():
+        with signals_deferred():
             os.kill(os.getpid(), signal.SIGTERM)
             for _ in range(1000):  # bytecodes: a live handler would have run by now
                 pass

@@ -26,6 +26,7 @@ from collections.abc import Sequence
 
 from usdskin_wrinkles import __version__
 from usdskin_wrinkles.core.errors import Interrupted, UsageError, WrinkleError
+from usdskin_wrinkles.core.signals import signals_deferred
 
 SUBCOMMANDS = ("apply", "inspect", "validate", "micro", "process", "simulate", "render",
                "plugin-path", "discover")
@@ -144,13 +145,6 @@ def _interrupt(signum, frame):  # noqa: ARG001
 #: numeric stack (fast start, issue 12).
 _HEAVY = {"apply": ("usd",), "inspect": ("usd",), "validate": ("usd",), "micro": ("numeric",),
           "process": ("usd", "numeric"), "simulate": ("usd", "numeric")}
-_PENDING: list[int] = []
-
-
-def _defer(signum, frame):  # noqa: ARG001
-    _PENDING.append(signum)
-
-
 def _heavy_imports(command: str) -> None:
     kinds = _HEAVY.get(command, ())
     if "numeric" in kinds:
@@ -162,35 +156,21 @@ def _heavy_imports(command: str) -> None:
         import usdskin_wrinkles.usd  # noqa: F401  (registers the schema plugin)
 
 
-def _arm(in_main: bool) -> None:
-    """End the deferral: signals raise :class:`Interrupted` from now on, and one that
-    arrived meanwhile is raised now."""
-    if not in_main:
-        return
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _interrupt)
-    if _PENDING:
-        signum = _PENDING[0]
-        _PENDING.clear()
-        raise Interrupted(signum)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     # SIGINT and SIGTERM raise Interrupted from the start: every temporary file is
     # removed by the code that made it, and the run ends with one line and status
-    # 128 + signal (issue 11, item 2)
-    # Until pxr, numpy and OpenImageIO are imported, signals are deferred: an exception
-    # raised inside a boost.python module's initialisation leaves it half registered
-    # and the import goes on as if nothing happened (seen: an interrupted run that
-    # exited 0); a signal that arrived meanwhile is raised right after the imports.
+    # 128 + signal (issue 11, item 2). While pxr, numpy and OpenImageIO are imported,
+    # signals are deferred (core.signals): an exception raised inside a boost.python
+    # module's initialisation leaves it half registered and the import goes on as if
+    # nothing happened (seen: an interrupted run that exited 0); a signal that arrived
+    # meanwhile is raised right after the imports.
     in_main = threading.current_thread() is threading.main_thread()
     old = {}
     if in_main:
-        _PENDING.clear()
         for sig in (signal.SIGINT, signal.SIGTERM):
-            old[sig] = signal.signal(sig, _defer)
+            old[sig] = signal.signal(sig, _interrupt)
     try:
-        return _main(argv, in_main)
+        return _main(argv)
     except Interrupted as exc:  # outside the subcommand (parsing, logging set-up)
         print("usdskin-wrinkles: interrupted", file=sys.stderr)
         return exc.exit_code
@@ -207,7 +187,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
-def _main(argv: Sequence[str] | None, in_main: bool = False) -> int:
+def _main(argv: Sequence[str] | None) -> int:
     from usdskin_wrinkles.cli import output
 
     raw = list(sys.argv[1:] if argv is None else argv)
@@ -231,8 +211,8 @@ def _main(argv: Sequence[str] | None, in_main: bool = False) -> int:
         return exc.exit_code
     configure_logging(args.quiet, args.verbose)
     try:
-        _heavy_imports(args.command)
-        _arm(in_main)
+        with signals_deferred():
+            _heavy_imports(args.command)
         result = args.func(args)
     except WrinkleError as exc:
         print(f"usdskin-wrinkles: error: {exc}", file=sys.stderr)

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "new_file_mode", "fsync_file", "fsync_dir", "temp_pattern"]
+__all__ = ["atomic_path", "new_file_mode", "fsync_file", "fsync_dir", "temp_pattern",
+           "sweep_temporaries"]
 
 
 def _read_umask() -> int:
@@ -63,6 +64,35 @@ def temp_pattern(dest: str | os.PathLike) -> str:
     """The glob pattern of :func:`atomic_path`'s temporary files for ``dest``."""
     p = Path(dest)
     return f".{p.stem}.*{p.suffix}"
+
+
+def sweep_temporaries(dests: Iterable[str | os.PathLike]) -> int:
+    """Remove the temporary files :func:`atomic_path` left beside any of ``dests`` (a
+    writer killed mid-write: ``.<stem>.XXXXXXXX<suffix>``); every folder is listed once.
+    Files of other destinations are left alone. Returns the number removed."""
+    by_dir: dict[Path, set[tuple[str, str]]] = {}
+    for d in dests:
+        p = Path(d)
+        by_dir.setdefault(p.parent, set()).add((f".{p.stem}.", p.suffix))
+    n = 0
+    for folder, stems in by_dir.items():
+        try:
+            names = os.listdir(folder)
+        except OSError:
+            continue
+        for name in names:
+            if not name.startswith("."):
+                continue
+            suffix = os.path.splitext(name)[1]
+            # mkstemp's 8 random characters sit between the prefix and the suffix
+            base = name[: len(name) - len(suffix) - 8]
+            if (base, suffix) in stems:
+                try:
+                    os.unlink(folder / name)
+                    n += 1
+                except OSError:
+                    pass
+    return n
 
 
 @contextmanager

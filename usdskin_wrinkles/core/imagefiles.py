@@ -10,18 +10,15 @@ goes to a temporary file in the destination folder and is moved into place with
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import os
-import signal
-import threading
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from usdskin_wrinkles.core.atomic import atomic_path
 from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.core.signals import signals_deferred
 
 __all__ = ["check_writable", "write_height", "write_normal", "write_preview", "write_mask",
            "read_image", "read_metadata"]
@@ -110,7 +107,7 @@ def _write(path: str | os.PathLike, pixels: np.ndarray, fmt: str,
             # open, write and close as one step: an interruption between them makes the
             # codec print to stderr (libpng: "No IDATs written into file"); the temporary
             # file is removed by atomic_path either way
-            with _signals_deferred():
+            with signals_deferred():
                 try:
                     if not out.open(tmp, spec):
                         raise WrinkleError(f"cannot write: {out.geterror()}", attr=str(p))
@@ -120,29 +117,6 @@ def _write(path: str | os.PathLike, pixels: np.ndarray, fmt: str,
                     out.close()
     log.debug("wrote %s (%dx%d, %d channel(s), %s%s)", p, px.shape[1], px.shape[0], nch, fmt,
               ", mipmapped" if mipmap else "")
-
-
-@contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """SIGINT/SIGTERM that arrive inside the block are handled right after it (main
-    thread only; elsewhere the block runs as it is)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    pending: list[int] = []
-    sigs = (signal.SIGINT, signal.SIGTERM)
-    old = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in sigs}
-    try:
-        yield
-    finally:
-        for s, handler in old.items():
-            signal.signal(s, handler)
-        if pending:
-            handler = old[pending[0]]
-            if callable(handler):
-                handler(pending[0], None)
-            elif handler == signal.SIG_DFL:
-                signal.raise_signal(pending[0])
 
 
 def _make_texture(tmp: str, px: np.ndarray, spec, dest: Path) -> None:

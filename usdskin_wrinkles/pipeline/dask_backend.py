@@ -264,20 +264,9 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
 
 
 def sweep_temporaries(plans: Sequence, times: Sequence) -> int:
-    """Remove the temporary files a killed worker left mid-write: ``core.atomic``'s
-    ``.<texture stem>.XXXXXXXX<suffix>`` beside a texture of this run's frames (other
-    runs' frames are left alone: farm chunks share folders). Returns the number removed."""
-    n = 0
-    for plan in plans:
-        folder = Path(plan.tex_dir)
-        if not folder.is_dir():
-            continue
-        stems = {f".{p.stem}." for t in times for p in plan.texture_files(t)}
-        for p in folder.iterdir():
-            if (p.name.startswith(".") and p.suffix == f".{plan.fmt}"
-                    and p.name[:p.name.rfind(".", 0, len(p.name) - len(p.suffix))] + "."
-                    in stems and p.is_file()):
-                with contextlib.suppress(OSError):
-                    p.unlink()
-                    n += 1
-    return n
+    """Remove the temporary files a killed worker left mid-write beside a texture of
+    this run's frames (other runs' frames are left alone: farm chunks share folders).
+    Returns the number removed."""
+    from usdskin_wrinkles.core.atomic import sweep_temporaries as sweep
+
+    return sweep(p for plan in plans for t in times for p in plan.texture_files(t))

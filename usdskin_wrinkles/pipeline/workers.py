@@ -10,8 +10,8 @@ from __future__ import annotations
 import os
 import signal
 from collections.abc import Callable, Sequence
-from contextlib import contextmanager
 
+from usdskin_wrinkles.core.signals import signals_deferred
 from usdskin_wrinkles.pipeline.bake import bake_frame
 
 __all__ = ["bake_frames"]
@@ -101,7 +101,7 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
     ready = ctx.SimpleQueue()
     pool = None
     try:
-        with _signals_deferred():
+        with signals_deferred():
             # until every worker has started (unpickled its semaphores and plans) an
             # interrupt waits: a parent that exits meanwhile leaves a half-started
             # worker printing a FileNotFoundError traceback from multiprocessing
@@ -126,39 +126,9 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
             pool.join()
 
 
-def _sweep_temporaries(plans: Sequence, times: Sequence) -> None:
+def _sweep_temporaries(plans: Sequence, times: Sequence) -> int:
     """Remove atomic-write temporary files of this run's texture files."""
-    from usdskin_wrinkles.core.atomic import temp_pattern
+    from usdskin_wrinkles.core.atomic import sweep_temporaries
 
-    for plan in plans:
-        for t in times:
-            for f in plan.texture_files(t):
-                for tmp in f.parent.glob(temp_pattern(f)):
-                    try:
-                        tmp.unlink()
-                    except OSError:
-                        pass
-
-
-@contextmanager
-def _signals_deferred():
-    """SIGINT/SIGTERM wait until the block ends, then are delivered to the handlers
-    that were installed (main thread only)."""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    pending: list[int] = []
-
-    def defer(signum, frame):  # noqa: ARG001
-        pending.append(signum)
-
-    old = {sig: signal.signal(sig, defer) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
-        for sig in dict.fromkeys(pending):
-            signal.raise_signal(sig)
+    return sweep_temporaries(p for plan in plans for t in times
+                             for p in plan.texture_files(t))
