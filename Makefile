@@ -46,7 +46,7 @@ render: $(STAMP) $(RENDER_STAMP)
 	$(VENV)/bin/usdskin-wrinkles render $(STAGE) -o $(OUT)/render $(if $(FRAMES),--frames $(FRAMES))
 
 bench: $(STAMP)
-	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
+	for b in benchmarks/[!_]*.py; do $(PY) $$b || exit 1; done
 
 # Regenerate usdskin_wrinkles/plugins/skinWrinkles (plugins/ links to it) from
 # schema/schema.usda with usd-core's usdGenSchema.

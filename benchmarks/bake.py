@@ -25,15 +25,7 @@ import usdskin_wrinkles.usd  # noqa: F401  (schema plugin first)
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "examples"))
-
-
-def best(fn, repeats: int = 5) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from _timing import best  # noqa: E402
 
 
 def main(sizes: list[int]) -> None:
