@@ -832,8 +832,11 @@ def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) ->
         return
     try:
         resume.write_manifest([m.plan for m in meshes], sorted(done))
-    except (OSError, ValueError) as exc:  # a best effort: the run has already failed
-        log.warning("resume record not written (%s)", exc)
+    except BaseException as exc:  # noqa: BLE001 - a best effort: the run already failed
+        # (a second Ctrl-C while hashing lands here too: the cleanup after it still runs
+        # and the first failure is the one re-raised; the write is atomic)
+        log.warning("resume record not written (%s)", type(exc).__name__
+                    if not str(exc) else exc)
         return
     log.warning("%d frame(s) finished; the same command with --reuse-textures resumes "
                 "(replays the strain pass, bakes only the rest)", len(done))
