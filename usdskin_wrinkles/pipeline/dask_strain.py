@@ -26,8 +26,9 @@ chunk elsewhere; the chunk writes nothing, so the rerun's results are the same.
 from __future__ import annotations
 
 import math
+import threading
 import uuid
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
@@ -71,17 +72,28 @@ def _shippable(mechs: Sequence, input_path: str) -> list:
             for m in mechs]
 
 
-#: per worker process: (run token, the open INPUT stage, mechanics with live deformers)
-#: of the latest run (the stage is held: its prims expire with it)
-_WORKER_MECHS: tuple[str, object, list] | None = None
+#: per worker process: ``{run token: (the open INPUT stage, mechanics with live
+#: deformers)}`` of the latest runs (a stage is held: its prims expire with it); a few,
+#: so that runs of several shots sharing one cluster do not reopen INPUT every task
+_WORKER_RUNS: OrderedDict[str, tuple[object, list]] = OrderedDict()
+_MAX_RUNS = 3
+
+
+_RUNS_LOCK = threading.Lock()  # a worker may run several threads
 
 
 def _resolved(run: str, mechs: Sequence) -> list:
     """The mechanics with live deformers on this worker (INPUT opened once per run)."""
-    global _WORKER_MECHS
-    if _WORKER_MECHS is not None and _WORKER_MECHS[0] == run:
-        return _WORKER_MECHS[2]
-    _WORKER_MECHS = None  # drop the previous run's stage before opening this one
+    with _RUNS_LOCK:
+        return _resolved_locked(run, mechs)
+
+
+def _resolved_locked(run: str, mechs: Sequence) -> list:
+    if run in _WORKER_RUNS:
+        _WORKER_RUNS.move_to_end(run)
+        return _WORKER_RUNS[run][1]
+    while len(_WORKER_RUNS) >= _MAX_RUNS:  # drop the oldest stage before opening one
+        _WORKER_RUNS.popitem(last=False)
     from usdskin_wrinkles.core.errors import WrinkleError
     from usdskin_wrinkles.usd.deform import Deformer
     from usdskin_wrinkles.usd.stages import open_stage
@@ -97,7 +109,7 @@ def _resolved(run: str, mechs: Sequence) -> list:
         d = Deformer(prim)
         d._rest, d.rest_source = ref.rest, ref.rest_source
         live.append(replace(m, deformer=d))
-    _WORKER_MECHS = (run, stage, live)
+    _WORKER_RUNS[run] = (stage, live)
     return live
 
 
