@@ -93,10 +93,10 @@ def test_real_scheduler_and_two_workers_byte_identical_to_jobs_1(shot, tmp_path)
                   for i in range(2)]
         with distributed.Client(scheduler_file=str(sched_file), timeout=60) as c:
             c.wait_for_workers(2, timeout=120)
-            address = c.scheduler.address
             out = _out(one, "two-workers")
-            process_stage(src, out / "out.usda", resolution=RES, scheduler=address,
-                          validate=False)
+            # the scheduler file, as farm queues (dask-jobqueue, dask-mpi) share it
+            process_stage(src, out / "out.usda", resolution=RES,
+                          scheduler=str(sched_file), validate=False)
             assert len(c.scheduler_info()["workers"]) == 2
         _same_as_jobs1(src, one, out)
     finally:
@@ -336,6 +336,28 @@ def test_unreachable_scheduler_one_line_before_any_work(shot, tmp_path, monkeypa
     assert rc != 0 and len(err.splitlines()) == 1
     assert "unreachable" in err and addr in err
     assert not (tmp_path / "o_textures").exists()  # nothing made
+
+
+def test_scheduler_file_missing_or_stale_is_one_line(shot, tmp_path, monkeypatch, capsys):
+    import json
+
+    from usdskin_wrinkles.pipeline import dask_backend
+
+    src, _ = shot
+    missing = tmp_path / "nowhere" / "scheduler.json"
+    rc = cli_main(["process", str(src), "-o", str(tmp_path / "o.usda"), "--scheduler",
+                   str(missing)])
+    err = capsys.readouterr().err.strip()
+    assert rc != 0 and len(err.splitlines()) == 1 and str(missing) in err
+    stale = tmp_path / "scheduler.json"  # a scheduler that has gone away
+    stale.write_text(json.dumps({"address": f"tcp://127.0.0.1:{_free_port()}",
+                                 "type": "Scheduler"}))
+    monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT", 2.0)
+    rc = cli_main(["process", str(src), "-o", str(tmp_path / "o.usda"), "--scheduler",
+                   str(stale)])
+    err = capsys.readouterr().err.strip()
+    assert rc != 0 and len(err.splitlines()) == 1 and "unreachable" in err
+    assert not (tmp_path / "o_textures").exists()
 
 
 @pytest.mark.parametrize("spec", ["local:0", "local:x", "127.0.0.1", "tcp://host", ""])

@@ -74,9 +74,10 @@ def register(subparsers) -> None:
                    help="overwrite an existing OUTPUT, data layer or texture that "
                    "usdskin-wrinkles did not write (refused otherwise)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="bake the textures as Dask tasks: tcp://HOST:PORT of a running "
-                   "dask scheduler, or local:N for N local worker processes (needs "
-                   "pip install 'usdskin-wrinkles[dask]'; workers share the filesystem)")
+                   help="run the strain pass and the bake as Dask tasks: tcp://HOST:PORT "
+                   "of a running dask scheduler, its scheduler file (*.json), or local:N "
+                   "for N local worker processes (needs pip install "
+                   "'usdskin-wrinkles[dask]'; workers share the filesystem)")
     p.add_argument("--clips", type=int, metavar="CHUNK",
                    help="long shots: write the time samples as value clips of CHUNK frames "
                    "each (<stem>.clips/), assembled by the data layer (OUTPUT .usda)")

@@ -55,13 +55,24 @@ def _connect_timeout() -> float:
 _LOCAL = re.compile(r"^local:(\d+)$")
 
 
+_FORMS = "local:N, tcp://HOST:PORT or a scheduler file (dask scheduler --scheduler-file)"
+
+
 def parse_scheduler(spec: str) -> tuple[str, int | str]:
     """``("local", N)`` for ``local:N`` (N >= 1), ``("remote", address)`` for
-    ``tcp://HOST:PORT`` (or ``tls://``, ``ws://``…); one-line error otherwise."""
+    ``tcp://HOST:PORT`` (or ``tls://``, ``ws://``…), ``("file", path)`` for a scheduler
+    file (``*.json``, as ``dask scheduler --scheduler-file`` and dask-jobqueue write
+    on a shared filesystem); one-line error otherwise."""
     if not isinstance(spec, str) or not spec.strip():
-        raise WrinkleError("--scheduler must be local:N or tcp://HOST:PORT",
-                           attr="--scheduler")
+        raise WrinkleError(f"--scheduler must be {_FORMS}", attr="--scheduler")
     spec = spec.strip()
+    if spec.endswith(".json"):
+        path = os.path.abspath(spec)
+        if not os.path.isfile(path):
+            raise WrinkleError(f"scheduler file {path} does not exist (is the scheduler "
+                               "started, and the file on a filesystem this machine sees?)",
+                               attr="--scheduler")
+        return "file", path
     m = _LOCAL.match(spec)
     if m:
         n = int(m.group(1))
@@ -71,8 +82,7 @@ def parse_scheduler(spec: str) -> tuple[str, int | str]:
         return "local", n
     if re.match(r"^[a-z]+://[^:/]+:\d+/?$", spec):
         return "remote", spec
-    raise WrinkleError(f"--scheduler must be local:N or tcp://HOST:PORT, got {spec!r}",
-                       attr="--scheduler")
+    raise WrinkleError(f"--scheduler must be {_FORMS}, got {spec!r}", attr="--scheduler")
 
 
 def _import_distributed():
@@ -109,9 +119,10 @@ def connect(spec: str) -> Iterator[object]:
                 dashboard_address=None, silence_logs=logging.WARNING)
             client = distributed.Client(cluster)
         else:
+            where = ({"scheduler_file": value} if kind == "file" else {"address": value})
             try:
-                client = distributed.Client(value, timeout=_connect_timeout())
-            except (OSError, TimeoutError) as exc:
+                client = distributed.Client(**where, timeout=_connect_timeout())
+            except (OSError, TimeoutError, ValueError, KeyError) as exc:
                 why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
                 raise WrinkleError(f"Dask scheduler {value} is unreachable ({why[:120]})",
                                    attr="--scheduler") from None
