@@ -136,3 +136,51 @@ def test_dynamic_micro_chunks_merge_and_dask_equal_one_run(tmp_path, monkeypatch
     process_stage(src, dask / "out.usda", scheduler="local:2", validate=False)
     cmp = compare_dirs(one, dask, ignore=IGNORE)
     assert cmp.ok, cmp.differences[:3]
+
+
+def test_a_failed_local_run_resumes_baking_only_the_unfinished_frames(tmp_path,
+                                                                      monkeypatch,
+                                                                      caplog):
+    """A ``--jobs 1`` run that fails at frame 4 leaves the manifest of frames 0-3; the
+    same command with --reuse-textures bakes frames 4-6 only (counted), to the bytes
+    of one clean run, and leaves no record once its layer commits."""
+    from usdskin_wrinkles.core.errors import WrinkleError
+
+    src = forehead.build(tmp_path / "in", frames=6, resolution=RES)
+    one = tmp_path / "one"
+    one.mkdir()
+    process_stage(src, one / "out.usda", resolution=RES, validate=False)
+    out = tmp_path / "resume"
+    out.mkdir()
+    real = bake.bake_frame
+
+    def fail_at_4(plan, t, *a, **k):
+        if t == 4.0:
+            raise WrinkleError("injected failure", prim=plan.path, frame=t)
+        return real(plan, t, *a, **k)
+
+    caplog.set_level("WARNING", logger="usdskin_wrinkles")
+    with monkeypatch.context() as m:
+        from usdskin_wrinkles.pipeline import workers
+
+        m.setattr(workers, "bake_frame", fail_at_4)
+        with pytest.raises(WrinkleError, match="injected failure"):
+            process_stage(src, out / "out.usda", resolution=RES, validate=False, jobs=1)
+    assert "4 frame(s) finished" in caplog.text and not (out / "out.usda").exists()
+    tex = out / "out_textures"
+    assert [p.name for p in tex.glob(RECORD_GLOB)] and \
+        all(".resume." in p.name for p in tex.glob(RECORD_GLOB))
+    c = _merge_plain(src, out, monkeypatch)
+    assert sorted(c.writes) == sorted(f"{k}.{f:04d}.exr" for k in ("height", "normal")
+                                      for f in (4, 5, 6))
+    assert c.strain == 7  # a local run records no strain: measured again (< 1 % of a bake)
+    assert not list(tex.glob(RECORD_GLOB))
+    cmp = compare_dirs(one, out, ignore=IGNORE)
+    assert cmp.ok, cmp.differences[:5]
+
+
+def _merge_plain(src, out, monkeypatch) -> Counter:
+    c = Counter(monkeypatch)
+    process_stage(src, out / "out.usda", resolution=RES, reuse_textures=True,
+                  validate=False, jobs=1)
+    return c

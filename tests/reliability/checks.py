@@ -10,11 +10,19 @@ from pxr import Sdf, Usd
 
 
 #: temporary files of the atomic writers start with "." and are not claims or locks
+def _resume_record(name: str) -> bool:
+    """A failed run's resume record (pipeline/records.ResumeRecorder), left on purpose
+    (its own atomic temporary starts with two dots and is not one)."""
+    return (name.startswith(".usdskin-wrinkles.frames.") and ".resume." in name
+            and name.endswith(".npz"))
+
+
 def temp_files(folder: Path) -> list[Path]:
     """Temporary files (``.<stem>.XXXX<suffix>``) left under ``folder``."""
     out = []
     for p in Path(folder).rglob(".*"):
-        if p.is_file() and not (p.name.endswith(".claim") or p.name.endswith(".lock")):
+        if p.is_file() and not (p.name.endswith(".claim") or p.name.endswith(".lock")
+                                or _resume_record(p.name)):
             out.append(p)
     return out
 

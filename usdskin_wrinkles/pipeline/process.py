@@ -501,19 +501,23 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
           reuse_textures: bool, quiet: bool, strains: list | None = None,
           client=None, done: list | None = None) -> list[Path]:
     """The texture pass (``jobs`` workers, or Dask tasks with a ``client``; SIGTERM
-    stops it); returns every file, checked to exist. With Dask, ``done`` receives the
-    time of every finished frame."""
-    from usdskin_wrinkles.pipeline.workers import bake_frames
-
+    stops it); returns every file, checked to exist. ``done`` receives the time of
+    every finished frame (what a failed run records for its resume)."""
+    plans = [m.plan for m in meshes]
+    prog = _Progress(len(times), quiet, "bake")
     if client is not None:  # the one seam choosing the backend
         from usdskin_wrinkles.pipeline.dask_backend import bake_frames_dask
 
-        def bake_frames(plans, times, heights, jobs, skip_existing, step,  # noqa: ARG001
-                        strains=None):
-            bake_frames_dask(client, plans, times, heights, skip_existing=skip_existing,
-                             step=step, strains=strains, done=done)
-    plans = [m.plan for m in meshes]
-    prog = _Progress(len(times), quiet, "bake")
+        def run() -> None:
+            bake_frames_dask(client, plans, times, frame_heights,
+                             skip_existing=reuse_textures, step=prog.step, strains=strains,
+                             done=done)
+    else:
+        from usdskin_wrinkles.pipeline.workers import bake_frames
+
+        def run() -> None:
+            bake_frames(plans, times, frame_heights, jobs=jobs, skip_existing=reuse_textures,
+                        step=prog.step, strains=strains, done=done)
     old_term = signal.getsignal(signal.SIGTERM)
 
     def _term(signum, frame):  # noqa: ARG001
@@ -525,8 +529,7 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
         signal.signal(signal.SIGTERM, _term)
     t0 = _time.perf_counter()
     try:
-        bake_frames(plans, times, frame_heights, jobs=jobs, skip_existing=reuse_textures,
-                    step=prog.step, strains=strains)
+        run()
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, old_term)
@@ -746,10 +749,12 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
                                       smooth, smooth_radius)
                if not static else None)
         chunk_record = [] if key is not None and not write_layer else None
-        # a layered Dask run records its own work, so that a rerun resumes after a
-        # failure (records.ResumeRecorder); removed once the layer commits
-        resume = (farm_records.ResumeRecorder(paths.textures, key)
-                  if key is not None and with_layer and client is not None else None)
+        # a layered run records its own work, so that a rerun resumes after a failure
+        # (records.ResumeRecorder): its finished frames' manifest, and on Dask also its
+        # strain results as they arrive; removed once the layer commits
+        resume = (farm_records.ResumeRecorder(paths.textures, key,
+                                              strain=client is not None)
+                  if key is not None and with_layer else None)
         recorded = (farm_records.load_records(paths.textures, key)
                     if key is not None and reuse_textures else None)
         pass_fn = None
@@ -760,7 +765,8 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         heights, kept, uv_strains = _strain_and_write(
             meshes, times, smooth, layer, static, quiet,
             clip_writer and clip_writer.frame_done,
-            record=chunk_record if resume is None else resume, recorded=recorded,
+            record=resume if resume is not None and resume.strain else chunk_record,
+            recorded=recorded,
             pass_fn=pass_fn)
         if resume is not None:
             resume.flush()
@@ -824,10 +830,11 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
 
 
 def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) -> None:
-    """A Dask run failed or was interrupted: once its bake had started, record the
-    finished frames' textures beside its strain records and say how to resume; before
-    that (bad input found by the strain pass, or nothing baked), remove its records."""
-    if not baking:
+    """A run failed or was interrupted: once its bake had started and finished a frame,
+    record the finished frames' textures (beside a Dask run's strain records) and say
+    how to resume; before that (bad input found by the strain pass, or nothing baked),
+    remove its records."""
+    if not baking or not done:
         resume.discard()
         return
     try:
@@ -839,7 +846,8 @@ def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) ->
                     if not str(exc) else exc)
         return
     log.warning("%d frame(s) finished; the same command with --reuse-textures resumes "
-                "(replays the strain pass, bakes only the rest)", len(done))
+                "(%sbakes only the rest)", len(done),
+                "replays the strain pass, " if resume.strain else "")
 
 
 def _is_main_thread() -> bool:

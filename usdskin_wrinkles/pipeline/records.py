@@ -124,23 +124,27 @@ def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
 
 
 class ResumeRecorder:
-    """A Dask run's record of its own work, so that a rerun after a failure resumes.
+    """A layered run's record of its own work, so that a rerun after a failure resumes.
 
-    The strain pass's records are written in batches of ``batch`` visited frames as they
-    arrive (memory stays flat); when the run fails or is interrupted after the strain
-    pass, :meth:`write_manifest` records the frames whose textures were finished. The
-    same command with ``--reuse-textures`` then replays the strain results and bakes
-    only the frames no manifest proves (the merge of farm chunks, :func:`load_records`).
+    With ``strain`` (Dask runs, whose strain pass is spread over the farm) the strain
+    pass's records are written in batches of ``batch`` visited frames as they arrive
+    (memory stays flat). When the run fails or is interrupted during its bake,
+    :meth:`write_manifest` records the frames whose textures were finished. The same
+    command with ``--reuse-textures`` then replays the recorded strain results
+    (measuring the others again: under 1 % of the bake) and bakes only the frames no
+    manifest proves (the merge of farm chunks, :func:`load_records`).
     After the layer commits, :func:`discard_resume_records` removes every resume record
     of this key.
 
     Files: ``TEXTURES/.usdskin-wrinkles.frames.<key>.resume.<run>.<part>.npz``.
     """
 
-    def __init__(self, tex_root: Path, key: str, batch: int = 64) -> None:
+    def __init__(self, tex_root: Path, key: str, batch: int = 64,
+                 strain: bool = True) -> None:
         import uuid
 
         self.tex_root, self.key, self.batch = Path(tex_root), key, int(batch)
+        self.strain = bool(strain)
         self.run = uuid.uuid4().hex[:8]
         self._buf: list = []
         self.files: list[Path] = []
@@ -149,7 +153,10 @@ class ResumeRecorder:
         return f".usdskin-wrinkles.frames.{self.key[:12]}.resume.{self.run}.{part}.npz"
 
     def append(self, rec) -> None:
-        """Keep one visited frame's record (a ``strain_pass.FrameRecord``)."""
+        """Keep one visited frame's record (a ``strain_pass.FrameRecord``; nothing
+        without ``strain``)."""
+        if not self.strain:
+            return
         self._buf.append(rec)
         if len(self._buf) >= self.batch:
             self.flush()

@@ -63,7 +63,8 @@ def _worker_bake(args: tuple) -> int:
 def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Sequence]],
                 jobs: int = 1, skip_existing: bool = False,
                 step: Callable[[], None] | None = None,
-                strains: Sequence[Sequence] | None = None) -> None:
+                strains: Sequence[Sequence] | None = None,
+                done: list | None = None) -> None:
     """Bake every frame of every mesh.
 
     Args:
@@ -76,6 +77,8 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
         step: called once per finished frame (progress).
         strains: ``strains[frame][mesh]`` ``(F, 3)`` texture-space strain tensors
             (dynamic micro structure) or None.
+        done: receives the time of every frame whose textures are all written (what a
+            failed run records for its resume, ``records.ResumeRecorder``).
     """
     none = [None] * len(plans)
     work = [(fi, t, heights[fi], skip_existing,
@@ -85,6 +88,8 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
         for _, t, hs, skip, sts in work:
             for plan, h, st in zip(plans, hs, sts, strict=True):
                 bake_frame(plan, t, h, skip, st)
+            if done is not None:
+                done.append(t)
             if step:
                 step()
         return
@@ -109,7 +114,9 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
                             initargs=(shipped, per_worker, ready))
             for _ in range(n_workers):
                 ready.get()
-        for _ in pool.imap_unordered(_worker_bake, work, chunksize=chunk):
+        for fi in pool.imap_unordered(_worker_bake, work, chunksize=chunk):
+            if done is not None:
+                done.append(times[fi])
             if step:
                 step()
         pool.close()
