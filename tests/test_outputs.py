@@ -483,6 +483,53 @@ def test_wrinkle_map_blends_inside_the_band_by_activation(tmp_path):
         assert np.all(h[outside] == 0)
 
 
+def test_wrinkle_maps_apply_on_tiles_with_dynamic_micro_structure(tmp_path):
+    """``micro:dynamic`` adds the strain response of the micro structure to the height
+    and nothing else, so (dynamic − static) is the same texel for texel whether the
+    curve has a wrinkle map or not. (Before, a dynamic tile dropped the map and kept
+    the curve's procedural bulge.)"""
+    from pxr import Sdf
+
+    from usdskin_wrinkles.core.imagefiles import write_height
+
+    write_height(tmp_path / "sculpt.exr", _map_image(RES))
+    heights = {}
+    for dynamic in (False, True):
+        for with_map in (False, True):
+            def extra(stage, mesh, dynamic=dynamic, with_map=with_map):
+                c = SkinWrinkleCurveAPI(mesh.GetPrim(), "line")
+                c.GetBulgeHeightAttr().Set(1.0)
+                c.GetBandSizeAttr().Set(0.2)
+                prim = mesh.GetPrim()
+                prim.GetAttribute("skinWrinkles:micro:dynamic").Set(dynamic)
+                # cells of ~6 texels at RES 64 on the 4 cm patch (the default is finer)
+                prim.GetAttribute("skinWrinkles:micro:cellSize").Set(0.4)
+                if with_map:
+                    prim.GetAttribute("skinWrinkles:curve:line:wrinkleMap").Set(
+                        Sdf.AssetPath("../sculpt.exr"))
+
+            run = tmp_path / f"dyn{int(dynamic)}map{int(with_map)}"
+            run.mkdir()
+            src = patch_stage(run / "in.usda", kind="expressive", animate=True,
+                              micro_levels=1, extra=extra)
+            s = process_stage(src, run / "out.usda", resolution=RES, validate=False)
+            heights[dynamic, with_map] = [
+                read(run / "out_textures" / "Patch" / f"height.{int(t):04d}.exr")[..., 0]
+                for t in s.frames]
+    c = (np.arange(RES) + 0.5) / RES
+    inner = (c > 0.03) & (c < 0.97)
+    interior = inner[:, None] & inner[None, :]  # inside the UV chart (no padding)
+    moved = 0.0
+    for fi in range(len(heights[False, False])):
+        d_plain = heights[True, False][fi] - heights[False, False][fi]
+        d_map = heights[True, True][fi] - heights[False, True][fi]
+        moved = max(moved, float(np.abs(d_plain[interior]).max()))
+        assert np.allclose(d_map[interior], d_plain[interior], atol=1e-6), fi
+    assert moved > 1e-5  # the dynamic micro structure did respond to the strain
+    # and the map is really there: with and without it the dynamic heights differ
+    assert not np.allclose(heights[True, True][-1], heights[True, False][-1])
+
+
 def test_wrinkle_map_validation_and_apply(tmp_path, capsys):
     from pxr import Sdf
 

@@ -73,20 +73,20 @@ def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
             comp = None if plan.texfmt.integer else "zip"
             for g, m in enumerate(tile_masks(tp, heights, plan.activation_peak)):
                 write_mask(plan.texture(mask_kind(g), t, tp.tile), m, compression=comp)
-        if tp.dynamic is not None and uv_strain is not None:
-            height, normal = compose_dynamic(tp, heights, uv_strain)
-            if not (np.all(np.isfinite(height)) and np.all(np.isfinite(normal))):
-                raise WrinkleError("non-finite texture values (refusing to write NaN)",
-                                   prim=plan.path, frame=frame)
-            write_texture(hp, height, "height", ext, plan.png_range)
-            write_texture(np_, normal, "normal", ext, plan.png_range)
-            continue
         act = None
         if tp.maps and plan.activation_peak:
             from usdskin_wrinkles.pipeline.masks import activations
 
             act = activations([float(np.max(h)) if np.size(h) else 0.0 for h in heights],
                               plan.activation_peak)
+        if tp.dynamic is not None and uv_strain is not None:
+            height, normal = compose_dynamic(tp, heights, uv_strain, act)
+            if not (np.all(np.isfinite(height)) and np.all(np.isfinite(normal))):
+                raise WrinkleError("non-finite texture values (refusing to write NaN)",
+                                   prim=plan.path, frame=frame)
+            write_texture(hp, height, "height", ext, plan.png_range)
+            write_texture(np_, normal, "normal", ext, plan.png_range)
+            continue
         height, _ = compose_height(tp, heights, act)
         win = window_normals(tp, height)
         if (len(tp.union) and not np.all(np.isfinite(height.reshape(-1)[tp.union]))) or (

@@ -191,17 +191,23 @@ def compose_height(tp: TilePlan, heights: list[np.ndarray], act=None
     height = tp.base_padded.copy()
     if tp.band_curves:
         union = tp.union
-        per_geom = curve_heights(tp, heights)
-        if tp.maps:
-            per_geom = list(per_geom)
-            for gi, *_ in tp.maps:
-                per_geom[gi] = np.zeros_like(np.asarray(per_geom[gi], np.float64))
-        height[union] = tp.base[union] + tp.bands.bulge_union(per_geom)
+        height[union] = tp.base[union] + tp.bands.bulge_union(_band_heights(tp, heights))
         if tp.maps:
             apply_maps(tp, height, act)
         if len(tp.upad_dst):
             height[tp.upad_dst] = height[tp.upad_src]
     return height.reshape(res, res), None
+
+
+def _band_heights(tp: TilePlan, heights: list[np.ndarray]) -> list:
+    """Per band geometry, the heights its bulge follows; 0 for the curves whose artist
+    wrinkle map replaces their procedural bulge."""
+    per_geom = curve_heights(tp, heights)
+    if tp.maps:
+        per_geom = list(per_geom)
+        for gi, *_ in tp.maps:
+            per_geom[gi] = np.zeros_like(np.asarray(per_geom[gi], np.float64))
+    return per_geom
 
 
 def apply_maps(tp: TilePlan, height: np.ndarray, act) -> None:
@@ -250,10 +256,12 @@ def compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, n
     return height, normal
 
 
-def compose_dynamic(tp: TilePlan, heights: list[np.ndarray], uv_strain: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def compose_dynamic(tp: TilePlan, heights: list[np.ndarray], uv_strain: np.ndarray,
+                    act=None) -> tuple[np.ndarray, np.ndarray]:
     """Padded height ``(H, W)`` and normal ``(H, W, 3)`` of a tile with dynamic micro
-    structure: base + (filtered − static micro) + the curves' bulges (eq. 4).
+    structure: base + (filtered − static micro) + the curves' bulges (eq. 4), the
+    curves with an artist wrinkle map adding the blended map instead (weighted by
+    ``act``, as :func:`compose_height`).
 
     ``uv_strain``: ``(F, 3)`` per-face texture-space tensors ``D``
     (``core.micro.dynamic.face_strain_tensors``, from the strain pass). Texels whose
@@ -269,7 +277,9 @@ def compose_dynamic(tp: TilePlan, heights: list[np.ndarray], uv_strain: np.ndarr
     h[idx] += delta
     if tp.band_curves:
         union = tp.union
-        h[union] += tp.bands.bulge_union(curve_heights(tp, heights))
+        h[union] += tp.bands.bulge_union(_band_heights(tp, heights))
+        if tp.maps:
+            apply_maps(tp, h, act)
     dst, src = dt.pad_dst, dt.pad_src[dt.pad_dst]
     h[dst] = h[src]
     height = h.reshape(res, res)
