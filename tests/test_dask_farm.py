@@ -382,3 +382,85 @@ def test_worker_that_cannot_write_the_texture_folder_is_named(tmp_path):
         assert str(missing) in msg and worker in msg and "\n" not in msg
         with pytest.raises(WrinkleError, match="cannot read INPUT"):
             check_workers(c, [tmp_path / "in.usda"], [tmp_path])
+
+
+@pytest.fixture(scope="module")
+def mechanics(shot):
+    """The shot's mechanics and visited frames, captured from a real run."""
+    from usdskin_wrinkles.pipeline import process as proc
+
+    src, one = shot
+    got = {}
+    real = proc._strain_and_write
+
+    def capture(meshes, times, *a, **k):
+        got["mechs"], got["times"] = [m.mech for m in meshes], list(times)
+        return real(meshes, times, *a, **k)
+
+    out = one.parent / "capture"
+    out.mkdir()
+    mp = pytest.MonkeyPatch()
+    mp.setattr(proc, "_strain_and_write", capture)
+    try:
+        process_stage(src, out / "out.usda", resolution=RES, validate=False)
+    finally:
+        mp.undo()
+    return src, got["mechs"], got["times"]
+
+
+def _same_records(a, b) -> None:
+    import numpy as np
+
+    assert [(r.index, r.time, r.kept) for r in a] == [(r.index, r.time, r.kept) for r in b]
+    for ra, rb in zip(a, b, strict=True):
+        for ma, mb in zip(ra.meshes, rb.meshes, strict=True):
+            for name in ("curve_heights", "curve_strains"):
+                for x, y in zip(getattr(ma, name), getattr(mb, name), strict=True):
+                    assert np.array_equal(x, y)
+            for name in ("strain", "strain_direction", "compression", "guides",
+                         "uv_strain"):
+                x, y = getattr(ma, name), getattr(mb, name)
+                assert (x is None) == (y is None), name
+                if x is not None:
+                    assert x.dtype == y.dtype and np.array_equal(x, y), name
+
+
+def test_strain_records_are_the_same_whatever_the_chunking(mechanics):
+    """Property: for any chunk size and any requested sub-range (the rest visited as
+    smoothing margins), the Dask pass yields the local pass's records, bit for bit and
+    in order (hypothesis draws the cases; two worker processes)."""
+    from dataclasses import replace
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from usdskin_wrinkles.pipeline.dask_strain import dask_strain_pass
+    from usdskin_wrinkles.pipeline.strain_pass import strain_pass
+    from usdskin_wrinkles.usd.deform import Deformer
+    from usdskin_wrinkles.usd.stages import open_stage
+
+    src, mechs, times = mechanics
+    stage = open_stage(str(src))  # the run's stage is gone: live deformers for the local pass
+    live = []
+    for m in mechs:
+        d = Deformer(stage.GetPrimAtPath(m.deformer.path))
+        d._rest, d.rest_source = m.deformer._rest, m.deformer.rest_source
+        live.append(replace(m, deformer=d))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+
+        @settings(max_examples=12, deadline=None,
+                  suppress_health_check=[HealthCheck.function_scoped_fixture])
+        @given(chunk=st.integers(1, 7), lo=st.integers(0, 4), n=st.integers(1, 5),
+               fields=st.booleans())
+        def check(chunk, lo, n, fields):
+            kept = range(lo, min(lo + n, len(times)))
+            local = list(strain_pass(live, times, kept, fields=fields))
+            steps = []
+            remote = list(dask_strain_pass(client, str(src), chunk)(
+                live, times, kept, fields=fields, step=lambda: steps.append(1)))
+            _same_records(local, remote)
+            assert len(steps) == len(times)
+
+        check()

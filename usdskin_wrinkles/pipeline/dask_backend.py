@@ -252,7 +252,7 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
 
     distributed = _import_distributed()
     shipped = [p.for_frames() for p in plans]
-    [plans_f] = client.scatter([shipped], broadcast=True)
+    [plans_f] = client.scatter([shipped], broadcast=True, hash=False)  # a key per run
     run = uuid.uuid4().hex[:12]
     per_host = _threads_per_host(client)
     futures = [client.submit(_bake_task, t, hs, plans_f, skip_existing, per_host,

@@ -124,21 +124,22 @@ def _strain_task(run: str, mechs: Sequence, times: Sequence, kept: Sequence[bool
     return list(sp.strain_pass(live, list(times), local, fields=fields, static=static))
 
 
-def dask_strain_pass(client, input_path: str) -> Callable[..., Iterator]:
+def dask_strain_pass(client, input_path: str, chunk: int | None = None
+                     ) -> Callable[..., Iterator]:
     """A drop-in for :func:`.strain_pass.strain_pass` that runs the frames as Dask tasks
     on ``client``'s workers reading ``input_path``; same arguments, same records in the
-    same order."""
+    same order. ``chunk``: frames per task (default :func:`chunk_size`)."""
 
     def run_pass(meshes: Sequence, ptimes: Sequence, kept, fields: bool = True,
                  static: bool = False, step: Callable[[], None] | None = None
                  ) -> Iterator:
-        return _run(client, input_path, meshes, ptimes, kept, fields, static, step)
+        return _run(client, input_path, meshes, ptimes, kept, fields, static, step, chunk)
 
     return run_pass
 
 
 def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fields: bool,
-         static: bool, step) -> Iterator:
+         static: bool, step, chunk: int | None = None) -> Iterator:
     from usdskin_wrinkles.pipeline.strain_pass import strain_pass
 
     ptimes = list(ptimes)
@@ -147,10 +148,13 @@ def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fiel
                                step=step)
         return
     n_workers = max(1, len(client.scheduler_info()["workers"]))
-    size = chunk_size(len(ptimes), n_workers)
+    size = int(chunk) if chunk else chunk_size(len(ptimes), n_workers)
     starts = list(range(0, len(ptimes), size))
     run = uuid.uuid4().hex[:12]
-    [mechs_f] = client.scatter([_shippable(meshes, input_path)], broadcast=True)
+    # hash=False: a unique key per run (an equal payload of a run just finished would
+    # share its content-hashed key while the scheduler is forgetting it: lost data)
+    [mechs_f] = client.scatter([_shippable(meshes, input_path)], broadcast=True,
+                               hash=False)
     window = max(2, 2 * n_workers)  # chunks in flight: bounds the client's memory
     pending: deque = deque()
     submitted = 0
