@@ -304,6 +304,23 @@ def _keys(records: list[Path]) -> set[str]:
     return out
 
 
+def test_back_to_back_runs_on_one_cluster(shot):
+    """A farm wrapper submits shot after shot to one long-lived scheduler and its
+    workers (which keep the earlier runs' stages): the same shot twice in quick
+    succession gives the bytes of --jobs 1 both times. (Within one client an equal
+    payload used to share its content-hashed scatter key with the run before; the
+    chunking property test below reproduced that.)"""
+    src, one = shot
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        outs = [_out(one, f"back-to-back-{i}") for i in range(2)]
+        for out in outs:
+            process_stage(src, out / "out.usda", resolution=RES,
+                          scheduler=cluster.scheduler_address, validate=False)
+    for out in outs:
+        _same_as_jobs1(src, one, out)
+
+
 def test_local_cluster_scheduler_same_bytes(shot, tmp_path):
     src, one = shot
     out = _out(one, "local")
