@@ -481,3 +481,72 @@ def test_strain_records_are_the_same_whatever_the_chunking(mechanics):
             assert len(steps) == len(times)
 
         check()
+
+
+def test_long_lived_workers_see_an_edited_input(shot, tmp_path):
+    """Workers keep the stages of earlier runs, whose layers a plain reopen would serve
+    stale; after INPUT is edited, the next run on the same cluster bakes the edit (the
+    bytes of --jobs 1 on the edited input), because each worker checks its layers
+    against the client's (path, size, mtime) and reloads."""
+    import shutil
+
+    import numpy as np
+    from pxr import Usd, UsdGeom
+
+    src, _ = shot
+    edit = tmp_path / "in"
+    shutil.copytree(src.parent, edit)
+    src2 = edit / src.name
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        process_stage(src2, tmp_path / "before" / "out.usda", resolution=RES,
+                      scheduler=cluster.scheduler_address, validate=False)
+        stage = Usd.Stage.Open(str(src2))
+        pa = UsdGeom.Mesh(stage.GetPrimAtPath("/Forehead/Skin")).GetPointsAttr()
+        for t in pa.GetTimeSamples():  # a stronger expression: other strains, heights
+            rest = np.asarray(pa.Get(0), np.float64)
+            p = np.asarray(pa.Get(t), np.float64)
+            pa.Set((rest + 1.5 * (p - rest)).astype(np.float32), t)
+        stage.GetRootLayer().Save()
+        del stage
+        process_stage(src2, tmp_path / "after" / "out.usda", resolution=RES,
+                      scheduler=cluster.scheduler_address, validate=False)
+    process_stage(src2, tmp_path / "ref" / "out.usda", resolution=RES, jobs=1,
+                  validate=False)
+    ref = {k: v for k, v in _files(tmp_path / "ref").items()}
+    assert _files(tmp_path / "after") == ref
+    assert _files(tmp_path / "before") != ref  # the edit did change the output
+
+
+def test_workers_with_several_threads_give_the_same_bytes(shot):
+    """dask-jobqueue starts workers with several threads: chunks and frames baked at the
+    same time on one worker (per-thread mechanics, a copied normal image) give the
+    bytes of --jobs 1."""
+    src, one = shot
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=3, processes=True,
+                                  dashboard_address=None) as cluster:
+        out = _out(one, "threads")
+        process_stage(src, out / "out.usda", resolution=RES, smooth=0,
+                      scheduler=cluster.scheduler_address, validate=False)
+    _same_as_jobs1(src, one, out)
+
+
+def test_a_worker_whose_input_differs_is_refused_in_one_line(shot):
+    """A worker whose layer files differ from the client's (another copy under the same
+    path, a changed sublayer) is refused with one line naming the layer."""
+    import numpy as np
+
+    from usdskin_wrinkles.pipeline.dask_strain import DeformerRef, _open_input
+    from usdskin_wrinkles.usd.stages import layer_fingerprints, open_stage
+
+    src, _ = shot
+    fps = layer_fingerprints(open_stage(str(src)))
+    assert fps and all(size is not None for _, size, _ in fps)
+    path, size, mtime = fps[0]
+    ok = DeformerRef(str(src), "/Forehead/Skin", np.zeros((1, 3)), "x", tuple(fps))
+    assert _open_input(ok) is not None
+    wrong = DeformerRef(str(src), "/Forehead/Skin", np.zeros((1, 3)), "x",
+                        ((path, size + 1, mtime), *fps[1:]))
+    with pytest.raises(WrinkleError) as e:
+        _open_input(wrong)
+    assert path in str(e.value) and "\n" not in str(e.value)

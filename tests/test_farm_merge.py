@@ -184,3 +184,45 @@ def _merge_plain(src, out, monkeypatch) -> Counter:
     process_stage(src, out / "out.usda", resolution=RES, reuse_textures=True,
                   validate=False, jobs=1)
     return c
+
+
+def test_a_resume_ignores_records_of_other_inputs_when_choosing_its_folder(
+        farm, monkeypatch):
+    """OUTPUT comes from a merge into Skin/ (its chunks' records stay). The input is
+    edited, a rerun writes beside it in Skin.1/ and fails at frame 4; the resume
+    writes into Skin.1/ too: the chunks' records (another key) that name Skin/ do not
+    send it over the committed output's files."""
+    from usdskin_wrinkles.core.errors import WrinkleError
+    from usdskin_wrinkles.pipeline import workers
+
+    src, one, out = farm
+    process_stage(src, out / "out.usda", resolution=RES, smooth=3, reuse_textures=True,
+                  validate=False, jobs=1)
+    live = out / "out_textures" / "Skin"
+    stamps = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in live.glob("*.exr")}
+    st = os.stat(src)
+    os.utime(src, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # "edited": a new key
+    real = bake.bake_frame
+
+    def fail_at_4(plan, t, *a, **k):
+        if t == 4.0:
+            raise WrinkleError("injected failure", prim=plan.path, frame=t)
+        return real(plan, t, *a, **k)
+
+    with monkeypatch.context() as m:
+        m.setattr(workers, "bake_frame", fail_at_4)
+        with pytest.raises(WrinkleError, match="injected failure"):
+            process_stage(src, out / "out.usda", resolution=RES, smooth=3,
+                          validate=False, jobs=1)
+    assert (out / "out_textures" / "Skin.1" / "height.0003.exr").is_file()
+    process_stage(src, out / "out.usda", resolution=RES, smooth=3, reuse_textures=True,
+                  validate=False, jobs=1)
+    assert {p.name: (p.stat().st_ino, p.stat().st_mtime_ns)
+            for p in live.glob("*.exr")} == stamps  # never written over
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(out / "out.usda"))
+    attr = stage.GetPrimAtPath("/Forehead/Skin").GetAttribute("skinWrinkles:heightMap")
+    assert {Path(attr.Get(t).path).parent.name for t in attr.GetTimeSamples()} == {"Skin.1"}
+    for p in (out / "out_textures" / "Skin.1").glob("*.exr"):
+        assert p.read_bytes() == (one / "out_textures" / "Skin" / p.name).read_bytes()

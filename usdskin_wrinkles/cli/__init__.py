@@ -173,6 +173,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _main(argv)
     except Interrupted as exc:  # outside the subcommand (parsing, logging set-up)
         print("usdskin-wrinkles: interrupted", file=sys.stderr)
+        raw = list(sys.argv[1:] if argv is None else argv)
+        if "--json" in raw:  # the one document a --json caller always gets
+            from usdskin_wrinkles.cli import output
+
+            output.emit_failure(_command_of(raw), "interrupted", exc.exit_code)
         return exc.exit_code
     except KeyboardInterrupt:
         print("usdskin-wrinkles: interrupted", file=sys.stderr)

@@ -52,12 +52,14 @@ def write_texture(path: Path, img: np.ndarray, kind: str, fmt, png_range: float)
 
 
 def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
-               skip_existing: bool = False, uv_strain: np.ndarray | None = None
-               ) -> tuple[str, str]:
+               skip_existing: bool = False, uv_strain: np.ndarray | None = None,
+               shared: bool = False) -> tuple[str, str]:
     """Compose and write one frame's textures of a mesh; returns the authored names.
 
     The normal image is patched in place inside the bands' window and restored
-    after writing (no full-image copy per frame). Only recomputed values are checked
+    after writing (no full-image copy per frame); with ``shared`` (a plan other
+    threads bake from at the same time: a Dask worker with several threads) a copy is
+    patched instead. Only recomputed values are checked
     for NaN/inf (the static base was checked when the plan was built).
     ``uv_strain``: the frame's ``(F, 3)`` texture-space strain tensors (strain pass),
     used by the tiles with dynamic micro structure (:func:`.compose.compose_dynamic`).
@@ -94,7 +96,7 @@ def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
             raise WrinkleError("non-finite texture values (refusing to write NaN)",
                                prim=plan.path, frame=frame)
         write_texture(hp, height, "height", ext, plan.png_range)
-        normal = tp.base_normal
+        normal = tp.base_normal.copy() if shared else tp.base_normal
         if win is None:
             write_texture(np_, normal, "normal", ext, plan.png_range)
             continue

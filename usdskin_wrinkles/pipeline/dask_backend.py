@@ -30,7 +30,7 @@ from pathlib import Path
 from usdskin_wrinkles.core.errors import WrinkleError
 
 __all__ = ["INSTALL_HINT", "parse_scheduler", "connect", "check_workers",
-           "bake_frames_dask", "sweep_temporaries"]
+           "bake_frames_dask", "sweep_temporaries", "task_result"]
 
 INSTALL_HINT = ("--scheduler needs Dask distributed: pip install 'usdskin-wrinkles[dask]' "
                 "(or pip install 'dask[distributed]')")
@@ -144,8 +144,9 @@ def _probe_paths(read_paths: Sequence[str], write_dirs: Sequence[str]
     import tempfile
 
     out = []
-    try:
+    try:  # the bake, and the strain pass's USD side (pxr, the schema plugin)
         import usdskin_wrinkles.pipeline.bake  # noqa: F401
+        import usdskin_wrinkles.usd.deform  # noqa: F401
     except ImportError as exc:
         out.append(("usdskin_wrinkles", f"cannot import usdskin_wrinkles ({exc}); install "
                     "the same version on every worker"))
@@ -213,10 +214,29 @@ def _bake_task(t, heights_per_mesh, plans, skip: bool, per_host: dict[str, int],
         oiio.attribute("threads", threads)
         oiio.attribute("exr_threads", threads)
         _OIIO_THREADS = threads
+    import distributed
+
+    # several threads on this worker bake from the same scattered plans at once
+    worker = distributed.get_worker()
+    nthreads = getattr(getattr(worker, "state", None), "nthreads", None) or \
+        getattr(worker, "nthreads", 1)
+    shared = int(nthreads or 1) > 1
     strains = strains if strains is not None else [None] * len(plans)
     for plan, heights, st in zip(plans, heights_per_mesh, strains, strict=True):
-        bake_frame(plan, t, heights, skip, st)
+        bake_frame(plan, t, heights, skip, st, shared=shared)
     return len(plans)
+
+
+def task_result(fut):
+    """``fut.result()``, with Dask's own failures as one line: a task whose workers kept
+    dying (``KilledWorker``: out of memory, a crash in native code) names the task."""
+    distributed = _import_distributed()
+    try:
+        return fut.result()
+    except distributed.KilledWorker as exc:
+        raise WrinkleError(f"Dask task {fut.key} was lost with its worker too many times "
+                           f"(out of memory, or a crash in native code?): {exc}"[:300],
+                           attr="--scheduler") from None
 
 
 def _threads_per_host(client) -> dict[str, int]:
@@ -262,7 +282,7 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
     frame_of = {fut.key: times[fi] for fi, fut in enumerate(futures)}
     try:
         for fut in distributed.as_completed(futures):
-            fut.result()  # a task's WrinkleError (NaN, unwritable) re-raised here
+            task_result(fut)  # a task's WrinkleError (NaN, unwritable) re-raised here
             if done is not None:
                 done.append(frame_of[fut.key])
             if step:

@@ -25,6 +25,7 @@ chunk elsewhere; the chunk writes nothing, so the rerun's results are the same.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import uuid
@@ -51,12 +52,15 @@ class DeformerRef:
         rest: ``(V, 3)`` float64 rest points the client read (scene units), so that
             every worker uses the client's rest pose and its source.
         rest_source: where the rest pose came from (``Deformer.rest_source``).
+        layers: the client's ``usd.stages.layer_fingerprints`` of INPUT (path, size,
+            mtime of every layer file): a worker whose INPUT differs is refused.
     """
 
     input: str
     prim: str
     rest: np.ndarray
     rest_source: str
+    layers: tuple = ()
 
 
 def chunk_size(n_frames: int, n_workers: int) -> int:
@@ -64,64 +68,110 @@ def chunk_size(n_frames: int, n_workers: int) -> int:
     return max(1, min(MAX_CHUNK, math.ceil(n_frames / max(1, 4 * n_workers))))
 
 
-def _shippable(mechs: Sequence, input_path: str) -> list:
+def _shippable(mechs: Sequence, input_path: str, layers: Sequence[tuple]) -> list:
     """The mechanics with each deformer replaced by its :class:`DeformerRef`."""
     return [replace(m, deformer=DeformerRef(str(input_path), m.deformer.path,
                                             m.deformer.rest_points(),
-                                            m.deformer.rest_source))
+                                            m.deformer.rest_source, tuple(layers)))
             for m in mechs]
 
 
-#: per worker process: ``{run token: (the open INPUT stage, mechanics with live
-#: deformers)}`` of the latest runs (a stage is held: its prims expire with it); a few,
-#: so that runs of several shots sharing one cluster do not reopen INPUT every task
-_WORKER_RUNS: OrderedDict[str, tuple[object, list]] = OrderedDict()
+#: per worker process: ``{run token: the open INPUT stage}`` of the latest runs (a stage
+#: is held: its prims expire with it); a few, so that runs of several shots sharing one
+#: cluster do not reopen INPUT every task
+_STAGES: OrderedDict[str, object] = OrderedDict()
 _MAX_RUNS = 3
+#: ``{(run token, thread id): mechanics with live deformers}``: each worker thread has its
+#: own (the strain analyzer's scratch buffers are per object)
+_LIVE: dict[tuple[str, int], list] = {}
+_LOCK = threading.Lock()  # a worker may run several threads
 
 
-_RUNS_LOCK = threading.Lock()  # a worker may run several threads
+def _same_files(a: Sequence[tuple], b: Sequence[tuple]) -> tuple | None:
+    """The first layer whose (path, size, mtime to the millisecond) differs, or None."""
+    def norm(fps):
+        return {(p, s, None if m is None else m // 1_000_000) for p, s, m in fps}
+
+    diff = norm(a) ^ norm(b)
+    return min(diff, key=str) if diff else None
+
+
+def _open_input(ref: DeformerRef):
+    """INPUT opened on this worker, checked to be the client's (layer by layer).
+
+    A stage of an earlier run still held here shares its layers, which a plain open
+    serves as they were loaded even if the files changed since: ``Reload`` re-reads
+    every layer whose file changed (a stat per layer otherwise)."""
+    from usdskin_wrinkles.core.errors import WrinkleError
+    from usdskin_wrinkles.usd.stages import layer_fingerprints, open_stage
+
+    stage = open_stage(ref.input)
+    stage.Reload()
+    if ref.layers:
+        bad = _same_files(layer_fingerprints(stage), ref.layers)
+        if bad is not None:
+            raise WrinkleError("this Dask worker does not see the client's INPUT (a "
+                               "missing, different or changed layer file: workers need "
+                               "the shared filesystem under the same paths)",
+                               attr=str(bad[0]))
+    return stage
 
 
 def _resolved(run: str, mechs: Sequence) -> list:
-    """The mechanics with live deformers on this worker (INPUT opened once per run)."""
-    with _RUNS_LOCK:
-        return _resolved_locked(run, mechs)
+    """This thread's mechanics with live deformers (INPUT opened once per run and
+    worker; the scattered mechanics deep-copied for a second thread)."""
+    import copy
 
-
-def _resolved_locked(run: str, mechs: Sequence) -> list:
-    if run in _WORKER_RUNS:
-        _WORKER_RUNS.move_to_end(run)
-        return _WORKER_RUNS[run][1]
-    while len(_WORKER_RUNS) >= _MAX_RUNS:  # drop the oldest stage before opening one
-        _WORKER_RUNS.popitem(last=False)
     from usdskin_wrinkles.core.errors import WrinkleError
     from usdskin_wrinkles.usd.deform import Deformer
-    from usdskin_wrinkles.usd.stages import open_stage
 
-    stage = open_stage(mechs[0].deformer.input)
-    live = []
-    for m in mechs:
-        ref = m.deformer
-        prim = stage.GetPrimAtPath(ref.prim)
-        if not prim:
-            raise WrinkleError("not found on the worker's INPUT (a different file under "
-                               "the same path?)", prim=ref.prim, attr=ref.input)
-        d = Deformer(prim)
-        d._rest, d.rest_source = ref.rest, ref.rest_source
-        live.append(replace(m, deformer=d))
-    _WORKER_RUNS[run] = (stage, live)
-    return live
+    tid = threading.get_ident()
+    with _LOCK:
+        live = _LIVE.get((run, tid))
+        if live is not None:
+            return live
+        stage = _STAGES.get(run)
+        if stage is None:
+            while len(_STAGES) >= _MAX_RUNS:  # drop the oldest run first
+                old, _ = _STAGES.popitem(last=False)
+                for k in [k for k in _LIVE if k[0] == old]:
+                    del _LIVE[k]
+            stage = _STAGES[run] = _open_input(mechs[0].deformer)
+        _STAGES.move_to_end(run)
+        shared = any(k[0] == run for k in _LIVE)  # another thread uses the scattered ones
+        live = []
+        for m in mechs:
+            ref = m.deformer
+            prim = stage.GetPrimAtPath(ref.prim)
+            if not prim:
+                raise WrinkleError("not found on the worker's INPUT (a different file "
+                                   "under the same path?)", prim=ref.prim, attr=ref.input)
+            d = Deformer(prim)
+            d._rest, d.rest_source = ref.rest, ref.rest_source
+            own = copy.deepcopy(replace(m, deformer=None)) if shared else m
+            live.append(replace(own, deformer=d))
+        _LIVE[(run, tid)] = live
+        return live
 
 
 def _strain_task(run: str, mechs: Sequence, times: Sequence, kept: Sequence[bool],
                  fields: bool, static: bool) -> list:
     """One chunk of frames on a worker: its :class:`.strain_pass.FrameRecord` s
     (indexed within the chunk)."""
+    from pxr import Tf
+
+    from usdskin_wrinkles.core.errors import WrinkleError
     from usdskin_wrinkles.pipeline import strain_pass as sp
+    from usdskin_wrinkles.usd.stages import usd_error_text
 
     live = _resolved(run, mechs)
     local = {i for i, k in enumerate(kept) if k}
-    return list(sp.strain_pass(live, list(times), local, fields=fields, static=static))
+    try:
+        return list(sp.strain_pass(live, list(times), local, fields=fields,
+                                   static=static))
+    except Tf.ErrorException as exc:  # one line on the client, not a remote traceback
+        raise WrinkleError(f"USD error on a Dask worker: {usd_error_text(exc)}",
+                           attr=str(mechs[0].deformer.input)) from None
 
 
 def dask_strain_pass(client, input_path: str, chunk: int | None = None
@@ -140,6 +190,7 @@ def dask_strain_pass(client, input_path: str, chunk: int | None = None
 
 def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fields: bool,
          static: bool, step, chunk: int | None = None) -> Iterator:
+    from usdskin_wrinkles.pipeline.dask_backend import task_result
     from usdskin_wrinkles.pipeline.strain_pass import strain_pass
 
     ptimes = list(ptimes)
@@ -153,7 +204,10 @@ def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fiel
     run = uuid.uuid4().hex[:12]
     # hash=False: a unique key per run (an equal payload of a run just finished would
     # share its content-hashed key while the scheduler is forgetting it: lost data)
-    [mechs_f] = client.scatter([_shippable(meshes, input_path)], broadcast=True,
+    from usdskin_wrinkles.usd.stages import layer_fingerprints
+
+    layers = layer_fingerprints(meshes[0].deformer.prim.GetStage())
+    [mechs_f] = client.scatter([_shippable(meshes, input_path, layers)], broadcast=True,
                                hash=False)
     window = max(2, 2 * n_workers)  # chunks in flight: bounds the client's memory
     pending: deque = deque()
@@ -174,12 +228,14 @@ def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fiel
             submit_next()
         while pending:
             lo, fut = pending.popleft()
-            records = fut.result()  # a chunk's WrinkleError (NaN points) re-raised here
+            records = task_result(fut)  # a chunk's WrinkleError (NaN points) re-raised
             if submitted < len(starts):
                 submit_next()
             for rec in records:
                 if step:
                     step()
                 yield replace(rec, index=lo + rec.index)
-    finally:
-        client.cancel([f for _, f in pending])
+    finally:  # done, failed or closed early: no chunk left running for nothing
+        if pending:
+            with contextlib.suppress(Exception):  # the client may be closing already
+                client.cancel([f for _, f in pending])

@@ -478,6 +478,18 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
     else:
         visits = run_pass([m.mech for m in meshes], ptimes, kept, fields=fields,
                           static=static, step=prog.step)
+    with contextlib.closing(visits):  # an interruption stops (and cancels) the pass now
+        _consume(visits, meshes, heights, uv_strains, pending, layer, record, on_frame)
+    if pending:  # pragma: no cover - every frame is final once all were seen
+        raise RuntimeError("strain pass ended with frames not written")
+    return heights, kept, uv_strains
+
+
+def _consume(visits, meshes: list[MeshJob], heights, uv_strains, pending: deque, layer,
+             record, on_frame) -> None:
+    """Feed the strain pass's records to the heights, the texture-space strains, a
+    record list and the layer (each requested frame written once its heights are
+    final)."""
     for rec in visits:
         heights.add(rec)
         uv_strains.add(rec)
@@ -492,9 +504,6 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
             _write_frame(layer, meshes, done, heights)
             if on_frame is not None:  # e.g. clips.ClipWriter.frame_done
                 on_frame(done.time)
-    if pending:  # pragma: no cover - every frame is final once all were seen
-        raise RuntimeError("strain pass ended with frames not written")
-    return heights, kept, uv_strains
 
 
 def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
@@ -706,7 +715,8 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
     lock = OutputLock(paths.output) if with_layer else None
     if with_layer:
         made_dirs += [p for p in _missing_dirs(paths.output.parent) if p not in made_dirs]
-    resume, baking, done = None, False, []  # a Dask run's record for a rerun
+    resume, baking, done = None, False, []  # a run's record for a rerun after a failure
+    committed = False
     try:
         _check_texture_dir(paths.textures)
         if with_layer:
@@ -718,9 +728,15 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         previous = _previous_texture_dirs(paths, write_layer)
         from usdskin_wrinkles.pipeline import records as farm_records
 
+        # what this run's records are keyed by (records.run_key; nothing read yet)
+        key_all = farm_records.run_key(
+            stage, [(str(p.GetPath()), resolution if resolution is not None
+                     else mp.resolution, mp) for p, mp in zip(mesh_prims, mesh_params,
+                                                               strict=True)],
+            f"{opts.texfmt!r}|masks={opts.masks}", smooth, smooth_radius)
         meshes = _read(mesh_prims, mesh_params, resolution, paths.textures, made_dirs,
                        previous, reuse_textures,
-                       farm_records.manifest_folders(paths.textures)
+                       farm_records.manifest_folders(paths.textures, key_all)
                        if reuse_textures else None)
         if client is not None:  # one line naming the path and the worker, before the plan
             from usdskin_wrinkles.pipeline.dask_backend import check_workers
@@ -745,9 +761,7 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
 
             clip_writer = ClipWriter(layer, times, clips)
         # farm chunks record their per-frame results; a merge replays them (issue 15)
-        key = (farm_records.run_key(stage, meshes, f"{opts.texfmt!r}|masks={opts.masks}",
-                                      smooth, smooth_radius)
-               if not static else None)
+        key = key_all if not static else None
         chunk_record = [] if key is not None and not write_layer else None
         # a layered run records its own work, so that a rerun resumes after a failure
         # (records.ResumeRecorder): its finished frames' manifest, and on Dask also its
@@ -808,6 +822,7 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         clock = _time.perf_counter()
         if layer is not None:
             _save_layer(layer, paths, validate, summary, clip_writer)
+            committed = True  # from here on an interruption leaves the new output
             # committed: now the old run's textures are stale (a merge's too: only files
             # this OUTPUT claims that the new layer does not name; the chunks' are kept)
             _remove_stale(meshes, paths, previous, summary)
@@ -816,7 +831,9 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         summary.timings["layer"] = _time.perf_counter() - clock
         return summary
     except BaseException:
-        if resume is not None:
+        if resume is not None and committed:  # interrupted after the commit: spent
+            farm_records.discard_resume_records(paths.textures, resume.key)
+        elif resume is not None:
             _keep_for_resume(resume, baking, meshes, done)
         if clip_writer is not None:
             clip_writer.abandon()

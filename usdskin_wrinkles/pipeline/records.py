@@ -46,24 +46,25 @@ _FIELDS = ("strain", "strain_direction", "compression", "guides")
 _ARRAYS = (*_FIELDS, "uv_strain")
 
 
-def run_key(stage, meshes: Sequence, fmt: str, smooth: int, smooth_radius: float = 0.0
-            ) -> str:
+#: bumped whenever the bytes a given input bakes to change (records and manifests of an
+#: earlier revision are then not reused): 2 = wrinkle maps on dynamic micro tiles
+BAKE_REVISION = 2
+
+
+def run_key(stage, meshes: Sequence[tuple], fmt: str, smooth: int,
+            smooth_radius: float = 0.0) -> str:
     """Hash of what a frame's strain results and textures depend on (besides the frame):
-    the input's layers (path, size, mtime), every mesh's path, parameters and
-    resolution, the format, the smoothing window and radius and the package version."""
+    the input's layers (path, size, mtime), every mesh's ``(path, resolution, checked
+    parameters)``, the format, the smoothing window and radius, the package version and
+    :data:`BAKE_REVISION`."""
     from usdskin_wrinkles import __version__
+    from usdskin_wrinkles.usd.stages import layer_fingerprints
 
     h = hashlib.sha256()
-    parts: list = [__version__, fmt, int(smooth), repr(float(smooth_radius))]
-    for layer in sorted(stage.GetUsedLayers(), key=lambda x: x.identifier):
-        real = layer.realPath
-        if real and os.path.exists(real):
-            st = os.stat(real)
-            parts.append((real, st.st_size, st.st_mtime_ns))
-        elif not layer.anonymous:
-            parts.append((layer.identifier, None))
-    for m in meshes:
-        parts.append((str(m.md.path), int(m.res), repr(m.params)))
+    parts: list = [__version__, BAKE_REVISION, fmt, int(smooth), repr(float(smooth_radius))]
+    parts += [list(fp) for fp in layer_fingerprints(stage)]
+    for path, res, params in meshes:
+        parts.append((str(path), int(res), repr(params)))
     h.update(json.dumps(parts, default=str).encode("utf-8"))
     return h.hexdigest()[:24]
 
@@ -202,14 +203,16 @@ def discard_resume_records(tex_root: Path, key: str) -> int:
     return n
 
 
-def manifest_folders(tex_root: Path) -> set[Path]:
-    """The folders (absolute) of every texture the records in ``tex_root`` list, of any
-    key (only their headers are read; an unreadable record is skipped)."""
+def manifest_folders(tex_root: Path, key: str) -> set[Path]:
+    """The folders (absolute) of every texture the records of ``key`` in ``tex_root``
+    list (only their headers are read; an unreadable record is skipped)."""
     out: set[Path] = set()
-    for path in Path(tex_root).glob(RECORD_GLOB):
+    for path in Path(tex_root).glob(f".usdskin-wrinkles.frames.{key[:12]}.*.npz"):
         try:
             with np.load(path, allow_pickle=False) as z:
                 head = json.loads(bytes(z["header"]).decode("utf-8"))
+            if head.get("key") != key:
+                continue
             for entry in head.get("textures", {}).values():
                 out |= {Path(os.path.abspath(Path(tex_root) / rel)).parent for rel in entry}
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
@@ -279,8 +282,6 @@ def replay_strain_pass(strain_pass: Callable, mechs: Sequence, ptimes: Sequence,
                        step: Callable[[], None] | None = None) -> Iterator:
     """:func:`.strain_pass.strain_pass` over ``ptimes``, where recorded frames are replayed
     instead of measured; yields the same records in the same order."""
-    from dataclasses import replace
-
     # a requested frame is replayed only from a chunk that requested it too (its fields
     # and texture-space strains are recorded there)
     need = [fi for fi, t in enumerate(ptimes) if not recorded.has(t, fi in kept)]
@@ -290,9 +291,22 @@ def replay_strain_pass(strain_pass: Callable, mechs: Sequence, ptimes: Sequence,
     if len(need) < len(ptimes):
         log.info("strain: %d of %d frames replayed from farm records",
                  len(ptimes) - len(need), len(ptimes))
+    need_set = set(need)
+    try:
+        yield from _replayed(ptimes, kept, fields, static, recorded, need_set, computed,
+                             step)
+    finally:  # closed early (an interruption): stop the measuring pass too
+        close = getattr(computed, "close", None)
+        if close is not None:
+            close()
+
+
+def _replayed(ptimes: Sequence, kept: range, fields: bool, static: bool,
+              recorded: Recorded, need_set: set, computed: Iterator, step) -> Iterator:
+    from dataclasses import replace
+
     from usdskin_wrinkles.pipeline.strain_pass import FrameRecord
 
-    need_set = set(need)
     for fi, t in enumerate(ptimes):
         if fi in need_set:
             rec = replace(next(computed), index=fi, kept=fi in kept)

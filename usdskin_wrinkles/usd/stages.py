@@ -4,13 +4,14 @@ the report and the pipeline; below them all, so none of them imports another for
 
 from __future__ import annotations
 
+import os
 import re
 
 from pxr import Tf, Usd
 
 from usdskin_wrinkles.core.errors import WrinkleError
 
-__all__ = ["open_stage", "usd_error_text"]
+__all__ = ["open_stage", "usd_error_text", "layer_fingerprints"]
 
 _TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^\n]*? : '(.*?)'"
                        r"(?=\s*(?:Error in '|$))", re.DOTALL)
@@ -41,3 +42,18 @@ def open_stage(path: str) -> Usd.Stage:
     if stage is None:
         raise WrinkleError(f"{path}: cannot open stage")
     return stage
+
+
+def layer_fingerprints(stage: Usd.Stage) -> list[tuple]:
+    """``[(real path, size, mtime ns)]`` of every file layer the stage uses, sorted
+    (``(identifier, None, None)`` for a layer without a readable file; anonymous layers
+    are left out): what the stage's content was read from."""
+    out = []
+    for layer in sorted(stage.GetUsedLayers(), key=lambda x: x.identifier):
+        real = layer.realPath
+        if real and os.path.exists(real):
+            st = os.stat(real)
+            out.append((real, st.st_size, st.st_mtime_ns))
+        elif not layer.anonymous:
+            out.append((layer.identifier, None, None))
+    return out
