@@ -226,3 +226,68 @@ def test_a_resume_ignores_records_of_other_inputs_when_choosing_its_folder(
     assert {Path(attr.Get(t).path).parent.name for t in attr.GetTimeSamples()} == {"Skin.1"}
     for p in (out / "out_textures" / "Skin.1").glob("*.exr"):
         assert p.read_bytes() == (one / "out_textures" / "Skin" / p.name).read_bytes()
+
+
+def test_a_run_killed_outright_resumes_from_its_last_batch_of_finished_frames(
+        tmp_path, monkeypatch):
+    """SIGKILL (a farm's hard preemption, the OOM killer) gives a run no chance to write
+    anything: the finished frames noted in batches (here of 2) as the bake went are
+    what the resume trusts. Killed while baking frame 5, with frames 0-3 written out
+    and frame 4 still in the unwritten batch, the resume bakes frames 4-6 only."""
+    import signal
+    import subprocess
+
+    src = forehead.build(tmp_path / "in", frames=6, resolution=RES)
+    one = tmp_path / "one"
+    one.mkdir()
+    process_stage(src, one / "out.usda", resolution=RES, validate=False)
+    out = tmp_path / "killed"
+    out.mkdir()
+    code = f"""
+import os, signal, sys
+sys.path.insert(0, {str(Path(__file__).resolve().parent.parent)!r})
+import usdskin_wrinkles.usd
+from usdskin_wrinkles.pipeline import records, workers
+from usdskin_wrinkles.pipeline.process import process_stage
+records.RESUME_STAT_BATCH = 2
+real = workers.bake_frame
+def bake_frame(plan, t, *a, **k):
+    if t == 5.0:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return real(plan, t, *a, **k)
+workers.bake_frame = bake_frame
+process_stage({str(src)!r}, {str(out / "out.usda")!r}, resolution={RES}, jobs=1,
+              validate=False)
+"""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == -signal.SIGKILL, p.stderr[-2000:]
+    assert not (out / "out.usda").exists()
+    c = _merge_plain(src, out, monkeypatch)
+    assert sorted(c.writes) == sorted(f"{k}.{f:04d}.exr" for k in ("height", "normal")
+                                      for f in (4, 5, 6))
+    cmp = compare_dirs(one, out, ignore=IGNORE)
+    assert cmp.ok, cmp.differences[:5]
+
+
+def test_chunks_run_as_separate_processes_are_reused_by_the_merge(tmp_path, monkeypatch):
+    """The farm case: each chunk is its own process (here with different string-hash
+    seeds, as on different machines). Their records must key the same as the merge's:
+    the merge measures no strain and writes no texture. (A key made from the repr of a
+    frozenset of authored names differed per process, so this reused nothing.)"""
+    import subprocess
+
+    src = forehead.build(tmp_path / "in", frames=6, resolution=RES)
+    out = tmp_path / "farm"
+    out.mkdir()
+    tex = out / "out_textures"
+    exe = Path(sys.executable).parent / "usdskin-wrinkles"
+    for seed, frames in (("1", "0:2"), ("2", "3:6")):
+        r = subprocess.run([str(exe), "process", str(src), "--textures", str(tex),
+                            "--frames", frames, "--resolution", str(RES), "--no-layer",
+                            "--no-validate", "-q"],
+                           env=dict(os.environ, PYTHONHASHSEED=seed),
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+    c = _merge_plain(src, out, monkeypatch)
+    assert c.strain == 0 and c.writes == []

@@ -799,6 +799,8 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         clock = _time.perf_counter()
         frame_heights = [[heights.frame(mi, fi) for mi in range(len(meshes))] for fi in kept]
         strains = uv_strains.frames(kept, len(meshes))
+        if resume is not None:  # finished frames noted as they land
+            done = _Finished(resume, [m.plan for m in meshes])
         baking = True
         if recorded is not None and recorded.textures:
             summary.textures = _bake_reusing(meshes, times, frame_heights, jobs, quiet,
@@ -846,6 +848,23 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
             lock.release()
 
 
+class _Finished(list):
+    """The times of the frames the bake finished, each noted in the run's resume record
+    (``records.ResumeRecorder.finished``) as it lands."""
+
+    def __init__(self, resume, plans: list) -> None:
+        super().__init__()
+        self._resume, self._plans = resume, plans
+
+    def append(self, t) -> None:
+        super().append(t)
+        self._resume.finished(self._plans, t)
+
+    def extend(self, times) -> None:
+        for t in times:
+            self.append(t)
+
+
 def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) -> None:
     """A run failed or was interrupted: once its bake had started and finished a frame,
     record the finished frames' textures (beside a Dask run's strain records) and say
@@ -855,10 +874,10 @@ def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) ->
         resume.discard()
         return
     try:
-        resume.write_manifest([m.plan for m in meshes], sorted(done))
+        resume.flush_finished()  # the frames noted since the last batch (no hashing)
     except BaseException as exc:  # noqa: BLE001 - a best effort: the run already failed
-        # (a second Ctrl-C while hashing lands here too: the cleanup after it still runs
-        # and the first failure is the one re-raised; the write is atomic)
+        # (a second Ctrl-C lands here too: the cleanup after it still runs and the
+        # first failure is the one re-raised; the write is atomic)
         log.warning("resume record not written (%s)", type(exc).__name__
                     if not str(exc) else exc)
         return

@@ -51,6 +51,32 @@ _ARRAYS = (*_FIELDS, "uv_strain")
 BAKE_REVISION = 2
 
 
+def _canonical(obj):
+    """A JSON-able form of ``obj`` that is the same in every process: dataclasses by
+    field, sets sorted, arrays by dtype, shape and values, floats by ``repr``. (``repr``
+    of a frozenset follows the per-process string hash seed, so a key made from it
+    never matched across processes: a farm chunk's records were never reused.)"""
+    import dataclasses
+
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _canonical(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (set, frozenset)):
+        return sorted((_canonical(v) for v in obj), key=repr)
+    if isinstance(obj, dict):
+        return sorted(([_canonical(k), _canonical(v)] for k, v in obj.items()), key=repr)
+    if isinstance(obj, (list, tuple)):
+        return [_canonical(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [str(obj.dtype), list(obj.shape), obj.ravel().tolist()]
+    if isinstance(obj, (bool, int, str)) or obj is None:
+        return obj
+    if isinstance(obj, (float, np.floating)):
+        return repr(float(obj))
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return repr(obj)
+
+
 def run_key(stage, meshes: Sequence[tuple], fmt: str, smooth: int,
             smooth_radius: float = 0.0) -> str:
     """Hash of what a frame's strain results and textures depend on (besides the frame):
@@ -64,7 +90,7 @@ def run_key(stage, meshes: Sequence[tuple], fmt: str, smooth: int,
     parts: list = [__version__, BAKE_REVISION, fmt, int(smooth), repr(float(smooth_radius))]
     parts += [list(fp) for fp in layer_fingerprints(stage)]
     for path, res, params in meshes:
-        parts.append((str(path), int(res), repr(params)))
+        parts.append((str(path), int(res), _canonical(params)))
     h.update(json.dumps(parts, default=str).encode("utf-8"))
     return h.hexdigest()[:24]
 
@@ -83,10 +109,13 @@ def _label(t) -> str:
 
 
 def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
-                 times: Sequence, name: str | None = None) -> Path:
+                 times: Sequence, name: str | None = None,
+                 manifest: dict | None = None) -> Path:
     """Write a chunk's record (``records``: its ``strain_pass.FrameRecord`` s in order;
     ``times``: the requested frames, baked; ``plans``: per mesh) atomically, as
-    ``name`` in ``tex_root`` (default: named after the key and the chunk's frames)."""
+    ``name`` in ``tex_root`` (default: named after the key and the chunk's frames).
+    ``manifest``: the texture entries to record instead of hashing the files of
+    ``times`` (a resume record's ``[size, mtime ns, inode]`` entries)."""
     tex_root = Path(tex_root)
     arrays: dict[str, np.ndarray] = {}
     frames = []
@@ -109,10 +138,12 @@ def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
                     present.append(field)
             fr["meshes"].append({"curves": len(mf.curve_heights), "fields": present})
         frames.append(fr)
-    manifest = {}
-    for t in times:
-        files = [p for plan in plans for p in plan.texture_files(t)]
-        manifest[_label(t)] = {os.path.relpath(p, tex_root): file_digest(p) for p in files}
+    if manifest is None:
+        manifest = {}
+        for t in times:
+            files = [p for plan in plans for p in plan.texture_files(t)]
+            manifest[_label(t)] = {os.path.relpath(p, tex_root): file_digest(p)
+                                   for p in files}
     head = {"key": key, "frames": frames, "textures": manifest}
     arrays["header"] = np.frombuffer(json.dumps(head).encode("utf-8"), np.uint8)
     kept = [r.time for r in records if r.kept] or [None]
@@ -124,16 +155,23 @@ def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
     return path
 
 
+#: a resume record of finished frames is written every this many frames (a run killed
+#: outright loses at most this many frames' proof)
+RESUME_STAT_BATCH = 16
+
+
 class ResumeRecorder:
     """A layered run's record of its own work, so that a rerun after a failure resumes.
 
     With ``strain`` (Dask runs, whose strain pass is spread over the farm) the strain
     pass's records are written in batches of ``batch`` visited frames as they arrive
-    (memory stays flat). When the run fails or is interrupted during its bake,
-    :meth:`write_manifest` records the frames whose textures were finished. The same
-    command with ``--reuse-textures`` then replays the recorded strain results
-    (measuring the others again: under 1 % of the bake) and bakes only the frames no
-    manifest proves (the merge of farm chunks, :func:`load_records`).
+    (memory stays flat). As the bake finishes frames, :meth:`finished` notes their
+    files (size, modification time, inode; written every :attr:`stat_batch` frames and
+    at once when the run fails: no hashing), so even a run killed outright leaves most
+    of its finished work provable. The same command with ``--reuse-textures`` then
+    replays the recorded strain results (measuring the others again: under 1 % of the
+    bake) and bakes only the frames no manifest proves (the merge of farm chunks,
+    :func:`load_records`; these entries by size, mtime and inode, not SHA-256).
     After the layer commits, :func:`discard_resume_records` removes every resume record
     of this key.
 
@@ -146,6 +184,9 @@ class ResumeRecorder:
 
         self.tex_root, self.key, self.batch = Path(tex_root), key, int(batch)
         self.strain = bool(strain)
+        #: finished frames noted per written record
+        self.stat_batch = RESUME_STAT_BATCH
+        self._stats: dict = {}
         self.run = uuid.uuid4().hex[:8]
         self._buf: list = []
         self.files: list[Path] = []
@@ -169,11 +210,31 @@ class ResumeRecorder:
                                            name=self._name(f"{len(self.files):05d}")))
             self._buf = []
 
-    def write_manifest(self, plans: Sequence, times: Sequence) -> Path:
-        """Record the finished textures of ``times`` (size and SHA-256)."""
-        path = write_record(self.tex_root, self.key, [], plans, times,
-                            name=self._name("textures"))
+    def finished(self, plans: Sequence, t) -> None:
+        """Frame ``t`` has all its textures written: note each file's size, modification
+        time (ns) and inode, written out every :attr:`stat_batch` frames (so that a run
+        killed outright still leaves most of its work provable)."""
+        entry = {}
+        try:
+            for p in (p for plan in plans for p in plan.texture_files(t)):
+                st = os.stat(p)
+                entry[os.path.relpath(p, self.tex_root)] = [st.st_size, st.st_mtime_ns,
+                                                             st.st_ino]
+        except OSError:  # gone already: not provable, so baked again by a resume
+            return
+        self._stats[_label(t)] = entry
+        if len(self._stats) >= self.stat_batch:
+            self.flush_finished()
+
+    def flush_finished(self) -> Path | None:
+        """Write the finished frames noted since the last flush (no hashing: instant)."""
+        if not self._stats:
+            return None
+        path = write_record(self.tex_root, self.key, [], [], [],
+                            name=self._name(f"done{len(self.files):05d}"),
+                            manifest=self._stats)
         self.files.append(path)
+        self._stats = {}
         return path
 
     def discard(self) -> int:
@@ -186,7 +247,7 @@ class ResumeRecorder:
                 n += 1
             except OSError:
                 pass
-        self.files, self._buf = [], []
+        self.files, self._buf, self._stats = [], [], {}
         return n
 
 
@@ -322,6 +383,16 @@ def _replayed(ptimes: Sequence, kept: range, fields: bool, static: bool,
         yield rec
 
 
+def _entry_matches(path: Path, want: Sequence) -> bool:
+    """A manifest entry proves ``path`` the same: ``[size, sha256]`` (farm chunks, and
+    the hash is checked) or ``[size, mtime ns, inode]`` (a resume record of the run
+    that wrote the file: unchanged since, as an atomic rename keeps all three)."""
+    st = os.stat(path)
+    if len(want) == 3:
+        return [st.st_size, st.st_mtime_ns, st.st_ino] == [int(v) for v in want]
+    return st.st_size == want[0] and file_digest(path) == tuple(want)
+
+
 def verified_frames(tex_root: Path, recorded: Recorded, plans: Sequence,
                     times: Sequence) -> set:
     """The frames whose every texture file matches its manifest entry (size and
@@ -336,8 +407,7 @@ def verified_frames(tex_root: Path, recorded: Recorded, plans: Sequence,
         for p in files:
             rel = os.path.relpath(p, tex_root)
             want = entry.get(rel)
-            if want is None or not p.is_file() or os.path.getsize(p) != want[0] \
-                    or file_digest(p) != tuple(want):
+            if want is None or not p.is_file() or not _entry_matches(p, want):
                 bad = rel
                 break
         if bad is None:
