@@ -16,6 +16,8 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from usdskin_wrinkles.core.signals import signals_deferred
+
 __all__ = ["atomic_path", "new_file_mode", "fsync_file", "fsync_dir", "temp_pattern",
            "sweep_temporaries"]
 
@@ -108,10 +110,13 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
     p = Path(dest)
     tmp = None
     try:
-        # inside the try: an interrupt right after mkstemp still removes the file
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix,
-                                   dir=p.parent or ".")
-        os.close(fd)
+        # signals wait until mkstemp has returned, its name is held here and its
+        # descriptor closed: an interrupt after it made the file but before it returned
+        # would leave the file behind
+        with signals_deferred():
+            fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix,
+                                       dir=p.parent or ".")
+            os.close(fd)
         yield tmp
         # after the write: some writers replace the file themselves (own mode)
         os.chmod(tmp, new_file_mode())
