@@ -53,7 +53,8 @@ class DeformerRef:
             every worker uses the client's rest pose and its source.
         rest_source: where the rest pose came from (``Deformer.rest_source``).
         layers: the client's ``usd.stages.layer_fingerprints`` of INPUT (path, size,
-            mtime of every layer file): a worker whose INPUT differs is refused.
+            mtime of every layer file): a worker whose INPUT differs is refused (an
+            INPUT edited between runs is reloaded, :func:`_open_input`).
     """
 
     input: str
@@ -88,9 +89,10 @@ _LOCK = threading.Lock()  # a worker may run several threads
 
 
 def _same_files(a: Sequence[tuple], b: Sequence[tuple]) -> tuple | None:
-    """The first layer whose (path, size, mtime to the millisecond) differs, or None."""
+    """The first layer whose (path, size, mtime to the second) differs, or None (whole
+    seconds: some network filesystems show other clients coarser times)."""
     def norm(fps):
-        return {(p, s, None if m is None else m // 1_000_000) for p, s, m in fps}
+        return {(p, s, None if m is None else m // 1_000_000_000) for p, s, m in fps}
 
     diff = norm(a) ^ norm(b)
     return min(diff, key=str) if diff else None
