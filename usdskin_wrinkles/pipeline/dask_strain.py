@@ -98,6 +98,16 @@ def _same_files(a: Sequence[tuple], b: Sequence[tuple]) -> tuple | None:
     return min(diff, key=str) if diff else None
 
 
+def _worker_name() -> str:
+    """This worker's address (``"this worker"`` outside a Dask worker)."""
+    try:
+        import distributed
+
+        return str(distributed.get_worker().address)
+    except (ImportError, ValueError):
+        return "(this worker)"
+
+
 def _open_input(ref: DeformerRef):
     """INPUT opened on this worker, checked to be the client's (layer by layer).
 
@@ -112,9 +122,9 @@ def _open_input(ref: DeformerRef):
     if ref.layers:
         bad = _same_files(layer_fingerprints(stage), ref.layers)
         if bad is not None:
-            raise WrinkleError("this Dask worker does not see the client's INPUT (a "
-                               "missing, different or changed layer file: workers need "
-                               "the shared filesystem under the same paths)",
+            raise WrinkleError(f"Dask worker {_worker_name()} does not see the client's "
+                               "INPUT (a missing, different or changed layer file: "
+                               "workers need the shared filesystem under the same paths)",
                                attr=str(bad[0]))
     return stage
 
@@ -146,8 +156,9 @@ def _resolved(run: str, mechs: Sequence) -> list:
             ref = m.deformer
             prim = stage.GetPrimAtPath(ref.prim)
             if not prim:
-                raise WrinkleError("not found on the worker's INPUT (a different file "
-                                   "under the same path?)", prim=ref.prim, attr=ref.input)
+                raise WrinkleError(f"not found on the INPUT Dask worker {_worker_name()} "
+                                   "reads (a different file under the same path?)",
+                                   prim=ref.prim, attr=ref.input)
             d = Deformer(prim)
             d._rest, d.rest_source = ref.rest, ref.rest_source
             own = copy.deepcopy(replace(m, deformer=None)) if shared else m
