@@ -9,8 +9,9 @@ byte-identical to the ``--jobs 1`` one (``tools.compare_outputs``).
 
 - ``jobs N``: ``process_stage(jobs=N)`` (the fork-server pool of pipeline/workers.py);
 - ``dask N``: ``process_stage(scheduler=ADDRESS)`` on a LocalCluster of N worker
-  processes (one thread each) started before the timed run (farm workers are up before
-  a job is submitted), so the figure is the run, not the cluster start;
+  processes (one thread each, with the worker memory settings of docs/farm.md) started
+  before the timed run (farm workers are up before a job is submitted), so the figure
+  is the run, not the cluster start;
 - ``merge``: two ``--no-layer`` chunks (untimed), then the final ``--reuse-textures``
   run that writes the layer (timed), against the full ``--jobs 1`` run.
 
@@ -78,9 +79,13 @@ def main(argv: list[str] | None = None) -> int:
         results: dict[str, float] = {}
         for n in counts:
             results[f"jobs {n}"] = run(f"jobs{n}", jobs=n)
+        from usdskin_wrinkles.pipeline.dask_backend import worker_environment
+
         for n in counts:
-            with distributed.LocalCluster(n_workers=n, threads_per_worker=1,
-                                          processes=True, dashboard_address=None) as lc, \
+            # the worker settings docs/farm.md recommends (what local:N uses)
+            with worker_environment(), \
+                    distributed.LocalCluster(n_workers=n, threads_per_worker=1,
+                                             processes=True, dashboard_address=None) as lc, \
                     distributed.Client(lc) as c:
                 c.wait_for_workers(n)
                 results[f"dask {n}"] = run(f"dask{n}", scheduler=lc.scheduler_address)
