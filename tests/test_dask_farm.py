@@ -109,38 +109,23 @@ def test_real_scheduler_and_two_workers_byte_identical_to_jobs_1(shot, tmp_path)
                 p.kill()
 
 
-def test_worker_killed_mid_bake_is_retried_and_bytes_are_the_same(shot, tmp_path):
-    from dask_faults import KillOnceMidBake
+@pytest.mark.parametrize("plugin", ["KillOnceMidBake", "KillOnceMidStrain"])
+def test_worker_killed_mid_task_is_retried_and_bytes_are_the_same(plugin, shot, tmp_path):
+    """A worker SIGKILLed inside a bake (leaving a half-written temporary) or inside a
+    strain chunk: the task is rerun elsewhere and the output is the bytes of --jobs 1
+    (the temporary swept too)."""
+    import dask_faults
 
     src, one = shot
     marker = tmp_path / "killed.pid"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as c:
-        c.register_plugin(KillOnceMidBake(str(marker)))
-        out = _out(one, "killed")
+        c.register_plugin(getattr(dask_faults, plugin)(str(marker)))
+        out = _out(one, f"killed-{plugin}")
         process_stage(src, out / "out.usda", resolution=RES,
                       scheduler=cluster.scheduler_address, validate=False)
-    assert marker.exists()  # a worker really died mid-task (pid recorded, then SIGKILL)
-    pid = int(marker.read_text())
-    with pytest.raises(ProcessLookupError):
-        os.kill(pid, 0)
-    _same_as_jobs1(src, one, out)  # the half-written temporary was swept too
-
-
-def test_worker_killed_mid_strain_chunk_is_retried_and_bytes_are_the_same(shot, tmp_path):
-    from dask_faults import KillOnceMidStrain
-
-    src, one = shot
-    marker = tmp_path / "killed.pid"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as c:
-        c.register_plugin(KillOnceMidStrain(str(marker)))
-        out = _out(one, "killed-strain")
-        process_stage(src, out / "out.usda", resolution=RES,
-                      scheduler=cluster.scheduler_address, validate=False)
-    pid = int(marker.read_text())  # a worker really died inside a strain chunk
+    pid = int(marker.read_text())  # a worker really died mid-task (pid, then SIGKILL)
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
     _same_as_jobs1(src, one, out)

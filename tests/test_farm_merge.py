@@ -61,11 +61,26 @@ def farm(tmp_path):
     return src, one, out
 
 
-def _merge(src, out, monkeypatch) -> Counter:
+def _merge(src, out, monkeypatch, smooth: int = 3) -> Counter:
+    """The final ``--reuse-textures`` run (``smooth``: the chunks' window), counted."""
     c = Counter(monkeypatch)
-    process_stage(src, out / "out.usda", resolution=RES, smooth=3, reuse_textures=True,
-                  validate=False, jobs=1)
+    process_stage(src, out / "out.usda", resolution=RES, smooth=smooth,
+                  reuse_textures=True, validate=False, jobs=1)
     return c
+
+
+def _failing_at(frame: float):
+    """``workers.bake_frame`` that raises at ``frame`` (a bad frame mid-bake)."""
+    from usdskin_wrinkles.core.errors import WrinkleError
+
+    real = bake.bake_frame
+
+    def bake_frame(plan, t, *a, **k):
+        if t == frame:
+            raise WrinkleError("injected failure", prim=plan.path, frame=t)
+        return real(plan, t, *a, **k)
+
+    return bake_frame
 
 
 def test_merge_recomputes_nothing_when_every_manifest_matches(farm, monkeypatch):
@@ -152,38 +167,24 @@ def test_a_failed_local_run_resumes_baking_only_the_unfinished_frames(tmp_path,
     process_stage(src, one / "out.usda", resolution=RES, validate=False)
     out = tmp_path / "resume"
     out.mkdir()
-    real = bake.bake_frame
-
-    def fail_at_4(plan, t, *a, **k):
-        if t == 4.0:
-            raise WrinkleError("injected failure", prim=plan.path, frame=t)
-        return real(plan, t, *a, **k)
-
     caplog.set_level("WARNING", logger="usdskin_wrinkles")
     with monkeypatch.context() as m:
         from usdskin_wrinkles.pipeline import workers
 
-        m.setattr(workers, "bake_frame", fail_at_4)
+        m.setattr(workers, "bake_frame", _failing_at(4.0))
         with pytest.raises(WrinkleError, match="injected failure"):
             process_stage(src, out / "out.usda", resolution=RES, validate=False, jobs=1)
     assert "4 frame(s) finished" in caplog.text and not (out / "out.usda").exists()
     tex = out / "out_textures"
     assert [p.name for p in tex.glob(RECORD_GLOB)] and \
         all(".resume." in p.name for p in tex.glob(RECORD_GLOB))
-    c = _merge_plain(src, out, monkeypatch)
+    c = _merge(src, out, monkeypatch, smooth=0)
     assert sorted(c.writes) == sorted(f"{k}.{f:04d}.exr" for k in ("height", "normal")
                                       for f in (4, 5, 6))
     assert c.strain == 7  # a local run records no strain: measured again (< 1 % of a bake)
     assert not list(tex.glob(RECORD_GLOB))
     cmp = compare_dirs(one, out, ignore=IGNORE)
     assert cmp.ok, cmp.differences[:5]
-
-
-def _merge_plain(src, out, monkeypatch) -> Counter:
-    c = Counter(monkeypatch)
-    process_stage(src, out / "out.usda", resolution=RES, reuse_textures=True,
-                  validate=False, jobs=1)
-    return c
 
 
 def test_a_resume_ignores_records_of_other_inputs_when_choosing_its_folder(
@@ -202,15 +203,8 @@ def test_a_resume_ignores_records_of_other_inputs_when_choosing_its_folder(
     stamps = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in live.glob("*.exr")}
     st = os.stat(src)
     os.utime(src, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # "edited": a new key
-    real = bake.bake_frame
-
-    def fail_at_4(plan, t, *a, **k):
-        if t == 4.0:
-            raise WrinkleError("injected failure", prim=plan.path, frame=t)
-        return real(plan, t, *a, **k)
-
     with monkeypatch.context() as m:
-        m.setattr(workers, "bake_frame", fail_at_4)
+        m.setattr(workers, "bake_frame", _failing_at(4.0))
         with pytest.raises(WrinkleError, match="injected failure"):
             process_stage(src, out / "out.usda", resolution=RES, smooth=3,
                           validate=False, jobs=1)
@@ -263,7 +257,7 @@ process_stage({str(src)!r}, {str(out / "out.usda")!r}, resolution={RES}, jobs=1,
                        timeout=300)
     assert p.returncode == -signal.SIGKILL, p.stderr[-2000:]
     assert not (out / "out.usda").exists()
-    c = _merge_plain(src, out, monkeypatch)
+    c = _merge(src, out, monkeypatch, smooth=0)
     assert sorted(c.writes) == sorted(f"{k}.{f:04d}.exr" for k in ("height", "normal")
                                       for f in (4, 5, 6))
     cmp = compare_dirs(one, out, ignore=IGNORE)
@@ -289,5 +283,5 @@ def test_chunks_run_as_separate_processes_are_reused_by_the_merge(tmp_path, monk
                            env=dict(os.environ, PYTHONHASHSEED=seed),
                            capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr
-    c = _merge_plain(src, out, monkeypatch)
+    c = _merge(src, out, monkeypatch, smooth=0)
     assert c.strain == 0 and c.writes == []

@@ -69,19 +69,25 @@ def test_another_hosts_lock_is_never_taken_over(tmp_path):
         OutputLock(out).acquire()
 
 
-def test_process_refuses_a_locked_output_with_one_line(tmp_path, capsys):
-    src = patch(tmp_path / "in.usda")
-    out = tmp_path / "out.usda"
+def _run_against_a_live_lock(out, argv: list[str]) -> tuple[int, int]:
+    """Run the CLI while OUTPUT's lock names a live process on this host: ``(exit status,
+    that process's pid)``."""
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     try:
         _write_lock(out, sleeper.pid)
-        rc = main(["-q", "process", str(src), "-o", str(out)])
+        return main(argv), sleeper.pid
     finally:
         sleeper.kill()
         sleeper.wait()
+
+
+def test_process_refuses_a_locked_output_with_one_line(tmp_path, capsys):
+    src = patch(tmp_path / "in.usda")
+    out = tmp_path / "out.usda"
+    rc, pid = _run_against_a_live_lock(out, ["-q", "process", str(src), "-o", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1 and len(err) == 1
-    assert "another run is writing this OUTPUT" in err[0] and f"pid {sleeper.pid}" in err[0]
+    assert "another run is writing this OUTPUT" in err[0] and f"pid {pid}" in err[0]
     assert not out.exists()
 
 
@@ -105,12 +111,6 @@ def test_simulate_refuses_a_locked_output(tmp_path, capsys):
 
     src, _ = build_stage(tmp_path / "in.usda", frames=2)
     out = tmp_path / "o.usdc"
-    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
-    try:
-        _write_lock(out, sleeper.pid)
-        rc = main(["-q", "simulate", str(src), "-o", str(out)])
-    finally:
-        sleeper.kill()
-        sleeper.wait()
+    rc, _ = _run_against_a_live_lock(out, ["-q", "simulate", str(src), "-o", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1 and len(err) == 1 and "another run is writing this OUTPUT" in err[0]

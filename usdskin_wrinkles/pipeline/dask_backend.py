@@ -30,7 +30,7 @@ from pathlib import Path
 from usdskin_wrinkles.core.errors import WrinkleError
 
 __all__ = ["INSTALL_HINT", "parse_scheduler", "connect", "check_workers",
-           "bake_frames_dask", "sweep_temporaries", "task_result"]
+           "bake_frames_dask", "task_result"]
 
 INSTALL_HINT = ("--scheduler needs Dask distributed: pip install 'usdskin-wrinkles[dask]' "
                 "(or pip install 'dask[distributed]')")
@@ -271,7 +271,7 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
                      heights: Sequence[Sequence[Sequence]], skip_existing: bool = False,
                      step: Callable[[], None] | None = None,
                      strains: Sequence[Sequence] | None = None,
-                     done: list | None = None) -> None:
+                     finished: Callable[[object], None] | None = None) -> None:
     """Bake every frame of every mesh as Dask tasks (one task per frame).
 
     Args:
@@ -284,10 +284,12 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
         step: called once per finished frame (progress).
         strains: ``strains[frame][mesh]`` ``(F, 3)`` texture-space strain tensors
             (dynamic micro structure) or None; sent with the frame's task.
-        done: receives the time of every frame whose textures are all written (what a
-            failed run records for its resume, ``records.ResumeRecorder``).
+        finished: called with the time of every frame whose textures are all written
+            (what a failed run records for its resume, ``records.ResumeRecorder``).
     """
     import uuid
+
+    from usdskin_wrinkles.pipeline.workers import sweep_run_temporaries
 
     distributed = _import_distributed()
     shipped = [p.for_frames() for p in plans]
@@ -302,21 +304,12 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
     try:
         for fut in distributed.as_completed(futures):
             task_result(fut)  # a task's WrinkleError (NaN, unwritable) re-raised here
-            if done is not None:
-                done.append(frame_of[fut.key])
+            if finished is not None:
+                finished(frame_of[fut.key])
             if step:
                 step()
     except BaseException:
         client.cancel(futures)
         raise
     finally:
-        sweep_temporaries(plans, times)
-
-
-def sweep_temporaries(plans: Sequence, times: Sequence) -> int:
-    """Remove the temporary files a killed worker left mid-write beside a texture of
-    this run's frames (other runs' frames are left alone: farm chunks share folders).
-    Returns the number removed."""
-    from usdskin_wrinkles.core.atomic import sweep_temporaries as sweep
-
-    return sweep(p for plan in plans for t in times for p in plan.texture_files(t))
+        sweep_run_temporaries(plans, times)

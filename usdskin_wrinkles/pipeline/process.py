@@ -508,10 +508,10 @@ def _consume(visits, meshes: list[MeshJob], heights, uv_strains, pending: deque,
 
 def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
           reuse_textures: bool, quiet: bool, strains: list | None = None,
-          client=None, done: list | None = None) -> list[Path]:
+          client=None, finished=None) -> list[Path]:
     """The texture pass (``jobs`` workers, or Dask tasks with a ``client``; SIGTERM
-    stops it); returns every file, checked to exist. ``done`` receives the time of
-    every finished frame (what a failed run records for its resume)."""
+    stops it); returns every file, checked to exist. ``finished`` is called with the
+    time of every finished frame (what a failed run records for its resume)."""
     plans = [m.plan for m in meshes]
     prog = _Progress(len(times), quiet, "bake")
     if client is not None:  # the one seam choosing the backend
@@ -520,13 +520,13 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
         def run() -> None:
             bake_frames_dask(client, plans, times, frame_heights,
                              skip_existing=reuse_textures, step=prog.step, strains=strains,
-                             done=done)
+                             finished=finished)
     else:
         from usdskin_wrinkles.pipeline.workers import bake_frames
 
         def run() -> None:
             bake_frames(plans, times, frame_heights, jobs=jobs, skip_existing=reuse_textures,
-                        step=prog.step, strains=strains, done=done)
+                        step=prog.step, strains=strains, finished=finished)
     old_term = signal.getsignal(signal.SIGTERM)
 
     def _term(signum, frame):  # noqa: ARG001
@@ -556,7 +556,7 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
 
 def _bake_reusing(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
                   quiet: bool, client, tex_root: Path, recorded,
-                  strains: list | None = None, done: list | None = None) -> list[Path]:
+                  strains: list | None = None, finished=None) -> list[Path]:
     """The texture pass of a merge over recorded chunks: only frames whose files match
     their manifest entry (size and SHA-256, under a key that hashes every input) are
     reused; every other frame is baked again (issue 11: reuse only what is provably
@@ -571,13 +571,15 @@ def _bake_reusing(meshes: list[MeshJob], times: list, frame_heights: list, jobs:
     if unlisted:
         log.info("bake: %d frame(s) no manifest names are baked again", len(unlisted))
     todo = sorted([fi for fi in listed if times[fi] not in ok] + unlisted)
-    if done is not None:
-        done.extend(t for t in times if t in ok)
+    if finished is not None:
+        for t in times:
+            if t in ok:
+                finished(t)
     if todo:
         _bake(meshes, [times[fi] for fi in todo], [frame_heights[fi] for fi in todo],
               jobs, False, quiet,
               [strains[fi] for fi in todo] if strains is not None else None, client,
-              done)
+              finished)
     log.info("bake: %d of %d frames reused (manifest matches)", len(ok), len(times))
     return [p for plan in plans for t in times for p in plan.texture_files(t)]
 
@@ -715,7 +717,7 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
     lock = OutputLock(paths.output) if with_layer else None
     if with_layer:
         made_dirs += [p for p in _missing_dirs(paths.output.parent) if p not in made_dirs]
-    resume, baking, done = None, False, []  # a run's record for a rerun after a failure
+    resume, baking, finished = None, False, None  # a run's record for a rerun on failure
     committed = False
     try:
         _check_texture_dir(paths.textures)
@@ -800,19 +802,22 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         frame_heights = [[heights.frame(mi, fi) for mi in range(len(meshes))] for fi in kept]
         strains = uv_strains.frames(kept, len(meshes))
         if resume is not None:  # finished frames noted as they land
-            done = _Finished(resume, [m.plan for m in meshes])
+            plans = [m.plan for m in meshes]
+
+            def finished(t, plans=plans):
+                resume.finished(plans, t)
         baking = True
         if recorded is not None and recorded.textures:
             summary.textures = _bake_reusing(meshes, times, frame_heights, jobs, quiet,
                                              client, paths.textures, recorded, strains,
-                                             done)
+                                             finished)
         else:
             if reuse_textures:
                 log.warning("--reuse-textures: no farm record matches these inputs "
                             "(no manifest proves a texture the same): every frame is "
                             "baked again")
             summary.textures = _bake(meshes, times, frame_heights, jobs, False,
-                                     quiet, strains, client, done)
+                                     quiet, strains, client, finished)
         if chunk_record is not None:
             rpath = farm_records.write_record(paths.textures, key, chunk_record,
                                               [m.plan for m in meshes], times)
@@ -836,7 +841,7 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
         if resume is not None and committed:  # interrupted after the commit: spent
             farm_records.discard_resume_records(paths.textures, resume.key)
         elif resume is not None:
-            _keep_for_resume(resume, baking, meshes, done)
+            _keep_for_resume(resume, baking)
         if clip_writer is not None:
             clip_writer.abandon()
         for cpath in new_claims:  # a run that wrote no texture leaves no claim
@@ -848,29 +853,12 @@ def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,
             lock.release()
 
 
-class _Finished(list):
-    """The times of the frames the bake finished, each noted in the run's resume record
-    (``records.ResumeRecorder.finished``) as it lands."""
-
-    def __init__(self, resume, plans: list) -> None:
-        super().__init__()
-        self._resume, self._plans = resume, plans
-
-    def append(self, t) -> None:
-        super().append(t)
-        self._resume.finished(self._plans, t)
-
-    def extend(self, times) -> None:
-        for t in times:
-            self.append(t)
-
-
-def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) -> None:
+def _keep_for_resume(resume, baking: bool) -> None:
     """A run failed or was interrupted: once its bake had started and finished a frame,
     record the finished frames' textures (beside a Dask run's strain records) and say
     how to resume; before that (bad input found by the strain pass, or nothing baked),
     remove its records."""
-    if not baking or not done:
+    if not baking or not resume.n_finished:
         resume.discard()
         return
     try:
@@ -882,7 +870,7 @@ def _keep_for_resume(resume, baking: bool, meshes: list[MeshJob], done: list) ->
                     if not str(exc) else exc)
         return
     log.warning("%d frame(s) finished; the same command with --reuse-textures resumes "
-                "(%sbakes only the rest)", len(done),
+                "(%sbakes only the rest)", resume.n_finished,
                 "replays the strain pass, " if resume.strain else "")
 
 

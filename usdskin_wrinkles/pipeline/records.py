@@ -187,6 +187,8 @@ class ResumeRecorder:
         #: finished frames noted per written record
         self.stat_batch = RESUME_STAT_BATCH
         self._stats: dict = {}
+        #: frames noted by :meth:`finished` (written out or not)
+        self.n_finished = 0
         self.run = uuid.uuid4().hex[:8]
         self._buf: list = []
         self.files: list[Path] = []
@@ -223,6 +225,7 @@ class ResumeRecorder:
         except OSError:  # gone already: not provable, so baked again by a resume
             return
         self._stats[_label(t)] = entry
+        self.n_finished += 1
         if len(self._stats) >= self.stat_batch:
             self.flush_finished()
 

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from usdskin_wrinkles.core.signals import signals_deferred
 from usdskin_wrinkles.pipeline.bake import bake_frame
 
-__all__ = ["bake_frames"]
+__all__ = ["bake_frames", "sweep_run_temporaries"]
 
 #: Workers are forked from a fork server: a fresh single-purpose interpreter that has
 #: imported this module (numpy, OpenImageIO, the macro band code) once, so a worker
@@ -64,7 +64,7 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
                 jobs: int = 1, skip_existing: bool = False,
                 step: Callable[[], None] | None = None,
                 strains: Sequence[Sequence] | None = None,
-                done: list | None = None) -> None:
+                finished: Callable[[object], None] | None = None) -> None:
     """Bake every frame of every mesh.
 
     Args:
@@ -77,8 +77,8 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
         step: called once per finished frame (progress).
         strains: ``strains[frame][mesh]`` ``(F, 3)`` texture-space strain tensors
             (dynamic micro structure) or None.
-        done: receives the time of every frame whose textures are all written (what a
-            failed run records for its resume, ``records.ResumeRecorder``).
+        finished: called with the time of every frame whose textures are all written
+            (what a failed run records for its resume, ``records.ResumeRecorder``).
     """
     none = [None] * len(plans)
     work = [(fi, t, heights[fi], skip_existing,
@@ -88,8 +88,8 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
         for _, t, hs, skip, sts in work:
             for plan, h, st in zip(plans, hs, sts, strict=True):
                 bake_frame(plan, t, h, skip, st)
-            if done is not None:
-                done.append(t)
+            if finished is not None:
+                finished(t)
             if step:
                 step()
         return
@@ -115,8 +115,8 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
             for _ in range(n_workers):
                 ready.get()
         for fi in pool.imap_unordered(_worker_bake, work, chunksize=chunk):
-            if done is not None:
-                done.append(times[fi])
+            if finished is not None:
+                finished(times[fi])
             if step:
                 step()
         pool.close()
@@ -126,15 +126,17 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
             pool.join()
             # a worker stopped mid-write removes its temporary file (SIGTERM handler);
             # this sweeps what one killed harder may have left, for this run's frames
-            _sweep_temporaries(plans, times)
+            sweep_run_temporaries(plans, times)
         raise
     finally:
         if pool is not None:
             pool.join()
 
 
-def _sweep_temporaries(plans: Sequence, times: Sequence) -> int:
-    """Remove atomic-write temporary files of this run's texture files."""
+def sweep_run_temporaries(plans: Sequence, times: Sequence) -> int:
+    """Remove the atomic-write temporaries a killed writer left beside this run's
+    texture files (other runs' frames are left alone: farm chunks share folders);
+    returns the number removed."""
     from usdskin_wrinkles.core.atomic import sweep_temporaries
 
     return sweep_temporaries(p for plan in plans for t in times
