@@ -535,3 +535,20 @@ def test_a_worker_whose_input_differs_is_refused_in_one_line(shot):
     with pytest.raises(WrinkleError) as e:
         _open_input(wrong)
     assert path in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_task_lost_with_its_workers_is_one_line():
+    """Dask gives up on a task whose workers keep dying (KilledWorker: out of memory, a
+    native crash): the run ends with one line naming the task, not a traceback."""
+    from usdskin_wrinkles.pipeline.dask_backend import task_result
+
+    class Lost:
+        key = "bake-frame-3-abc"
+
+        def result(self):
+            raise distributed.KilledWorker("bake-frame-3-abc", "tcp://10.0.0.7:4000", 3)
+
+    with pytest.raises(WrinkleError) as e:
+        task_result(Lost())
+    msg = str(e.value)
+    assert "bake-frame-3-abc" in msg and "too many times" in msg and "\n" not in msg
