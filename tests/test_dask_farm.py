@@ -546,9 +546,13 @@ def test_a_task_lost_with_its_workers_is_one_line():
         key = "bake-frame-3-abc"
 
         def result(self):
-            raise distributed.KilledWorker("bake-frame-3-abc", "tcp://10.0.0.7:4000", 3)
+            from types import SimpleNamespace
+
+            raise distributed.KilledWorker(
+                "bake-frame-3-abc", SimpleNamespace(address="tcp://10.0.0.7:4000"), 3)
 
     with pytest.raises(WrinkleError) as e:
         task_result(Lost())
     msg = str(e.value)
     assert "bake-frame-3-abc" in msg and "too many times" in msg and "\n" not in msg
+    assert "tcp://10.0.0.7:4000" in msg

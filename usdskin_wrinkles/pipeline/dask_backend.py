@@ -253,8 +253,10 @@ def task_result(fut):
     try:
         return fut.result()
     except distributed.KilledWorker as exc:
+        last = getattr(getattr(exc, "last_worker", None), "address", None)
+        where = f"; last on {last}" if last else ""
         raise WrinkleError(f"Dask task {fut.key} was lost with its worker too many times "
-                           f"(out of memory, or a crash in native code?): {exc}"[:300],
+                           f"(out of memory, or a crash in native code?){where}",
                            attr="--scheduler") from None
 
 
