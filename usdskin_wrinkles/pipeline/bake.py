@@ -89,7 +89,7 @@ def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
             write_texture(hp, height, "height", ext, plan.png_range)
             write_texture(np_, normal, "normal", ext, plan.png_range)
             continue
-        height, _ = compose_height(tp, heights, act)
+        height = compose_height(tp, heights, act)
         win = window_normals(tp, height)
         if (len(tp.union) and not np.all(np.isfinite(height.reshape(-1)[tp.union]))) or (
                 win is not None and not np.all(np.isfinite(win))):

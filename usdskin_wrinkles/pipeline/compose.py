@@ -28,7 +28,10 @@ from usdskin_wrinkles.pipeline.frames import texture_name
 
 __all__ = ["TilePlan", "MeshPlan", "DynamicTile", "finish_plan", "compose_height",
            "apply_maps", "window_normals", "compose_tile", "compose_dynamic",
-           "curve_heights"]
+           "curve_heights", "mask_kind", "FRAME_PATTERN"]
+
+#: the frame label of a file pattern (``mask.<frame>.exr``: :meth:`MeshPlan.texture`)
+FRAME_PATTERN = "<frame>"
 
 
 @dataclass
@@ -133,15 +136,26 @@ class MeshPlan:
     def udim(self) -> bool:
         return len(self.tiles) > 1 or (len(self.tiles) == 1 and self.tiles[0].tile != 1001)
 
-    def texture(self, kind: str, t: float | None, tile: int | None = None) -> Path:
+    def texture(self, kind: str, t: float | str | None, tile: int | None = None, *,
+                folder: str | Path | None = None, ext: str | None = None) -> Path:
         """The texture file of a frame: ``TEX_DIR/height.0012.exr``; for a UDIM plan
         ``TEX_DIR/height.0012.<UDIM>.exr`` (the authored asset path) or, with ``tile``,
-        that tile's file. The one place file names are made (from
-        :func:`.frames.texture_name`)."""
-        name = texture_name(kind, t, self.fmt, self.udim)
+        that tile's file. The one place the mesh's file names are made (from
+        :func:`.frames.texture_name`): the frame textures, the masks (``kind``
+        :func:`mask_kind`), their pattern for an engine (``t`` :data:`FRAME_PATTERN`)
+        and the view images (``folder`` the mesh's views folder, ``ext`` ``png``).
+
+        Args:
+            kind: ``height``, ``normal``, ``mask``, ``mask1``..., ``bands``.
+            t: the frame's time code, None (static: no label) or a label string.
+            tile: a UDIM tile number (its file instead of the ``<UDIM>`` pattern).
+            folder: the file's folder (default: the plan's texture folder).
+            ext: the extension (default: the plan's texture format).
+        """
+        name = texture_name(kind, t, ext or self.fmt, self.udim)
         if tile is not None:
             name = name.replace("<UDIM>", str(tile))
-        return Path(self.tex_dir) / name
+        return Path(self.tex_dir if folder is None else folder) / name
 
     def kinds(self) -> list[str]:
         """The texture kinds of a frame: height, normal and, with masks, one ``mask``,
@@ -178,8 +192,7 @@ def curve_heights(tp: TilePlan, heights: list[np.ndarray]) -> list[np.ndarray]:
     return [heights[ci] for ci in tp.band_curves]
 
 
-def compose_height(tp: TilePlan, heights: list[np.ndarray], act=None
-                   ) -> tuple[np.ndarray, None]:
+def compose_height(tp: TilePlan, heights: list[np.ndarray], act=None) -> np.ndarray:
     """Padded height ``(H, W)`` of one tile: base + max of the curves' bulges (eq. 4).
 
     ``heights``: per curve of the plan, ``(M_c,)`` bulge heights (scene units). Only
@@ -196,7 +209,7 @@ def compose_height(tp: TilePlan, heights: list[np.ndarray], act=None
             apply_maps(tp, height, act)
         if len(tp.upad_dst):
             height[tp.upad_dst] = height[tp.upad_src]
-    return height.reshape(res, res), None
+    return height.reshape(res, res)
 
 
 def _band_heights(tp: TilePlan, heights: list[np.ndarray]) -> list:
@@ -244,7 +257,7 @@ def compose_tile(tp: TilePlan, heights: list[np.ndarray]) -> tuple[np.ndarray, n
     expressive bands, where it is recomputed from the frame's height. Returns new
     arrays (:func:`.bake.bake_frame` uses an in-place variant).
     """
-    height, _ = compose_height(tp, heights)
+    height = compose_height(tp, heights)
     normal = tp.base_normal.copy()
     win = window_normals(tp, height)
     if win is not None:

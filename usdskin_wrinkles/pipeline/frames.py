@@ -114,10 +114,11 @@ def frame_label(t: float | None) -> str:
     return f"{t:08.3f}"
 
 
-def texture_name(kind: str, t: float | None, ext: str, udim: bool) -> str:
-    """``height.0012.exr``, ``height.0012.<UDIM>.exr``; static: ``height.exr``."""
+def texture_name(kind: str, t: float | str | None, ext: str, udim: bool) -> str:
+    """``height.0012.exr``, ``height.0012.<UDIM>.exr``; static: ``height.exr``. A string
+    ``t`` is the label itself (``"<frame>"``: the pattern of every frame's file)."""
     parts = [kind]
-    lab = frame_label(t)
+    lab = t if isinstance(t, str) else frame_label(t)
     if lab:
         parts.append(lab)
     if udim:

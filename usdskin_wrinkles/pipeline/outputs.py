@@ -74,9 +74,11 @@ def output_options(fmt="exr", mipmap: bool = False, normal_convention: str = "op
 def activations_step(meshes: list, heights, kept, layer, times: list, static: bool,
                  masks: bool) -> dict:
     """Per curve, the activation of every kept frame (:mod:`.masks`): authored as
-    ``skinWrinkles:curve:<name>:activation`` time samples (not for a static bake) and
-    its peak stored in the plan for the mask textures. Returns ``{(mesh, curve): (T,)}``."""
+    ``skinWrinkles:curve:<name>:activation`` time samples (not for a static bake,
+    through the output layer's one writer) and its peak stored in the plan for the
+    mask textures. Returns ``{(mesh, curve): (T,)}``."""
     from usdskin_wrinkles.pipeline.masks import activations, peaks
+    from usdskin_wrinkles.usd.output_layer import SampleKind
 
     out = {}
     for mi, m in enumerate(meshes):
@@ -91,7 +93,7 @@ def activations_step(meshes: list, heights, kept, layer, times: list, static: bo
         for ci, c in enumerate(curves):
             out[(m.plan.path, c.name)] = act[:, ci].copy()
         if layer is not None and not static and curves:
-            layer.write_activation(m.out, times, act)
+            layer.write_run_samples(m.out, times, SampleKind.CURVE_ACTIVATION, act)
     return out
 
 
@@ -100,12 +102,12 @@ def views_step(meshes: list, layer, times: list, static: bool,
     """The ``skinWrinklesView`` variant set of every mesh (``usd.view_variants``) and
     its static image per mesh with curves, in ``<OUTPUT stem>_views/<mesh folder>/``
     beside the layer (the texture folders keep the frames' files only): the band
-    regions of the first three curves (``bands[.<UDIM>].png``, RGB). Returns the
-    files written."""
+    regions of the first three curves (``bands[.<UDIM>].png``, RGB, named by
+    :meth:`.compose.MeshPlan.texture`). The band texture's activation samples go
+    through the output layer's one writer. Returns the files written."""
     from usdskin_wrinkles.core.imagefiles import write_mask
-    from usdskin_wrinkles.pipeline.frames import texture_name
     from usdskin_wrinkles.pipeline.masks import tile_masks
-    from usdskin_wrinkles.usd.output_layer import relpath
+    from usdskin_wrinkles.usd.output_layer import SampleKind, relpath
     from usdskin_wrinkles.usd.view_variants import author_view_variants
 
     files = []
@@ -117,36 +119,36 @@ def views_step(meshes: list, layer, times: list, static: bool,
         names = [c.name for c in plan.curves]
         if names:
             vdir.mkdir(parents=True, exist_ok=True)
-            region = texture_name("bands", None, "png", plan.udim)
             ones = [np.ones(1)] * len(names)
             for tp in plan.tiles:
                 img = tile_masks(tp, ones, [1.0] * len(names))[0][..., :3]
-                p = vdir / region.replace("<UDIM>", str(tp.tile))
+                p = plan.texture("bands", None, tp.tile, folder=vdir, ext="png")
                 write_mask(p, img)
                 files.append(p)
-            region = relpath(vdir / region, layer.out_dir)
-        act = None
-        if not static and names:
+            region = relpath(plan.texture("bands", None, folder=vdir, ext="png"),
+                             layer.out_dir)
+        animated = not static and bool(names)
+        m.out.view_tex = author_view_variants(layer.stage, m.prim, m.md.uv_primvar, region,
+                                              names, animated)
+        if animated and m.out.view_tex:
             act = np.stack([activations[(plan.path, n)] for n in names], 1)
-        author_view_variants(layer.stage, m.prim, m.md.uv_primvar, region, names,
-                             None if static else times, act,
-                             sample_writer=layer.write_samples)
+            layer.write_run_samples(m.out, times, SampleKind.ACTIVATION_VIEW, act)
     return files
 
 
 def mask_entries(meshes: list) -> list[dict]:
-    """What an engine needs to read the mask textures (``ProcessSummary.masks``)."""
-    from usdskin_wrinkles.pipeline.compose import mask_kind
-    from usdskin_wrinkles.pipeline.frames import texture_name
+    """What an engine needs to read the mask textures (``ProcessSummary.masks``): per
+    mesh and group of four curves, the file pattern (:meth:`.compose.MeshPlan.texture`
+    with :data:`.compose.FRAME_PATTERN`) and its channels."""
+    from usdskin_wrinkles.pipeline.compose import FRAME_PATTERN, mask_kind
 
     out = []
     for m in meshes:
         names = [c.name for c in m.plan.curves]
         for g in range((len(names) + 3) // 4):
             chans = names[4 * g:4 * g + 4]
-            name = texture_name(mask_kind(g), 1.0, m.plan.fmt, m.plan.udim)
             out.append({"mesh": m.plan.path,
-                        "files": str(Path(m.plan.tex_dir) / name.replace("0001", "<frame>")),
+                        "files": str(m.plan.texture(mask_kind(g), FRAME_PATTERN)),
                         "channels": chans + [None] * (4 - len(chans)),
                         "encoding": "band weight x activation, [0, 1], raw"})
     return out

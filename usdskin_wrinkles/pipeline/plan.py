@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.core.geometry import twice_areas
 from usdskin_wrinkles.core.raster import padding_source
 from usdskin_wrinkles.core.shading import height_to_normal
 from usdskin_wrinkles.pipeline.compose import MeshPlan, TilePlan, compose_height, finish_plan
@@ -176,7 +177,7 @@ def _dynamic_tile(micro_p: MicroSchemaParams, md, rest: np.ndarray, surf: MeshSu
     if not finest or not np.any(micro_h):
         return None
     tri = rest[md.tris]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    area = 0.5 * twice_areas(tri[:, 0], tri[:, 1], tri[:, 2])
     field_ = dm.TexelStrainField(raster.face, raster.bary,
                                  dm.uv_vertex_ids(md.weld[md.tris], md.uv), area,
                                  dm.texture_metric(surf.jac))
@@ -189,10 +190,9 @@ def _dynamic_tile(micro_p: MicroSchemaParams, md, rest: np.ndarray, surf: MeshSu
 def _scene_per_texel(md, rest: np.ndarray, res: int) -> float:
     """Median scene length per texel (sqrt of the 3D / texel area ratio)."""
     p = rest[md.tris]
-    a3 = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    a3 = 0.5 * twice_areas(p[:, 0], p[:, 1], p[:, 2])
     u = md.uv
-    a2 = 0.5 * np.abs((u[:, 1, 0] - u[:, 0, 0]) * (u[:, 2, 1] - u[:, 0, 1])
-                      - (u[:, 2, 0] - u[:, 0, 0]) * (u[:, 1, 1] - u[:, 0, 1]))
+    a2 = 0.5 * np.abs(twice_areas(u[:, 0], u[:, 1], u[:, 2]))
     ok = (a2 > 1e-14) & (a3 > 0)
     if not ok.any():
         return 1.0
@@ -308,7 +308,7 @@ def build_plan(params: MeshParams, md, rest: np.ndarray, res: int, fmt,
                                        tile_spt, pad_src)
         finish_plan(tp)
         # base normal: static curves at their static height, expressive at 0
-        height, _ = compose_height(tp, static_h)
+        height = compose_height(tp, static_h)
         nrm_img = height_to_normal(height, ts)
         tp.base_normal = nrm_img.reshape(-1, 3)[pad_src].reshape(res, res, 3)
         if not (np.all(np.isfinite(height)) and np.all(np.isfinite(tp.base_normal))):

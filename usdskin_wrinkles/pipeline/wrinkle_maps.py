@@ -89,6 +89,6 @@ def attach(plan, curve_maps: dict[int, np.ndarray]) -> None:
 
         static_h = [c.static_heights for c in plan.curves]
         for tp in plan.tiles:
-            height, _ = compose_height(tp, static_h)
+            height = compose_height(tp, static_h)
             n = height_to_normal(height, tp.texel_size)
             tp.base_normal = n.reshape(-1, 3)[tp.pad_src].reshape(tp.res, tp.res, 3)

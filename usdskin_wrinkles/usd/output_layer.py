@@ -19,12 +19,18 @@ in the destination folder + ``os.replace``); the data layer is replaced before
 the root, so a root on disk never names missing data; both are exported (and fsynced)
 before either is renamed, so a failed write leaves no orphan data layer.
 
-Samples are written with Sdf calls inside ``Sdf.ChangeBlock`` after the specs
-exist (numpy → Vt via ``FromNumpy``).
+Every time sample goes through one writer, :meth:`OutputLayer._put`, under typed
+keys (:class:`SampleKind`, :class:`SampleKey`): :meth:`OutputLayer.prepare_samples`
+creates the specs of a mesh's frame samples, :meth:`OutputLayer.write_frame` writes
+what the strain pass measures at one frame and :meth:`OutputLayer.write_run_samples`
+what is known only once every frame was seen (the curve activations normalised by
+the run's peak, the activation view's colours). Samples are written with Sdf calls
+inside ``Sdf.ChangeBlock`` after the specs exist (numpy → Vt via ``FromNumpy``).
 """
 
 from __future__ import annotations
 
+import enum
 import logging
 import os
 from dataclasses import dataclass, field
@@ -37,8 +43,8 @@ from usdskin_wrinkles.core.errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.usd.output_layer")
 
-__all__ = ["OutputLayer", "MeshOutput", "FrameValues", "relpath", "atomic_export",
-           "export_together"]
+__all__ = ["OutputLayer", "MeshOutput", "FrameValues", "SampleKind", "SampleKey", "relpath",
+           "atomic_export", "export_together"]
 
 _COPIED_METADATA = ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode",
                     "upAxis", "metersPerUnit")
@@ -114,6 +120,73 @@ def export_together(pairs: list[tuple[object, Path]]) -> None:
                 os.unlink(tmp)
 
 
+class SampleKind(enum.Enum):
+    """What a time sample of a processed mesh is (its spec: :data:`_SAMPLE_SPECS`)."""
+
+    HEIGHT_FILE = "height texture file"          #: the height UsdUVTexture's inputs:file
+    NORMAL_FILE = "normal texture file"          #: the normal UsdUVTexture's inputs:file
+    EXTRA_HEIGHT_FILE = "extra height file"      #: ``--material both``: MaterialX image
+    EXTRA_NORMAL_FILE = "extra normal file"
+    HEIGHT_MAP = "skinWrinkles:heightMap"
+    NORMAL_MAP = "skinWrinkles:normalMap"
+    CURVE_HEIGHTS = "curve heights"              #: per curve (part: its name)
+    CURVE_STRAINS = "curve strains"
+    CURVE_ACTIVATION = "curve activation"        #: run sample (write_run_samples)
+    STRAIN = "strain primvar"
+    STRAIN_DIRECTION = "strain direction primvar"
+    COMPRESSION = "compression primvar"
+    COMPRESSION_COLOR = "compression colour primvar"  #: the compression view's ramp
+    GUIDES = "guide points"
+    ACTIVATION_VIEW = "activation view scale"    #: run sample (write_run_samples)
+
+
+@dataclass(frozen=True)
+class SampleKey:
+    """One time-sampled attribute of a mesh's outputs: its kind and, for per-curve and
+    extra-texture kinds, the curve name or the texture's index."""
+
+    kind: SampleKind
+    part: str | int = ""
+
+
+@dataclass(frozen=True)
+class _SampleSpec:
+    #: the prim: a :class:`MeshOutput` path field (``extra_<kind>``: its extra_tex list)
+    prim: str
+    #: the attribute; ``{part}`` is the key's part
+    attr: str
+    type_name: str
+    interpolation: str | None = None
+
+
+_SAMPLE_SPECS = {
+    SampleKind.HEIGHT_FILE: _SampleSpec("height_tex", "inputs:file", "Asset"),
+    SampleKind.NORMAL_FILE: _SampleSpec("normal_tex", "inputs:file", "Asset"),
+    SampleKind.EXTRA_HEIGHT_FILE: _SampleSpec("extra_height", "inputs:file", "Asset"),
+    SampleKind.EXTRA_NORMAL_FILE: _SampleSpec("extra_normal", "inputs:file", "Asset"),
+    SampleKind.HEIGHT_MAP: _SampleSpec("mesh_path", "skinWrinkles:heightMap", "Asset"),
+    SampleKind.NORMAL_MAP: _SampleSpec("mesh_path", "skinWrinkles:normalMap", "Asset"),
+    SampleKind.CURVE_HEIGHTS: _SampleSpec("mesh_path", "skinWrinkles:curve:{part}:heights",
+                                          "FloatArray"),
+    SampleKind.CURVE_STRAINS: _SampleSpec("mesh_path", "skinWrinkles:curve:{part}:strains",
+                                          "FloatArray"),
+    SampleKind.CURVE_ACTIVATION: _SampleSpec("mesh_path",
+                                             "skinWrinkles:curve:{part}:activation", "Float"),
+    SampleKind.STRAIN: _SampleSpec("mesh_path", "primvars:skinWrinkles:strain",
+                                   "Float2Array", "uniform"),
+    SampleKind.STRAIN_DIRECTION: _SampleSpec("mesh_path",
+                                             "primvars:skinWrinkles:strainDirection",
+                                             "Vector3fArray", "uniform"),
+    SampleKind.COMPRESSION: _SampleSpec("mesh_path", "primvars:skinWrinkles:compression",
+                                        "FloatArray", "vertex"),
+    SampleKind.COMPRESSION_COLOR: _SampleSpec("mesh_path",
+                                              "primvars:skinWrinkles:compressionColor",
+                                              "Color3fArray", "vertex"),
+    SampleKind.GUIDES: _SampleSpec("guides_path", "points", "Point3fArray"),
+    SampleKind.ACTIVATION_VIEW: _SampleSpec("view_tex", "inputs:scale", "Float4"),
+}
+
+
 @dataclass(frozen=True)
 class FrameValues:
     """Every opinion of one mesh at one frame (:meth:`OutputLayer.write_frame`).
@@ -154,6 +227,15 @@ class MeshOutput:
     #: further texture shaders whose ``inputs:file`` follows the frames (``--material
     #: both``: the MaterialX images), by kind
     extra_tex: dict = field(default_factory=dict)
+    #: the activation view's band texture shader (``usd.view_variants``), if any
+    view_tex: str = ""
+
+    def sample_prim(self, key: SampleKey) -> str:
+        """The prim path that holds the time samples of ``key``."""
+        role = _SAMPLE_SPECS[key.kind].prim
+        if role.startswith("extra_"):
+            return self.extra_tex[role[len("extra_"):]][int(key.part)]
+        return getattr(self, role)
 
 
 class OutputLayer:
@@ -207,7 +289,8 @@ class OutputLayer:
         self.root.subLayerPaths = subs
         self.stage = Usd.Stage.Open(self.root)
         self.stage.SetEditTarget(Usd.EditTarget(self.root))
-        self._sample_specs: dict[str, str] = {}
+        #: ``(mesh path, SampleKey)`` → the attribute path of its samples
+        self._sample_specs: dict[tuple[str, SampleKey], str] = {}
 
     # -- helpers -------------------------------------------------------------------
     def _prim_spec(self, layer, path):
@@ -430,52 +513,62 @@ class OutputLayer:
         prim.CreateAttribute("skinWrinkles:normalMap", Sdf.ValueTypeNames.Asset,
                              custom=False).Set(Sdf.AssetPath(normal))
 
-    # -- time samples --------------------------------------------------------------------
-    def prepare_samples(self, mo: MeshOutput, with_primvars: bool, with_guides: bool) -> None:
-        """Create every time-sampled spec of a mesh in the data layer."""
+    # -- time samples: the one writer ---------------------------------------------------
+    def _register(self, mo: MeshOutput, key: SampleKey) -> str:
+        """Create (once) the data-layer spec of ``key``'s samples; returns its path."""
         from pxr import Sdf
 
-        tn = Sdf.ValueTypeNames
-        d = self.data
-        specs = {
-            "height_file": (mo.height_tex, "inputs:file", tn.Asset),
-            "normal_file": (mo.normal_tex, "inputs:file", tn.Asset),
-            "heightMap": (mo.mesh_path, "skinWrinkles:heightMap", tn.Asset),
-            "normalMap": (mo.mesh_path, "skinWrinkles:normalMap", tn.Asset),
-        }
+        full = (mo.mesh_path, key)
+        if full not in self._sample_specs:
+            spec_of = _SAMPLE_SPECS[key.kind]
+            ppath, name = mo.sample_prim(key), spec_of.attr.format(part=key.part)
+            spec = self.attr_spec(self.data, ppath, name,
+                                  getattr(Sdf.ValueTypeNames, spec_of.type_name))
+            if spec_of.interpolation is not None:
+                spec.SetInfo("interpolation", spec_of.interpolation)
+            self._sample_specs[full] = f"{ppath}.{name}"
+        return self._sample_specs[full]
+
+    def _put(self, mo: MeshOutput, frames) -> None:
+        """The one writer of time samples: ``frames`` ``[(time, {SampleKey: value})]``
+        into the specs registered for ``mo`` (keys never registered are skipped), with
+        Sdf calls inside one ``Sdf.ChangeBlock``."""
+        from pxr import Sdf
+
+        with Sdf.ChangeBlock():
+            for time, samples in frames:
+                for key, val in samples.items():
+                    attr_path = self._sample_specs.get((mo.mesh_path, key))
+                    if attr_path is not None:
+                        self.data.SetTimeSample(Sdf.Path(attr_path), float(time), val)
+
+    def prepare_samples(self, mo: MeshOutput, with_primvars: bool, with_guides: bool) -> None:
+        """Create every spec of the samples :meth:`write_frame` writes for a mesh."""
+        keys = [SampleKey(SampleKind.HEIGHT_FILE), SampleKey(SampleKind.NORMAL_FILE),
+                SampleKey(SampleKind.HEIGHT_MAP), SampleKey(SampleKind.NORMAL_MAP)]
         for kind, paths in mo.extra_tex.items():
-            for i, path in enumerate(paths):
-                specs[f"{kind}_file{i}"] = (path, "inputs:file", tn.Asset)
+            extra = (SampleKind.EXTRA_HEIGHT_FILE if kind == "height"
+                     else SampleKind.EXTRA_NORMAL_FILE)
+            keys += [SampleKey(extra, i) for i in range(len(paths))]
         for c in mo.curve_names:
-            specs[f"h:{c}"] = (mo.mesh_path, f"skinWrinkles:curve:{c}:heights", tn.FloatArray)
-            specs[f"s:{c}"] = (mo.mesh_path, f"skinWrinkles:curve:{c}:strains", tn.FloatArray)
+            keys += [SampleKey(SampleKind.CURVE_HEIGHTS, c),
+                     SampleKey(SampleKind.CURVE_STRAINS, c)]
         if with_guides and mo.guides_path:
-            specs["guides"] = (mo.guides_path, "points", tn.Point3fArray)
-        for key, (ppath, name, typ) in specs.items():
-            self.attr_spec(d, ppath, name, typ)
-            self._sample_specs[f"{mo.mesh_path}|{key}"] = f"{ppath}.{name}"
+            keys.append(SampleKey(SampleKind.GUIDES))
         if with_primvars:
-            for key, name, typ, interp in (
-                ("strain", "primvars:skinWrinkles:strain", tn.Float2Array, "uniform"),
-                ("strainDirection", "primvars:skinWrinkles:strainDirection", tn.Vector3fArray,
-                 "uniform"),
-                ("compression", "primvars:skinWrinkles:compression", tn.FloatArray, "vertex"),
-                # the compression view's ramp colour (usd.view_variants)
-                ("compressionColor", "primvars:skinWrinkles:compressionColor", tn.Color3fArray,
-                 "vertex"),
-            ):
-                spec = self.attr_spec(d, mo.mesh_path, name, typ)
-                spec.SetInfo("interpolation", interp)
-                self._sample_specs[f"{mo.mesh_path}|{key}"] = f"{mo.mesh_path}.{name}"
+            keys += [SampleKey(k) for k in (SampleKind.STRAIN, SampleKind.STRAIN_DIRECTION,
+                                            SampleKind.COMPRESSION,
+                                            SampleKind.COMPRESSION_COLOR)]
+        for key in keys:
+            self._register(mo, key)
 
     def write_frame(self, mo: MeshOutput, time: float | None, values: FrameValues) -> None:
-        """Write one mesh's opinions at one frame: the one place a frame is written.
+        """Write one mesh's strain-pass opinions at one frame.
 
         ``time`` None (a static bake): default values of the texture files, the asset
         attributes and the guide points (no time samples; curve heights and strains
-        are not authored). Otherwise time samples, with Sdf calls inside one
-        ``Sdf.ChangeBlock``, into the specs :meth:`prepare_samples` created (keys it
-        did not create are skipped).
+        are not authored). Otherwise time samples through :meth:`_put` into the specs
+        :meth:`prepare_samples` created (keys it did not create are skipped).
         """
         if time is None:
             self.set_static_assets(mo, values.height_file, values.normal_file)
@@ -490,60 +583,65 @@ class OutputLayer:
         def vec3(a: np.ndarray) -> Vt.Vec3fArray:
             return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(a, np.float32))
 
+        K = SampleKind
         v = values
-        samples = {"height_file": Sdf.AssetPath(v.height_file),
-                   "normal_file": Sdf.AssetPath(v.normal_file),
-                   "heightMap": Sdf.AssetPath(v.height_file),
-                   "normalMap": Sdf.AssetPath(v.normal_file)}
+        height, normal = Sdf.AssetPath(v.height_file), Sdf.AssetPath(v.normal_file)
+        samples = {SampleKey(K.HEIGHT_FILE): height, SampleKey(K.NORMAL_FILE): normal,
+                   SampleKey(K.HEIGHT_MAP): height, SampleKey(K.NORMAL_MAP): normal}
         for kind, paths in mo.extra_tex.items():
+            extra, val = ((K.EXTRA_HEIGHT_FILE, height) if kind == "height"
+                          else (K.EXTRA_NORMAL_FILE, normal))
             for i in range(len(paths)):
-                samples[f"{kind}_file{i}"] = samples[f"{kind}_file"]
-        for key, per_curve in (("h", v.curve_heights), ("s", v.curve_strains)):
+                samples[SampleKey(extra, i)] = val
+        for kind, per_curve in ((K.CURVE_HEIGHTS, v.curve_heights),
+                                (K.CURVE_STRAINS, v.curve_strains)):
             if per_curve:
                 for name, a in zip(mo.curve_names, per_curve, strict=True):
-                    samples[f"{key}:{name}"] = floats(a)
+                    samples[SampleKey(kind, name)] = floats(a)
         if v.strain is not None:
-            samples["strain"] = Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(v.strain,
-                                                                             np.float32))
+            samples[SampleKey(K.STRAIN)] = Vt.Vec2fArray.FromNumpy(
+                np.ascontiguousarray(v.strain, np.float32))
         if v.strain_direction is not None:
-            samples["strainDirection"] = vec3(v.strain_direction)
+            samples[SampleKey(K.STRAIN_DIRECTION)] = vec3(v.strain_direction)
         if v.compression is not None:
             from usdskin_wrinkles.usd.view_variants import compression_color
 
-            samples["compression"] = floats(v.compression)
-            samples["compressionColor"] = Vt.Vec3fArray.FromNumpy(
+            samples[SampleKey(K.COMPRESSION)] = floats(v.compression)
+            samples[SampleKey(K.COMPRESSION_COLOR)] = Vt.Vec3fArray.FromNumpy(
                 compression_color(v.compression))
         if v.guides is not None:
-            samples["guides"] = vec3(v.guides)
-        with Sdf.ChangeBlock():
-            for key, val in samples.items():
-                attr_path = self._sample_specs.get(f"{mo.mesh_path}|{key}")
-                if attr_path is not None:
-                    self.data.SetTimeSample(Sdf.Path(attr_path), float(time), val)
+            samples[SampleKey(K.GUIDES)] = vec3(v.guides)
+        self._put(mo, [(time, samples)])
 
-    def write_samples(self, prim_path: str, name: str, type_name, samples: dict) -> None:
-        """Time samples ``{time: value}`` of one attribute, in the data layer."""
-        from pxr import Sdf
+    def write_run_samples(self, mo: MeshOutput, times: list, kind: SampleKind,
+                          values: np.ndarray) -> None:
+        """Write the samples known only once every frame was seen, over ``times``.
 
-        spec = self.attr_spec(self.data, prim_path, name, type_name)
-        with Sdf.ChangeBlock():
-            for t, val in samples.items():
-                self.data.SetTimeSample(spec.path, float(t), val)
+        - :attr:`SampleKind.CURVE_ACTIVATION`: ``values`` ``(T, C)`` over ``times`` and
+          ``mo.curve_names``: ``skinWrinkles:curve:<name>:activation`` (float, [0, 1];
+          ``pipeline.masks``: the normalised bulge height an engine drives masks with);
+        - :attr:`SampleKind.ACTIVATION_VIEW`: the same ``(T, C)``; the activation view's
+          band texture ``inputs:scale`` (``mo.view_tex``) gets the first three
+          curves' activations as R, G, B (``usd.view_variants``).
+        """
+        from pxr import Gf
 
-    def write_activation(self, mo: MeshOutput, times: list, activation: np.ndarray) -> None:
-        """Time-sampled ``skinWrinkles:curve:<name>:activation`` (float, [0, 1]) of every
-        curve: ``activation`` ``(T, C)`` over ``times`` and ``mo.curve_names``
-        (``pipeline.masks``: the normalised bulge height an engine drives masks with)."""
-        from pxr import Sdf
-
-        act = np.asarray(activation, np.float64).reshape(len(times), len(mo.curve_names))
-        with Sdf.ChangeBlock():
-            for ci, name in enumerate(mo.curve_names):
-                spec = self.attr_spec(self.data, mo.mesh_path,
-                                      f"skinWrinkles:curve:{name}:activation",
-                                      Sdf.ValueTypeNames.Float)
-                for ti, t in enumerate(times):
-                    self.data.SetTimeSample(spec.path, float(t), float(act[ti, ci]))
+        act = np.asarray(values, np.float64).reshape(len(times), len(mo.curve_names))
+        if kind is SampleKind.CURVE_ACTIVATION:
+            keys = [SampleKey(kind, name) for name in mo.curve_names]
+            frames = [(t, {k: float(act[ti, ci]) for ci, k in enumerate(keys)})
+                      for ti, t in enumerate(times)]
+        elif kind is SampleKind.ACTIVATION_VIEW:
+            keys = [SampleKey(kind)]
+            n = min(3, act.shape[1])
+            frames = [(t, {keys[0]: Gf.Vec4f(*[float(act[ti, i]) if i < n else 0.0
+                                               for i in range(3)], 1.0)})
+                      for ti, t in enumerate(times)]
+        else:
+            raise ValueError(f"{kind} is written per frame (write_frame), not per run")
+        for key in keys:
+            self._register(mo, key)
+        self._put(mo, frames)
 
     # -- save ----------------------------------------------------------------------------
     def save(self) -> list[Path]:

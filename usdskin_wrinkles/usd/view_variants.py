@@ -14,7 +14,8 @@ that an artist switches in usdview's variant menu (or ``render --view``):
   nothing), so the ramp is evaluated per vertex, like the primvar itself;
 - ``activation``: a static RGB image of the bands of the first three curves (R, G,
   B: the mask band weight, ``pipeline.masks``) whose ``UsdUVTexture`` ``scale`` is
-  time-sampled with the curves' activations, so each band lights up with its curve.
+  time-sampled with the curves' activations (by the output layer's one writer,
+  ``OutputLayer.write_run_samples``), so each band lights up with its curve.
 
 The views are bound with the ``preview`` material purpose inside the variant (a
 variant opinion is weaker than the mesh's own ``material:binding``, but the preview
@@ -76,8 +77,7 @@ def _material(stage, path):
 
 def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
                          region_file: str | None, curve_names: list[str],
-                         times: list | None, activations: np.ndarray | None,
-                         sample_writer=None) -> None:
+                         animated: bool) -> str:
     """Author the ``skinWrinklesView`` variant set (module doc) on ``mesh_prim`` of
     ``layer_stage`` (the output layer's stage, edit target its root).
 
@@ -85,9 +85,14 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
         region_file: asset path (relative to the output layer) of the static
             band-region image (None: no bands in the ``activation`` view).
         curve_names: the mesh's curves (the first three colour the bands).
-        times, activations: the frames and ``(T, C)`` activations (None: static).
-        sample_writer: ``f(prim_path, attr_name, type_name, {time: value})`` that
-            writes time samples (the output layer's data layer); default: the stage.
+        animated: the band texture's ``inputs:scale`` follows the curves' activations
+            (time samples the output layer writes,
+            ``OutputLayer.write_run_samples``); otherwise it is 1 for each of the
+            first three curves.
+
+    Returns:
+        the band texture shader's path ("" without ``region_file``): the prim of the
+        activation view's time samples.
     """
     from pxr import Gf, Sdf, UsdShade
 
@@ -110,6 +115,7 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
     cmat.GetPrim().SetCustomDataByKey("skinWrinkles:rampMax", float(RAMP_MAX))
     # activation: static band regions scaled by the time-sampled activations
     amat = None
+    bands = ""
     if region_file is not None:
         amat, asurf = _material(stage, scope.AppendChild(f"{name}_activation"))
         st = UsdShade.Shader.Define(stage, amat.GetPath().AppendChild("st"))
@@ -118,19 +124,10 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
         st.CreateOutput("result", tn.Float2)
         tex = _texture(stage, amat.GetPath().AppendChild("bands"), region_file, st, "result",
                        "clamp")
+        bands = str(tex.GetPath())
         scale = tex.CreateInput("scale", tn.Float4)
-        n = min(3, len(curve_names))
-        if times is not None and activations is not None and len(times):
-            act = np.asarray(activations, np.float64).reshape(len(times), -1)
-            samples = {float(t): Gf.Vec4f(*[float(act[ti, i]) if i < n else 0.0
-                                            for i in range(3)], 1.0)
-                       for ti, t in enumerate(times)}
-            if sample_writer is None:
-                for t, val in samples.items():
-                    scale.Set(val, t)
-            else:
-                sample_writer(str(tex.GetPath()), "inputs:scale", tn.Float4, samples)
-        else:
+        if not animated:
+            n = min(3, len(curve_names))
             scale.Set(Gf.Vec4f(*[1.0 if i < n else 0.0 for i in range(3)], 1.0))
         asurf.GetInput("diffuseColor").ConnectToSource(tex.ConnectableAPI(), "rgb")
         amat.GetPrim().SetCustomDataByKey("skinWrinkles:channels",
@@ -144,3 +141,4 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
             UsdShade.MaterialBindingAPI.Apply(prim).Bind(
                 mat if mat is not None else cmat, materialPurpose=UsdShade.Tokens.preview)
     vset.SetVariantSelection("shaded")
+    return bands

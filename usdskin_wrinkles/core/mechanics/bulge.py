@@ -18,7 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from usdskin_wrinkles.core.geometry import barycentric, inverse_2x2, solve_2x2, uv_jacobians
+from usdskin_wrinkles.core.geometry import (
+    barycentric,
+    inverse_2x2,
+    solve_2x2,
+    twice_areas,
+    uv_jacobians,
+)
 
 __all__ = [
     "locate_samples",
@@ -276,7 +282,7 @@ class CurveProbe:
         rest = np.asarray(rest_points, np.float64)
         cent = rest[self.tris].mean(axis=1)
         p = rest[self.tris]
-        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+        area = 0.5 * twice_areas(p[:, 0], p[:, 1], p[:, 2])
         jac, ok = uv_jacobians(self.tri_uv, rest[self.tris])
         area = np.where(ok, area, 0.0)
         grp = None if islands is None else np.asarray(islands)
