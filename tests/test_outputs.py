@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from pxr import Usd, UsdGeom, UsdShade
+from pxr import Sdf, Usd, UsdGeom, UsdShade
 from test_process import RES, patch_stage, read
 
 import usdskin_wrinkles.usd  # noqa: F401
@@ -20,7 +20,8 @@ from usdskin_wrinkles.core.imagefiles import read_metadata
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
 
-MAT = "/World/Looks/Mat"
+#: the wrinkle material derived from the input's /World/Looks/Mat
+MAT = "/World/Looks/Mat_Patch_skinWrinkles"
 BOUND_NAMES = ("primvars:karma:object:displacementbound",
                "primvars:ri:attributes:displacementbound:sphere",
                "primvars:arnold:disp_padding")
@@ -603,3 +604,161 @@ def test_overlapping_wrinkle_maps_blend_without_seams(tmp_path):
     # and the static normal map carries the maps' edges (recomputed base normal)
     n = read(tmp_path / "out_textures" / "Patch" / "normal.exr")
     assert np.abs(n[..., 1][:, res // 2]).max() > 0.01
+
+
+# ---------------------------------------------------------------------------------
+# issue 21, item 6: never touch what is not processed
+# ---------------------------------------------------------------------------------
+
+INPUT_MAT = "/World/Looks/Mat"
+
+
+def _eye(stage, mesh) -> None:
+    """An unprocessed mesh (no SkinWrinklesAPI) beside the patch with the patch's own
+    UVs (overlapping, like the eyes of a face rig) and the patch's material."""
+    from fixtures_meshes import define_grid_mesh
+    from pxr import Vt as _Vt
+
+    eye, _, xx, yy = define_grid_mesh(stage, "/World/Eye", 21, 4.0, offset=(5.0, 0.0, 0.0))
+    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st").Get()
+    UsdGeom.PrimvarsAPI(eye).CreatePrimvar(
+        "st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex").Set(_Vt.Vec2fArray(st))
+    UsdShade.MaterialBindingAPI.Apply(eye.GetPrim()).Bind(
+        UsdShade.Material(stage.GetPrimAtPath(INPUT_MAT)))
+
+
+@pytest.fixture(scope="module")
+def shared_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("shared")
+    src = patch_stage(d / "in.usda", animate=True, kind="expressive", extra=_eye)
+    s = process_stage(src, d / "out.usda", resolution=RES)
+    return d, src, s
+
+
+def _network(mat) -> list:
+    """Every prim of a material's network: its descendants and, recursively, the
+    sources of every connection found among them."""
+    from pxr import Usd as _Usd
+
+    stage = mat.GetPrim().GetStage()
+    seen, todo, out = set(), [mat.GetPrim()], []
+    while todo:
+        prim = todo.pop()
+        if prim.GetPath() in seen:
+            continue
+        seen.add(prim.GetPath())
+        out.append(prim)
+        todo.extend(c for c in _Usd.PrimRange(prim) if c.GetPath() not in seen)
+        for attr in prim.GetAttributes():
+            for src in attr.GetConnections():
+                todo.append(stage.GetPrimAtPath(src.GetPrimPath()))
+    return out
+
+
+def _asset_values(prim) -> list[str]:
+    """Every asset path a prim's attributes hold, at the default and every sample."""
+    out = []
+    for attr in prim.GetAttributes():
+        if attr.GetTypeName() != Sdf.ValueTypeNames.Asset:
+            continue
+        for t in [None, *attr.GetTimeSamples()]:
+            v = attr.Get() if t is None else attr.Get(t)
+            if v is not None:
+                out.append(v.path)
+    return out
+
+
+def _dump(stage, root: str) -> dict:
+    """The composed opinions of a prim subtree: per prim its type, and every
+    property's value (default and samples) or targets / connections."""
+    from pxr import Usd as _Usd
+
+    out = {}
+    for prim in _Usd.PrimRange(stage.GetPrimAtPath(root)):
+        props = {}
+        for p in prim.GetProperties():
+            if isinstance(p, _Usd.Attribute):
+                props[p.GetName()] = (str(p.Get()), [(t, str(p.Get(t)))
+                                                      for t in p.GetTimeSamples()],
+                                      [str(c) for c in p.GetConnections()])
+            else:
+                props[p.GetName()] = [str(t) for t in p.GetTargets()]
+        out[str(prim.GetPath())] = (prim.GetTypeName(), props)
+    return out
+
+
+def test_an_unprocessed_mesh_sharing_the_material_keeps_it(shared_run):
+    """The eye shares the patch's material: after process it still resolves that
+    material, nothing in its network names a wrinkle texture, and no layer the run
+    wrote holds an opinion on it; the patch gets a derived material of its own that
+    specializes it (every input kept) with the wrinkle normal map."""
+    d, src, s = shared_run
+    assert s.validation_errors == []
+    assert s.meshes == ["/World/Patch"]
+    out = Usd.Stage.Open(str(d / "out.usda"))
+    eye = out.GetPrimAtPath("/World/Eye")
+    for purpose in (UsdShade.Tokens.allPurpose, UsdShade.Tokens.preview,
+                    UsdShade.Tokens.full):
+        mat, _ = UsdShade.MaterialBindingAPI(eye).ComputeBoundMaterial(purpose)
+        assert mat.GetPath() == INPUT_MAT
+    network = _network(mat)
+    assert len(network) >= 2  # the material and its surface
+    assert not any(p.GetName().startswith("skinWrinkles") for p in network)
+    assert not any("_textures/" in v for p in network for v in _asset_values(p))
+    assert not any(UsdShade.Shader(p).GetIdAttr().Get() == "UsdUVTexture"
+                   for p in network if p.IsA(UsdShade.Shader))
+    surf = mat.ComputeSurfaceSource()[0]
+    assert not surf.GetInput("normal")
+    # the original material's opinions: none in the layers the run wrote ...
+    root = Sdf.Layer.FindOrOpen(str(d / "out.usda"))
+    data = Sdf.Layer.FindOrOpen(str(d / "out.data.usdc"))
+    for layer in (root, data):
+        specs = []
+        layer.Traverse(Sdf.Path.absoluteRootPath, specs.append)
+        assert specs and not [p for p in specs if p.HasPrefix(Sdf.Path(INPUT_MAT))]
+    # ... so the composed material is the input's, opinion for opinion
+    assert _dump(out, INPUT_MAT) == _dump(Usd.Stage.Open(str(src)), INPUT_MAT)
+    # the processed mesh's own material
+    patch = out.GetPrimAtPath("/World/Patch")
+    pmat, _ = UsdShade.MaterialBindingAPI(patch).ComputeBoundMaterial()
+    assert pmat.GetPath() == MAT != INPUT_MAT
+    assert pmat.GetBaseMaterialPath() == INPUT_MAT
+    assert patch.GetRelationship("skinWrinkles:material").GetTargets() == [pmat.GetPath()]
+    psurf = pmat.ComputeSurfaceSource()[0]
+    assert psurf.GetInput("roughness").Get() == pytest.approx(0.42)  # inputs kept
+    assert tuple(psurf.GetInput("diffuseColor").Get()) == pytest.approx((0.7, 0.5, 0.4))
+    ntex = psurf.GetInput("normal").GetConnectedSources()[0][0].source.GetPrim()
+    f = ntex.GetAttribute("inputs:file")
+    assert f.GetTimeSamples() == s.frames
+    for t in s.frames:
+        p = d / f.Get(t).path
+        assert p.parent.name == "Patch" and p.name.startswith("normal.") and p.is_file()
+    # and the eye has no binding to any wrinkle material: validate is quiet
+    from usdskin_wrinkles.usd.validation import material_issues
+
+    assert material_issues(out) == []
+
+
+def test_validate_warns_about_a_wrinkle_material_on_an_unprocessed_prim(shared_run,
+                                                                        tmp_path):
+    """Planting the patch's wrinkle material on the eye: validate warns, naming the
+    eye, the binding, the material and the mesh it belongs to."""
+    from usdskin_wrinkles.usd.validation import validate_stage
+
+    d, _, _ = shared_run
+    out = Usd.Stage.Open(str(d / "out.usda"))
+    bad = tmp_path / "bad.usda"
+    layer = Sdf.Layer.CreateNew(str(bad))
+    layer.subLayerPaths = [str(d / "out.usda")]
+    stage = Usd.Stage.Open(layer)
+    UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath("/World/Eye")).Bind(
+        UsdShade.Material(stage.GetPrimAtPath(MAT)))
+    layer.Save()
+    name = "WrinkleMaterialOnUnprocessedPrim"
+    assert not [i for i in validate_stage(out, geometry=False) if i.error_name == name]
+    issues = [i for i in validate_stage(Usd.Stage.Open(str(bad)), geometry=False)
+              if i.error_name == name]
+    assert len(issues) == 1
+    (i,) = issues
+    assert (i.prim, i.property, i.severity) == ("/World/Eye", "material:binding", "warning")
+    assert MAT in i.message and "/World/Patch" in i.message and INPUT_MAT in i.message

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Usd, UsdShade
+from pxr import Usd, UsdGeom, UsdShade
 from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixture)
     changed_mask,
     load_image,
@@ -75,8 +75,6 @@ def test_directx_and_png8_render_like_opengl_exr(storm, tmp_path):
 
 
 def test_compression_view_changes_only_the_compressed_region(storm, tmp_path):
-    from pxr import UsdGeom
-
     src = patch(tmp_path / "dyn.usda", True, FRAMES, "expressive")
     s = process_stage(src, tmp_path / "out.usda")
     assert s.validation_errors == []
@@ -138,3 +136,42 @@ def test_materialx_network_shows_the_wrinkle_in_storm(storm, tmp_path):
     _, pb = images[("without", "preview")]
     pchanged = changed_mask(pa, pb)
     assert (changed & pchanged).sum() > 0.7 * pchanged.sum()  # measured: 79 %
+
+
+def test_an_unprocessed_mesh_sharing_the_material_renders_unchanged(storm, tmp_path):
+    """Issue 21 item 6: an unprocessed mesh beside the patch, with the patch's UVs
+    (overlapping, like a rig's eyes) and the patch's material, renders the same pixels
+    from the input and from the output at the compressed frame, while the patch shows
+    its wrinkle."""
+    from fixtures_meshes import define_grid_mesh
+    from pxr import Gf, Sdf
+    from test_process_render import SIZE
+
+    src = patch(tmp_path / "dyn.usda", True, FRAMES, "expressive")
+    stage = Usd.Stage.Open(str(src))
+    patch_prim = stage.GetPrimAtPath("/World/Patch")
+    mat = UsdShade.Material.Define(stage, "/World/Looks/Skin")
+    surf = UsdShade.Shader.Define(stage, "/World/Looks/Skin/Surface")
+    surf.CreateIdAttr("UsdPreviewSurface")
+    surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.8, 0.6, 0.5))
+    surf.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.5)
+    mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
+    eye, eye_pts, _, _ = define_grid_mesh(stage, "/World/Eye", 41, SIZE,
+                                          offset=(SIZE + 0.5, 0.0, 0.0))
+    eye.CreateSubdivisionSchemeAttr("none")
+    st = UsdGeom.PrimvarsAPI(patch_prim).GetPrimvar("st")
+    UsdGeom.PrimvarsAPI(eye).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                           st.GetInterpolation()).Set(st.Get())
+    for prim in (patch_prim, eye.GetPrim()):
+        UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
+    stage.GetRootLayer().Save()
+    s = process_stage(src, tmp_path / "out.usda")
+    assert s.validation_errors == [] and s.meshes == ["/World/Patch"]
+    (before,) = render(storm, src, tmp_path / "in", [2])
+    (after,) = render(storm, tmp_path / "out.usda", tmp_path / "out", [2])
+    ia, ib = load_image(before), load_image(after)
+    eye_px = points_mask(eye_pts, after, ia.shape[:2], radius_px=1.0) & (ia[..., 3] > 0.999)
+    assert eye_px.mean() > 0.05  # the eye is in view
+    assert np.array_equal(ia[eye_px], ib[eye_px])  # unchanged, to the last bit
+    band = points_mask(band_points(0.5), after, ia.shape[:2], radius_px=2.5)
+    assert changed_mask(ia, ib)[band].mean() > 0.1  # the patch shows its wrinkle

@@ -32,6 +32,8 @@ sys.path.insert(0, str(REPO / "examples"))
 import forehead  # noqa: E402
 
 RES = 64
+#: the wrinkle material process derives from the patch's /World/Looks/Mat
+WMAT = "/World/Looks/Mat_Patch_skinWrinkles"
 
 
 def read(path) -> np.ndarray:
@@ -125,8 +127,8 @@ def test_static_bake_writes_one_height_and_normal_and_connects_material(tmp_path
     assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.01)
     mesh = stage.GetPrimAtPath("/World/Patch")
     mat, _ = UsdShade.MaterialBindingAPI(mesh).ComputeBoundMaterial()
-    assert mat.GetPath() == "/World/Looks/Mat"
-    surf = UsdShade.Shader(stage.GetPrimAtPath("/World/Looks/Mat/Surface"))
+    assert mat.GetPath() == WMAT  # derived, not the input's
+    surf = UsdShade.Shader(stage.GetPrimAtPath(f"{WMAT}/Surface"))
     # every other input kept
     assert surf.GetInput("roughness").Get() == pytest.approx(0.42)
     assert tuple(surf.GetInput("diffuseColor").Get()) == pytest.approx((0.7, 0.5, 0.4))
@@ -188,11 +190,11 @@ def test_png_normal_maps_get_scale_and_bias(tmp_path):
     s = process_stage(src, tmp_path / "out.usda", resolution=RES, fmt="png")
     no_errors(s)
     stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
-    ntex = UsdShade.Shader(stage.GetPrimAtPath("/World/Looks/Mat/skinWrinkles_normalTex"))
+    ntex = UsdShade.Shader(stage.GetPrimAtPath(f"{WMAT}/skinWrinkles_normalTex"))
     assert tuple(ntex.GetInput("scale").Get()) == (2, 2, 2, 1)
     assert tuple(ntex.GetInput("bias").Get()) == (-1, -1, -1, 0)
     assert ntex.GetInput("sourceColorSpace").Get() == "raw"
-    htex = UsdShade.Shader(stage.GetPrimAtPath("/World/Looks/Mat/skinWrinkles_heightTex"))
+    htex = UsdShade.Shader(stage.GetPrimAtPath(f"{WMAT}/skinWrinkles_heightTex"))
     sc, bi = htex.GetInput("scale").Get()[0], htex.GetInput("bias").Get()[0]
     hp = read(tmp_path / "out_textures" / "Patch" / "height.png")[..., 0] * sc + bi
     # the material's scale/bias decode the 16-bit PNG to the heights of an EXR bake
@@ -217,7 +219,7 @@ def test_udim_two_tiles_two_textures(tmp_path):
     assert tex == ["height.1001.exr", "height.1002.exr", "normal.1001.exr", "normal.1002.exr"]
     independently_valid(tmp_path / "out.usda")
     stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
-    f = stage.GetPrimAtPath("/World/Looks/Mat/skinWrinkles_heightTex").GetAttribute(
+    f = stage.GetPrimAtPath(f"{WMAT}/skinWrinkles_heightTex").GetAttribute(
         "inputs:file").Get()
     assert f.path == "./out_textures/Patch/height.<UDIM>.exr"
     for tile in ("1001", "1002"):
@@ -250,7 +252,7 @@ def test_every_frame_has_textures_and_input_untouched(forehead_run):
     no_errors(s)
     independently_valid(d / "out.usda")
     stage = Usd.Stage.Open(str(d / "out.usda"))
-    tex = stage.GetPrimAtPath("/Forehead/Looks/SkinMat/skinWrinkles_normalTex")
+    tex = stage.GetPrimAtPath("/Forehead/Looks/SkinMat_Skin_skinWrinkles/skinWrinkles_normalTex")
     attr = tex.GetAttribute("inputs:file")
     assert attr.GetTimeSamples() == [float(t) for t in range(9)]
     for t in range(9):
@@ -451,8 +453,9 @@ def test_sigterm_mid_frames_never_leaves_a_dangling_layer(tmp_path):
     p.wait(60)
     if out.exists():  # it finished before the signal: then it must be complete
         stage = Usd.Stage.Open(str(out))
-        attr = stage.GetPrimAtPath("/Forehead/Looks/SkinMat/skinWrinkles_heightTex"
-                                   ).GetAttribute("inputs:file")
+        attr = stage.GetPrimAtPath(
+            "/Forehead/Looks/SkinMat_Skin_skinWrinkles/skinWrinkles_heightTex"
+        ).GetAttribute("inputs:file")
         for t in attr.GetTimeSamples():
             assert (tmp_path / attr.Get(t).path).is_file()
     else:
@@ -758,8 +761,9 @@ def test_blend_shape_animation_drives_wrinkles(tmp_path):
 
 
 def test_two_meshes_sharing_a_name_and_a_material(tmp_path):
-    """Same-named meshes get separate texture folders; a material bound to both is kept
-    for the first and inherited (every input kept) by a per-mesh copy for the second."""
+    """Same-named meshes get separate texture folders; a material bound to both is left
+    as it is, and each mesh gets its own derived material that specializes it (every
+    input kept)."""
     def extra(stage, mesh):
         from pxr import Sdf as _Sdf
 
@@ -786,8 +790,10 @@ def test_two_meshes_sharing_a_name_and_a_material(tmp_path):
         assert (tmp_path / f).is_file()
         assert Path(f).parent.name == ("World_Patch" if path == "/World/Patch"
                                        else "World_B_Patch")
-    assert mats["/World/Patch"].GetPath() == "/World/Looks/Mat"
-    assert mats["/World/B/Patch"].GetPath() != "/World/Looks/Mat"
+    paths = {str(m.GetPath()) for m in mats.values()}
+    assert len(paths) == 2 and "/World/Looks/Mat" not in paths
+    for m in mats.values():
+        assert m.GetBaseMaterialPath() == "/World/Looks/Mat"
 
 
 def test_windowed_normals_equal_a_full_recompute(tmp_path):

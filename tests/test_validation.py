@@ -442,3 +442,60 @@ def test_time_range_limits_the_samples_checked():
     late = UsdValidation.ValidationTimeRange(Gf.Interval(15, 25))
     assert [i.error_name for i in validate_stage(stage, standard=False, time_range=late)] == [
         "ContractionOutOfRange"]
+
+
+# -- a wrinkle material bound to an unprocessed prim (issue 21, item 6) ----------------
+
+
+def _wrinkle_material_stage():
+    """/Face (processed: its skinWrinkles:material is /Looks/Wrinkle, bound to it and
+    to one of its GeomSubsets), /Eye and /Lash (unprocessed) and /Old (a material with
+    the network process authors that no mesh names)."""
+    from pxr import UsdShade
+
+    stage = Usd.Stage.CreateInMemory()
+    wrinkle = UsdShade.Material.Define(stage, "/Looks/Wrinkle")
+    plain = UsdShade.Material.Define(stage, "/Looks/Plain")
+    old = UsdShade.Material.Define(stage, "/Looks/Old")
+    UsdShade.Shader.Define(stage, "/Looks/Old/skinWrinkles_normalTex")
+    face = UsdGeom.Mesh.Define(stage, "/Face").GetPrim()
+    face.CreateRelationship("skinWrinkles:material", custom=False).SetTargets(
+        [wrinkle.GetPath()])
+    UsdShade.MaterialBindingAPI.Apply(face).Bind(wrinkle)
+    sub = UsdGeom.Subset.Define(stage, "/Face/lips").GetPrim()
+    UsdShade.MaterialBindingAPI.Apply(sub).Bind(wrinkle)
+    for path in ("/Eye", "/Lash"):
+        UsdShade.MaterialBindingAPI.Apply(UsdGeom.Mesh.Define(stage, path).GetPrim()).Bind(
+            plain)
+    return stage, wrinkle, old
+
+
+def test_material_check_is_quiet_when_only_processed_prims_use_wrinkle_materials():
+    from usdskin_wrinkles.usd.validation import material_issues
+
+    stage, _, _ = _wrinkle_material_stage()
+    assert material_issues(stage) == []
+
+
+@pytest.mark.parametrize("purpose", ["", "preview", "full"])
+def test_material_check_warns_about_a_planted_wrinkle_binding(purpose):
+    """A wrinkle material bound (for any purpose) to a prim that is not its mesh: one
+    warning naming the prim, the binding, the material and its mesh; a material with
+    the wrinkle network that no mesh names counts too."""
+    from pxr import UsdShade
+
+    from usdskin_wrinkles.usd.validation import material_issues, validate_stage
+
+    stage, wrinkle, old = _wrinkle_material_stage()
+    UsdShade.MaterialBindingAPI(stage.GetPrimAtPath("/Eye")).Bind(
+        wrinkle, materialPurpose=purpose or UsdShade.Tokens.allPurpose)
+    UsdShade.MaterialBindingAPI(stage.GetPrimAtPath("/Lash")).Bind(old)
+    issues = material_issues(stage)
+    assert [(i.prim, i.property, i.severity) for i in issues] == [
+        ("/Eye", "material:binding", "warning"), ("/Lash", "material:binding", "warning")]
+    eye, lash = issues
+    assert "/Looks/Wrinkle" in eye.message and "/Face" in eye.message
+    assert "/Looks/Old" in lash.message
+    assert eye.error_name == "WrinkleMaterialOnUnprocessedPrim"
+    assert [i for i in validate_stage(stage, standard=False, geometry=False)
+            if i.error_name == "WrinkleMaterialOnUnprocessedPrim"] == issues

@@ -3,9 +3,11 @@
 OUTPUT is a new layer that sublayers INPUT (by a relative path) and copies its
 stage metadata. Every opinion the processor authors lives in it:
 
-- material: the bound UsdPreviewSurface gets ``inputs:normal`` (and
-  ``inputs:displacement``) connected to the wrinkle textures, every other input
-  kept; otherwise a new PreviewSurface material is created and bound;
+- material: the input's materials are never modified (other prims may be bound to
+  them). A mesh whose bound material has a UsdPreviewSurface gets a derived material
+  of its own that specializes it (every other input kept), with ``inputs:normal``
+  (and ``inputs:displacement``) connected to the wrinkle textures; otherwise a new
+  PreviewSurface material is created and bound;
 - time-sampled ``inputs:file`` on the two ``UsdUVTexture`` shaders and the
   ``skinWrinkles:heightMap`` / ``normalMap`` asset attributes;
 - ``skinWrinkles:curve:<name>:polyline`` (once) and time-sampled ``heights`` and
@@ -315,7 +317,7 @@ class OutputLayer:
     def setup_material(self, mesh_prim, uv_primvar: str, fmt, taken: set[str],
                        height_range: float = 1.0, displacement: str = "none",
                        material: str = "preview") -> MeshOutput:
-        """Connect (or create) the PreviewSurface material of a mesh; see module doc.
+        """Derive (or create) the wrinkle PreviewSurface material of a mesh; see module doc.
 
         ``fmt``: a ``core.texformat.TextureFormat`` or its name. ``height_range`` A:
         16-bit PNG heights store ``(h + A) / 2A``, undone by the height texture's scale
@@ -342,21 +344,15 @@ class OutputLayer:
         surface = None
         if mat:
             shader = mat.ComputeSurfaceSource()[0]
-            if shader and shader.GetIdAttr().Get() == "UsdPreviewSurface":
+            if (shader and shader.GetIdAttr().Get() == "UsdPreviewSurface"
+                    and shader.GetPath().HasPrefix(mat.GetPath())):
                 surface = shader
-        if surface is not None and str(mat.GetPath()) in taken:
-            # Shared with another processed mesh: a per-mesh material that inherits
-            # the original (keeps every input) and gets this mesh's textures.
-            base = mat.GetPath()
-            new_path = base.GetParentPath().AppendChild(
-                f"{base.name}_{prim.GetName()}_skinWrinkles")
-            new = UsdShade.Material.Define(stage, new_path)
-            new.GetPrim().GetInherits().AddInherit(base)
-            mat = new
-            surface = UsdShade.Shader.Get(
-                stage, surface.GetPath().ReplacePrefix(base, new_path))
-            UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
-        if surface is None:
+        if surface is not None:
+            # never modify the input's material (other prims may be bound to it): a
+            # derived material of this mesh specializes it (keeps every input and
+            # follows later edits of it) and gets the wrinkle network
+            mat, surface = self._derive_material(prim, mat, surface, taken)
+        else:
             parent = prim.GetParent()
             scope = parent.GetPath().AppendChild("SkinWrinklesMaterials") \
                 if not parent.IsPseudoRoot() else Sdf.Path("/SkinWrinklesMaterials")
@@ -398,6 +394,36 @@ class OutputLayer:
         prim.CreateRelationship("skinWrinkles:material", custom=False).SetTargets([mpath])
         out.material_path = str(mpath)
         return out
+
+    def _derive_material(self, prim, base, surface, taken: set[str]):
+        """The wrinkle material of ``prim`` derived from its bound material ``base``
+        (whose UsdPreviewSurface ``surface`` lies inside it): a new Material beside
+        ``base``, ``<base>_<mesh>_skinWrinkles`` (``<base>_<mesh path>_skinWrinkles``
+        when another mesh of the same name took that), that specializes ``base``
+        (``UsdShadeMaterial.SetBaseMaterial``: every shader and input of ``base``
+        composes into it, and later edits of ``base`` show through), bound to
+        ``prim`` alone for every purpose that resolved to ``base``. Each processed
+        mesh has its own texture folder (its own texture set), so no two share one.
+        Returns ``(derived material, its surface shader)``."""
+        from pxr import UsdShade
+
+        stage = self.stage
+        bpath = base.GetPath()
+        parent = bpath.GetParentPath()
+        new_path = parent.AppendChild(f"{bpath.name}_{prim.GetName()}_skinWrinkles")
+        if str(new_path) in taken:
+            joined = "_".join(str(prim.GetPath()).strip("/").split("/"))
+            new_path = parent.AppendChild(f"{bpath.name}_{joined}_skinWrinkles")
+        derived = UsdShade.Material.Define(stage, new_path)
+        derived.SetBaseMaterial(base)
+        binding = UsdShade.MaterialBindingAPI.Apply(prim)
+        binding.Bind(derived)
+        for purpose in (UsdShade.Tokens.preview, UsdShade.Tokens.full):
+            bound, _ = binding.ComputeBoundMaterial(purpose)
+            if bound and bound.GetPath() == bpath:
+                binding.Bind(derived, materialPurpose=purpose)
+        return derived, UsdShade.Shader.Get(stage,
+                                            surface.GetPath().ReplacePrefix(bpath, new_path))
 
     def _preview_network(self, mpath, surface, uv_primvar: str, tf, height_range: float,
                          displacement: str):

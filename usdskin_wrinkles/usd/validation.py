@@ -600,11 +600,70 @@ def geometry_issues(stage: Usd.Stage) -> list[Issue]:
     return out
 
 
+# -- wrinkle materials on unprocessed prims (issue 21, item 6) ---------------------- #
+MATERIAL_CHECKER = f"{_PREFIX}:WrinkleMaterialChecker"
+
+
+def _wrinkle_material_owners(stage: Usd.Stage) -> dict[Sdf.Path, set[Sdf.Path]]:
+    """Every wrinkle material → the processed meshes it belongs to: the targets of the
+    meshes' ``skinWrinkles:material``, and any Material holding a ``skinWrinkles_*``
+    shader (the network ``process`` authors) even when no mesh names it."""
+    from pxr import UsdShade
+
+    owners: dict[Sdf.Path, set[Sdf.Path]] = {}
+    for prim in stage.Traverse():
+        rel = prim.GetRelationship("skinWrinkles:material")
+        if rel:
+            for target in rel.GetTargets():
+                owners.setdefault(target, set()).add(prim.GetPath())
+        if prim.IsA(UsdShade.Material) and any(
+                c.GetName().startswith("skinWrinkles_") for c in prim.GetChildren()):
+            owners.setdefault(prim.GetPath(), set())
+    return owners
+
+
+def material_issues(stage: Usd.Stage) -> list[Issue]:
+    """A warning per geometry prim (or GeomSubset) bound, for any material purpose, to a
+    wrinkle material of a mesh it is not: it would show that mesh's wrinkles. A
+    GeomSubset counts as its mesh."""
+    from pxr import UsdShade
+
+    owners = _wrinkle_material_owners(stage)
+    if not owners:
+        return []
+    out = []
+    purposes = (UsdShade.Tokens.allPurpose, UsdShade.Tokens.preview, UsdShade.Tokens.full)
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Subset):
+            owner = prim.GetParent().GetPath()
+        elif prim.IsA(UsdGeom.Gprim):
+            owner = prim.GetPath()
+        else:
+            continue
+        api = UsdShade.MaterialBindingAPI(prim)
+        flagged = set()
+        for purpose in purposes:
+            mat, _ = api.ComputeBoundMaterial(purpose)
+            mpath = mat.GetPath() if mat else None
+            if mpath in owners and owner not in owners[mpath] and mpath not in flagged:
+                flagged.add(mpath)
+                of = ", ".join(sorted(str(p) for p in owners[mpath])) or "a processed mesh"
+                base = mat.GetBaseMaterialPath()
+                hint = f" (bind its input material {base} instead)" if not base.isEmpty else ""
+                out.append(Issue(str(prim.GetPath()), "material:binding", "warning",
+                                 f"material:binding: bound to the wrinkle material {mpath} of "
+                                 f"{of}, but this prim is not processed: it shows that "
+                                 f"mesh's wrinkles{hint}",
+                                 f"{MATERIAL_CHECKER}.WrinkleMaterialOnUnprocessedPrim"))
+    return out
+
+
 def validate_stage(stage: Usd.Stage, *, standard: bool = True,
                    time_range: UsdValidation.ValidationTimeRange | None = None,
                    geometry: bool = True) -> list[Issue]:
     """Run our validators, plus USD's standard ones when ``standard``, on ``stage``;
-    with ``geometry`` also :func:`geometry_issues` (UV overlap; needs numpy).
+    with ``geometry`` also :func:`geometry_issues` (UV overlap; needs numpy); and
+    :func:`material_issues` (a wrinkle material bound to an unprocessed prim).
 
     Returns the problems sorted by prim path and property (an empty list when
     clean). ``time_range`` limits which time samples are checked (default: all).
@@ -617,6 +676,9 @@ def validate_stage(stage: Usd.Stage, *, standard: bool = True,
     issues = _run(validators, stage, time_range)
     if geometry:
         issues = sorted(issues + geometry_issues(stage))
+    shared = material_issues(stage)  # wrinkle materials on unprocessed prims
+    if shared:
+        issues = sorted(issues + shared)
     return issues
 
 
