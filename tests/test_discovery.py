@@ -53,7 +53,7 @@ def tris_of(quads):
 
 def welded(pts, quads):
     """Seam vertices welded (the tracer sees one surface)."""
-    from usdskin_wrinkles.usd.mesh_data import weld_by_position
+    from usdskin_wrinkles.core.mesh import weld_by_position
 
     w = weld_by_position(pts)
     return w[tris_of(quads)]

@@ -12,12 +12,12 @@ from pxr import Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.core import geometry, texspace
+from usdskin_wrinkles.core.macro.fitted import CurveInfo
 from usdskin_wrinkles.core.mechanics import bulge
 from usdskin_wrinkles.core.mechanics.bulge import smooth_over_frames
 from usdskin_wrinkles.pipeline import strain_pass as sp
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd import output_layer
-from usdskin_wrinkles.usd.curves import CurveInfo
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
@@ -197,8 +197,9 @@ def test_jacobians_and_closest_points_are_computed_once_per_mesh(tmp_path, monke
 
 
 def test_what_texture_workers_receive_needs_no_usd(tmp_path):
-    """The plans shipped to texture workers unpickle without the usd layer (so a
-    worker never imports pxr), and bake the same bytes as the full plan."""
+    """The plans shipped to texture workers, curves included (``CurveInfo`` is a core
+    type), unpickle without the usd layer (so a worker never imports pxr), and bake the
+    same bytes as the full plan."""
     import pickle
     import subprocess
 
@@ -219,6 +220,7 @@ def test_what_texture_workers_receive_needs_no_usd(tmp_path):
     plan, _ = plan_mod.build_plan(read_mesh_params(prim), md, rest, RES, "exr", tmp_path / "full",
                                   set())
     shipped = plan.for_frames()
+    assert plan.curves and [c.name for c in shipped.curves] == [c.name for c in plan.curves]
     blob = pickle.dumps(shipped)
     code = ("import pickle, sys; pickle.loads(sys.stdin.buffer.read()); "
             "bad = [m for m in sys.modules if m == 'pxr' or m.startswith(('pxr.', "

@@ -10,8 +10,9 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.core.mesh import triangulate, weld_by_position
 from usdskin_wrinkles.usd.deform import Deformer
-from usdskin_wrinkles.usd.mesh_data import read_mesh, triangulate, weld_by_position
+from usdskin_wrinkles.usd.mesh_data import read_mesh, read_points, read_topology
 
 # ---------------------------------------------------------------------------------
 # topology and UVs

@@ -1,6 +1,6 @@
 """Texture space of a mesh: UDIM tiles, rasterised UV charts, UV scale, islands, padding.
 
-Pure numpy/scipy. Inputs are the triangulated mesh of ``stageio.mesh_data.MeshData``:
+Pure numpy/scipy. Inputs are the triangulated mesh of ``core.mesh.MeshData``:
 ``tri_uv (F, 3, 2)`` face-varying ``(s, t)`` and rest positions (``points[tris]``,
 ``(F, 3, 3)``). Conventions of ``docs/architecture.md``: UDIM tile
 ``1001 + floor(s) + 10 floor(t)``; inside a tile of ``(H, W)`` texels the pixel

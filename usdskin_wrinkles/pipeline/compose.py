@@ -122,12 +122,11 @@ class MeshPlan:
     activation_peak: tuple = ()
 
     def for_frames(self) -> MeshPlan:
-        """What texture workers receive: a copy without what only the plan's
-        construction and the layer need (the padding source index, ``(H*W,)`` int64 per
-        tile, and the curves, whose ``usd.curves.CurveInfo`` would make a worker import
-        pxr to unpickle them). It pickles to numpy arrays and core classes only."""
-        return replace(self, curves=[], tiles=[replace(tp, pad_src=np.zeros(0, np.int64))
-                                               for tp in self.tiles])
+        """What texture workers receive: a copy without the padding source index
+        (``(H*W,)`` int64 per tile), which only the plan's construction needs. It
+        pickles to numpy arrays and core classes only."""
+        return replace(self, tiles=[replace(tp, pad_src=np.zeros(0, np.int64))
+                                    for tp in self.tiles])
 
     @property
     def udim(self) -> bool:

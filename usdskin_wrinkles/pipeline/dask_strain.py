@@ -171,20 +171,15 @@ def _strain_task(run: str, mechs: Sequence, times: Sequence, kept: Sequence[bool
                  fields: bool, static: bool) -> list:
     """One chunk of frames on a worker: its :class:`.strain_pass.FrameRecord` s
     (indexed within the chunk)."""
-    from pxr import Tf
-
-    from usdskin_wrinkles.core.errors import WrinkleError
     from usdskin_wrinkles.pipeline import strain_pass as sp
-    from usdskin_wrinkles.usd.stages import usd_error_text
+    from usdskin_wrinkles.usd.stages import usd_errors_as
 
     live = _resolved(run, mechs)
     local = {i for i, k in enumerate(kept) if k}
-    try:
+    # one line on the client, not a remote traceback
+    with usd_errors_as("USD error on a Dask worker", attr=str(mechs[0].deformer.input)):
         return list(sp.strain_pass(live, list(times), local, fields=fields,
                                    static=static))
-    except Tf.ErrorException as exc:  # one line on the client, not a remote traceback
-        raise WrinkleError(f"USD error on a Dask worker: {usd_error_text(exc)}",
-                           attr=str(mechs[0].deformer.input)) from None
 
 
 def dask_strain_pass(client, input_path: str, chunk: int | None = None

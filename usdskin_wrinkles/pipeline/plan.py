@@ -21,10 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.core.macro.fitted import FittedCurve
 from usdskin_wrinkles.core.raster import padding_source
 from usdskin_wrinkles.core.shading import height_to_normal
 from usdskin_wrinkles.pipeline.compose import MeshPlan, TilePlan, compose_height, finish_plan
-from usdskin_wrinkles.usd.curves import FittedCurve, read_curves
+from usdskin_wrinkles.usd.curves import read_curves
 from usdskin_wrinkles.usd.params import MeshParams, MicroSchemaParams
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.plan")
@@ -116,14 +117,8 @@ def _static_base(micro_p: MicroSchemaParams, md, res: int, tile: int,
     ``micro:cellSize`` (scene units) becomes texels with the local UV scale; levels
     finer than 2 texels are dropped with one warning per mesh (not an error).
     """
-    try:
-        from usdskin_wrinkles.core import micro
-    except ImportError:  # pragma: no cover - only while micro.py is missing
-        if "micro-missing" not in warned:
-            log.warning("%s: micro structure module not available; baking macro only",
-                        md.path)
-            warned.add("micro-missing")
-        return np.zeros((res, res), np.float32)
+    from usdskin_wrinkles.core import micro
+
     cell_scene = float(micro_p.cell_size)
     levels = int(micro_p.levels)
     ratio = float(micro_p.level_ratio)
@@ -225,7 +220,7 @@ def build_plan(params: MeshParams, md, rest: np.ndarray, res: int, fmt,
 
     Args:
         params: the mesh's checked schema parameters (``usd.params``).
-        md: ``usd.mesh_data.MeshData``; rest: ``(V, 3)`` rest points.
+        md: ``core.mesh.MeshData``; rest: ``(V, 3)`` rest points.
         res: texels per tile side; fmt: ``"exr"``, ``"png"``, ``"png8"`` or a
             ``core.texformat.TextureFormat``.
         tex_dir: the mesh's texture folder.

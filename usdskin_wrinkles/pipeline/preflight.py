@@ -208,48 +208,16 @@ def _sampled_differs(attr) -> bool:
     return False
 
 
-def _expected_prims(prim) -> list[tuple[str, str]]:
-    """``(path, type)`` of prims the output layer may define for a mesh (see
-    :class:`usdskin_wrinkles.usd.output_layer.OutputLayer`)."""
-    from pxr import Sdf, UsdShade
-
-    parent = prim.GetParent()
-    base = parent.GetPath() if not parent.IsPseudoRoot() else Sdf.Path.absoluteRootPath
-    name = prim.GetName()
-    scope = base.AppendChild("SkinWrinklesMaterials")
-    mat = scope.AppendChild(name)
-    out = [(str(base.AppendChild(f"{name}_skinWrinkleGuides")), "BasisCurves"),
-           (str(scope), "Scope"), (str(mat), "Material"),
-           (str(mat.AppendChild("PreviewSurface")), "Shader")]
-    mats = [mat]
-    bound, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
-    if bound:
-        mats.append(bound.GetPath())
-        copy = bound.GetPath().GetParentPath().AppendChild(
-            f"{bound.GetPath().name}_{name}_skinWrinkles")
-        out.append((str(copy), "Material"))
-        mats.append(copy)
-    for m in mats:
-        for child in ("skinWrinkles_stReader", "skinWrinkles_normalTex",
-                      "skinWrinkles_heightTex"):
-            out.append((str(m.AppendChild(child)), "Shader"))
-    return out
-
-
 def check_meshes(stage, mesh_prims) -> None:
     """Per selected mesh, before validation and any work: points exist, topology is not
     animated, coordinates fit float32 arithmetic, and the prims the output would
     define do not exist in the input with another type."""
-    from pxr import UsdGeom
+    from usdskin_wrinkles.usd.mesh_data import read_points
+    from usdskin_wrinkles.usd.output_footprint import output_prims
 
     for prim in mesh_prims:
         path = str(prim.GetPath())
-        mesh = UsdGeom.Mesh(prim)
-        pts_attr = mesh.GetPointsAttr()
-        value = pts_attr.Get()
-        times = pts_attr.GetTimeSamples()
-        if value is None and times:
-            value = pts_attr.Get(times[0])
+        value = read_points(prim)
         if value is None:
             continue  # no points at all: the deformer names the missing rest pose
         pts = np.asarray(value, np.float64).reshape(-1, 3)
@@ -274,7 +242,7 @@ def check_meshes(stage, mesh_prims) -> None:
                 raise WrinkleError(f"mesh extent {extent:.3g} is too small for float32 "
                                    f"arithmetic (limit {EXTENT_MIN:g}): rescale the mesh",
                                    prim=path, attr="points")
-        for p, typ in _expected_prims(prim):
+        for p, typ in output_prims(prim):
             other = stage.GetPrimAtPath(p)
             if other and other.GetTypeName() and other.GetTypeName() != typ:
                 raise WrinkleError(f"the output would define a {typ} here, but the input "
@@ -315,13 +283,10 @@ def check_resources(n_frames: int, tex_paths: list[Path]) -> None:
 
 
 def _written_by_us(path: Path) -> bool:
-    from pxr import Sdf, Tf
+    from usdskin_wrinkles.usd.output_footprint import layer_comment
 
-    try:
-        layer = Sdf.Layer.OpenAsAnonymous(str(path), metadataOnly=True)
-    except Tf.ErrorException:
-        return False
-    return bool(layer) and (layer.comment or "").startswith(OUR_COMMENT)
+    comment = layer_comment(path)
+    return comment is not None and comment.startswith(OUR_COMMENT)
 
 
 def check_existing_outputs(paths: Sequence[Path | None], force: bool) -> None:

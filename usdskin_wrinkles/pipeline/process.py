@@ -72,10 +72,10 @@ from usdskin_wrinkles.pipeline.outputs import (
 from usdskin_wrinkles.pipeline.progress import Progress as _Progress
 
 if TYPE_CHECKING:
+    from usdskin_wrinkles.core.mesh import MeshData
     from usdskin_wrinkles.pipeline.compose import MeshPlan
     from usdskin_wrinkles.pipeline.strain_pass import MeshMechanics
     from usdskin_wrinkles.usd.deform import Deformer
-    from usdskin_wrinkles.usd.mesh_data import MeshData
     from usdskin_wrinkles.usd.output_layer import MeshOutput
     from usdskin_wrinkles.usd.params import MeshParams
 
@@ -239,37 +239,12 @@ def _previous_texture_dirs(paths: _Paths, write_layer: bool) -> set[Path]:
     """The folders of every texture the existing OUTPUT (if this tool wrote it) names,
     read from its root and data layers without composing the input (opened
     anonymously: the layer registry never caches the old content)."""
-    from pxr import Sdf, Tf
-
     from usdskin_wrinkles.usd.layer_stack import data_layer_path
+    from usdskin_wrinkles.usd.output_footprint import texture_dirs
 
     if not write_layer or paths.output is None or not paths.output.is_file():
         return set()
-    dirs: set[Path] = set()
-    for f in (paths.output, data_layer_path(paths.output)):
-        if f is None or not f.is_file():
-            continue
-        try:
-            layer = Sdf.Layer.OpenAsAnonymous(str(f))
-        except Tf.ErrorException:
-            continue
-        if layer is None:
-            continue
-
-        def visit(path, layer=layer):
-            if not path.IsPropertyPath() or path.name not in (
-                    "skinWrinkles:heightMap", "skinWrinkles:normalMap"):
-                return
-            spec = layer.GetAttributeAtPath(path)
-            values = [spec.default] if spec is not None else []
-            values += [layer.QueryTimeSample(path, t)
-                       for t in layer.ListTimeSamplesForPath(path)]
-            for v in values:
-                if isinstance(v, Sdf.AssetPath) and v.path:
-                    dirs.add(Path(os.path.abspath(paths.output.parent / v.path)).parent)
-
-        layer.Traverse(Sdf.Path.absoluteRootPath, visit)
-    return dirs
+    return texture_dirs((paths.output, data_layer_path(paths.output)), paths.output.parent)
 
 
 #: suffix of a mesh's second texture folder: a rerun writes into the folder the old

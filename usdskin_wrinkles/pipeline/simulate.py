@@ -1,22 +1,16 @@
 """``simulate``: drive a skin mesh by its muscles and write time-sampled points (paper §3.2.1).
 
-For every Mesh with at least one ``SkinMuscleAPI`` instance the stage is read
-through the schema classes (:mod:`usdskin_wrinkles.usd.schema`):
-
-- rest pose: the DESIGN §5 order (``skinWrinkles:restPoints``, ``primvars:rest``,
-  default ``points`` ...) via :class:`usdskin_wrinkles.usd.deform.Deformer`;
-- topology: ``faceVertexCounts``/``faceVertexIndices``, fan-triangulated;
-- material: ``skinWrinkles:youngsModulus``/``poissonRatio``;
-- muscles: ``skinWrinkles:muscle:<name>:path/radius/falloff/maxStrain`` and the
-  time-sampled ``contraction``;
-- attachment: ``primvars:skinWrinkles:attachment`` (vertex/varying, or constant).
+Every Mesh with at least one ``SkinMuscleAPI`` instance is read once by
+:func:`usdskin_wrinkles.usd.skin_model.read_skin_model` (rest pose, topology, material,
+muscles and their time-sampled ``contraction``, attachment).
 
 Each frame is solved with :class:`usdskin_wrinkles.core.mechanics.biomech.SkinSimulator`
 (warm-started from the previous frame). The result goes into a NEW layer OUTPUT
 that sublayers INPUT by a relative path and copies its ``defaultPrim``,
 ``timeCodesPerSecond``, ``framesPerSecond``, start/end time codes, ``upAxis`` and
 ``metersPerUnit`` (shared :class:`usdskin_wrinkles.usd.output_layer.OutputLayer`):
-time-sampled ``points`` and ``extent`` per frame, and ``skinWrinkles:restPoints``
+time-sampled ``points`` and ``extent`` per frame
+(:class:`usdskin_wrinkles.usd.skin_model.SimulatedPoints`), and ``skinWrinkles:restPoints``
 (the rest pose used) when the input did not author it, so ``process`` measures
 strain against the same rest pose. The topology is untouched. When OUTPUT ends
 in ``.usda`` the samples go into ``<stem>.data.usdc`` beside it. INPUT is never
@@ -35,34 +29,20 @@ import tempfile
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from usdskin_wrinkles.core.errors import WrinkleError
-from usdskin_wrinkles.core.mechanics.biomech import Muscle, SkinSimulator
+from usdskin_wrinkles.core.mechanics.biomech import SkinSimulator
 from usdskin_wrinkles.pipeline.progress import Progress
 
-__all__ = ["simulate_stage", "SimulationSummary", "read_skin_model", "check_output_writable"]
+if TYPE_CHECKING:
+    from usdskin_wrinkles.usd.skin_model import SkinModel
+
+__all__ = ["simulate_stage", "SimulationSummary", "check_output_writable"]
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.simulate")
-
-ATTACHMENT = "primvars:skinWrinkles:attachment"
-
-
-@dataclass
-class SkinModel:
-    """Everything the simulator needs from one mesh prim."""
-
-    path: str
-    rest: np.ndarray
-    faces: np.ndarray
-    attachment: np.ndarray
-    muscles: list[Muscle]
-    contraction_attrs: list
-    youngs_modulus: float
-    poisson_ratio: float
-    rest_authored: bool
-    sample_times: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -75,79 +55,6 @@ class SimulationSummary:
     iterations: dict[str, list[int]] = field(default_factory=dict)
     residuals: dict[str, list[float]] = field(default_factory=dict)
     seconds: float = 0.0
-
-
-def _attachment(prim, n_points: int) -> np.ndarray:
-    from pxr import UsdGeom
-
-    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("skinWrinkles:attachment")
-    path = str(prim.GetPath())
-    if not pv or not pv.HasValue():
-        raise WrinkleError("no attachment primvar: no vertex is attached to the bone, so the "
-                           "skin's rigid motion is undetermined", prim=path, attr=ATTACHMENT)
-    vals = pv.ComputeFlattened()
-    arr = np.asarray(vals if vals is not None else [], dtype=np.float64).reshape(-1)
-    interp = pv.GetInterpolation()
-    if interp == UsdGeom.Tokens.constant and arr.size >= 1:
-        arr = np.full(n_points, arr[0])
-    elif interp not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
-        raise WrinkleError(f"interpolation {interp!r} is not supported (use vertex)",
-                           prim=path, attr=ATTACHMENT)
-    if arr.size != n_points:
-        raise WrinkleError(f"has {arr.size} values for {n_points} points", prim=path,
-                           attr=ATTACHMENT)
-    return arr
-
-
-def read_skin_model(prim) -> SkinModel:
-    """Read rest pose, topology, material, muscles and attachment of a mesh prim.
-
-    Parameters (material, muscles, and every other skin-wrinkle value of the prim)
-    come from :func:`usdskin_wrinkles.usd.params.read_mesh_params`, so ``simulate``
-    refuses exactly what ``validate`` and ``process`` refuse, with the same line.
-
-    Raises:
-        WrinkleError: a value outside the schema's limits (radius ≤ 0, contraction
-            samples outside [0, 1], poissonRatio 0.5 ...), bad muscle paths, missing or
-            bad attachment.
-    """
-    from pxr import UsdGeom
-
-    from usdskin_wrinkles.usd.deform import Deformer
-    from usdskin_wrinkles.usd.mesh_data import triangulate
-    from usdskin_wrinkles.usd.params import read_mesh_params
-    from usdskin_wrinkles.usd.schema import SkinMuscleAPI
-
-    path = str(prim.GetPath())
-    params = read_mesh_params(prim)  # every value checked against the schema's limits
-    mesh = UsdGeom.Mesh(prim)
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int64)
-    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int64)
-    deformer = Deformer(prim, use_skel=False)
-    rest = deformer.rest_points()
-    if len(counts) == 0 or counts.sum() != len(indices):
-        raise WrinkleError("faceVertexCounts/faceVertexIndices are empty or inconsistent",
-                           prim=path, attr="faceVertexIndices")
-    if indices.min() < 0 or indices.max() >= len(rest):
-        raise WrinkleError("face vertex index out of range of points", prim=path,
-                           attr="faceVertexIndices")
-    faces, _, _ = triangulate(counts, indices)
-    attachment = _attachment(prim, len(rest))
-    muscles, attrs, times = [], [], set()
-    for mp in params.muscles:
-        muscles.append(Muscle(name=mp.name, path=mp.path, radius=float(mp.radius),
-                              falloff=float(mp.falloff), max_strain=float(mp.max_strain)))
-        attrs.append(SkinMuscleAPI(prim, mp.name).GetContractionAttr())
-        times.update(t for t, _ in mp.contraction_samples)
-    rest_attr = prim.GetAttribute("skinWrinkles:restPoints")
-    return SkinModel(
-        path=path, rest=rest, faces=faces, attachment=attachment, muscles=muscles,
-        contraction_attrs=attrs,
-        youngs_modulus=float(params.youngs_modulus),
-        poisson_ratio=float(params.poisson_ratio),
-        rest_authored=bool(rest_attr and rest_attr.HasAuthoredValue()),
-        sample_times=sorted(times),
-    )
 
 
 def _frame_list(stage, models: list[SkinModel], frames) -> list[float]:
@@ -261,19 +168,11 @@ def simulate_stage(input_path: str | os.PathLike, output_path: str | os.PathLike
 
 
 def _simulate(stage, in_path, output_path, frames, prims, quiet, t0) -> SimulationSummary:
-    from pxr import Sdf, Vt
-
     from usdskin_wrinkles.usd.output_layer import OutputLayer
-    from usdskin_wrinkles.usd.schema import SkinMuscleAPI
+    from usdskin_wrinkles.usd.skin_model import SimulatedPoints, muscle_meshes, read_skin_model
 
     wanted = set(prims or [])
-    models = []
-    for prim in stage.Traverse():
-        if not prim.IsA(_mesh_type()) or not SkinMuscleAPI.GetAll(prim):
-            continue
-        if wanted and str(prim.GetPath()) not in wanted:
-            continue
-        models.append(read_skin_model(prim))
+    models = [read_skin_model(prim) for prim in muscle_meshes(stage, wanted)]
     if not models:
         raise WrinkleError("no Mesh with SkinMuscleAPI found" + (
             f" among {sorted(wanted)}" if wanted else ""), attr=str(in_path))
@@ -284,31 +183,21 @@ def _simulate(stage, in_path, output_path, frames, prims, quiet, t0) -> Simulati
     if not stage.HasAuthoredTimeCodeRange():
         out.root.startTimeCode = frame_list[0]
         out.root.endTimeCode = frame_list[-1]
-    tn = Sdf.ValueTypeNames
     summary = SimulationSummary(written=[], frames=frame_list, meshes=[m.path for m in models])
     for model in models:
         progress = Progress(len(frame_list), quiet, f"simulate {model.path}")
         sim = SkinSimulator(model.rest, model.faces, model.attachment, model.muscles,
                             youngs_modulus=model.youngs_modulus,
                             poisson_ratio=model.poisson_ratio, prim=model.path)
-        pts_spec = out.attr_spec(out.data, model.path, "points", tn.Point3fArray)
-        ext_spec = out.attr_spec(out.data, model.path, "extent", tn.Float3Array)
-        if not model.rest_authored:
-            rp = out.attr_spec(out.data, model.path, "skinWrinkles:restPoints", tn.Point3fArray)
-            rp.default = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(model.rest, np.float32))
+        samples = SimulatedPoints(out, model)
         its, res = [], []
         for t in frame_list:
-            c = [float(a.Get(t)) if a.Get(t) is not None else 0.0
-                 for a in model.contraction_attrs]
-            result = sim.solve(c, frame=t)
+            result = sim.solve(model.contractions(t), frame=t)
             pts = result.points.astype(np.float32)
             if not np.isfinite(pts).all():  # pragma: no cover - solve() already checks
                 raise WrinkleError("solve produced NaN", prim=model.path, attr="points",
                                    frame=t)
-            with Sdf.ChangeBlock():
-                out.data.SetTimeSample(pts_spec.path, float(t), Vt.Vec3fArray.FromNumpy(pts))
-                ext = np.stack([pts.min(0), pts.max(0)])
-                out.data.SetTimeSample(ext_spec.path, float(t), Vt.Vec3fArray.FromNumpy(ext))
+            samples.write(t, pts)
             its.append(result.iterations)
             res.append(result.residual)
             log.debug("%s frame %g: %d iterations, residual %.2g", model.path, t,
@@ -322,9 +211,3 @@ def _simulate(stage, in_path, output_path, frames, prims, quiet, t0) -> Simulati
     summary.seconds = _time.perf_counter() - t0
     log.info("wrote %s", ", ".join(str(p) for p in summary.written))
     return summary
-
-
-def _mesh_type():
-    from pxr import UsdGeom
-
-    return UsdGeom.Mesh

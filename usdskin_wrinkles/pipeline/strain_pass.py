@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usdskin_wrinkles.core.macro.fitted import CurveInfo, FittedCurve
 from usdskin_wrinkles.core.mechanics.bulge import CurveProbe, bulge_height
-from usdskin_wrinkles.usd.curves import CurveInfo, FittedCurve
 from usdskin_wrinkles.usd.deform import to_parent_space
 from usdskin_wrinkles.usd.params import MeshParams
 
@@ -40,7 +40,7 @@ class MeshMechanics:
 
     Attributes:
         deformer: ``usd.deform.Deformer`` (rest pose and per-frame points).
-        md: ``usd.mesh_data.MeshData``.
+        md: ``core.mesh.MeshData``.
         analyzer: ``core.mechanics.strain.StrainAnalyzer`` on the welded rest triangles.
         curves: the mesh's curves (texture space).
         probes: per curve, a ``core.mechanics.bulge.CurveProbe`` for expressive curves,
@@ -241,7 +241,7 @@ class CurveHeights:
     animated bake.
 
     Args:
-        curves: per mesh, its curves (:class:`usd.curves.CurveInfo`).
+        curves: per mesh, its curves (:class:`core.macro.fitted.CurveInfo`).
         n_visited: number of visited frames.
         smooth: window in frames (0 or 1: off).
         static: a static bake (never smoothed).

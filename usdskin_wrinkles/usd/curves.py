@@ -5,79 +5,21 @@
 B-spline through ``points`` (projected on the rest surface, then sampled at about
 one sample per texel of 3D length) or through ``uvPoints`` (in pixels), the seeded
 deviation, and the parameters of the band (eq. 4) and of the bulge (l0² = l² + d²).
-Bad values raise :class:`WrinkleError` naming the prim and the curve attribute.
+Bad values raise :class:`WrinkleError` naming the prim and the curve attribute. The
+results are the pure :class:`~usdskin_wrinkles.core.macro.fitted.FittedCurve` s.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.core.macro.fitted import CurveInfo, FittedCurve, deviate_on_surface
 from usdskin_wrinkles.usd.params import CurveParams
 
-__all__ = ["CurveInfo", "FittedCurve", "read_curves"]
-
-
-@dataclass
-class CurveInfo:
-    """One wrinkle curve after fitting (texture space)."""
-
-    name: str
-    kind: str  # static | expressive
-    uv: np.ndarray  # (M, 2) polyline in (s, t)
-    band_size: float
-    depth: float
-    bulge_height: float
-    gain: float
-    threshold: float
-    shape: str
-    static_heights: np.ndarray  # (M,)
-    softening: float = 0.0  # onset width of the bulge response (strain)
-
-
-@dataclass
-class FittedCurve:
-    """A fitted curve before baking: texture-space samples and per-sample faces.
-
-    Attributes:
-        info: the curve in texture space.
-        faces: ``(M,)`` triangle of each sample.
-        samples3: ``(M, 3)`` rest-space samples of a 3D curve (None for ``uvPoints``).
-        bary: ``(M, 3)`` barycentrics of the samples' closest points in ``faces`` (3D
-            curves; computed once here and reused by :func:`texspace.curve_runs`).
-    """
-
-    info: CurveInfo
-    faces: np.ndarray
-    samples3: np.ndarray | None
-    bary: np.ndarray | None = None
-
-    @property
-    def projection(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(face (M,), bary (M, 3))`` of a 3D curve's samples on the rest mesh."""
-        if self.samples3 is None or self.bary is None:
-            return None
-        return self.faces, self.bary
-
-
-def _deviate3(samples: np.ndarray, normals3: np.ndarray, amplitude: float, seed: int
-              ) -> np.ndarray:
-    """Smooth seeded deviation of a 3D polyline across itself, within the surface."""
-    from usdskin_wrinkles.core import macro
-
-    seg = np.linalg.norm(np.diff(samples, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
-    if arc[-1] <= 0 or amplitude <= 0:
-        return samples
-    flat = np.stack([arc, np.zeros_like(arc)], axis=1)
-    offset = macro.add_deviation(flat, amplitude, seed)[:, 1]  # left normal of +x is +y
-    tan = np.gradient(samples, axis=0)
-    side = np.cross(normals3, tan)
-    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-300)
-    return samples + offset[:, None] * side
+__all__ = ["read_curves"]
 
 
 def read_curves(curves: Sequence[CurveParams], md, rest: np.ndarray, rasters: dict, res: int,
@@ -118,7 +60,7 @@ def read_curves(curves: Sequence[CurveParams], md, rest: np.ndarray, rasters: di
                     p = rest[md.tris[face]]
                     nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
                     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-                    dense = _deviate3(dense, nrm, dev, seed)
+                    dense = deviate_on_surface(dense, nrm, dev, seed)
                     _, face, bary, _ = geometry.closest_point_on_mesh(dense, rest, md.tris)
                 samples3 = dense
                 uv = np.einsum("mk,mkd->md", bary, md.uv[face])

@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from pxr import Tf, Usd
 
 from usdskin_wrinkles.core.errors import WrinkleError
 
-__all__ = ["open_stage", "usd_error_text", "layer_fingerprints"]
+__all__ = ["open_stage", "usd_error_text", "usd_errors_as", "layer_fingerprints"]
 
 _TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^\n]*? : '(.*?)'"
                        r"(?=\s*(?:Error in '|$))", re.DOTALL)
@@ -31,6 +33,17 @@ def usd_error_text(exc: BaseException) -> str:
         return messages[0]
     lines = [" ".join(ln.split()) for ln in text.splitlines() if ln.strip()]
     return lines[-1] if lines else "unreadable"
+
+
+@contextmanager
+def usd_errors_as(message: str, **where) -> Iterator[None]:
+    """A ``Tf.ErrorException`` raised inside becomes one :class:`WrinkleError` line,
+    ``"<message>: <usd_error_text>"``, naming ``where`` (``prim``, ``attr``, ``frame``)
+    and without the USD traceback."""
+    try:
+        yield
+    except Tf.ErrorException as exc:
+        raise WrinkleError(f"{message}: {usd_error_text(exc)}", **where) from None
 
 
 def open_stage(path: str) -> Usd.Stage:

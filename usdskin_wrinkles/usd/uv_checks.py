@@ -85,9 +85,10 @@ def describe_faces(polys: np.ndarray, subsets: dict[str, np.ndarray]) -> str:
 
 def uv_overlaps(prim, md, face_subset: str = "", resolution: int = OVERLAP_RESOLUTION
                 ) -> list[str]:
-    """One message per pair of face sets of ``md`` (:class:`~.mesh_data.MeshData` of
-    ``prim``) whose UV triangles overlap in a tile (empty: none). With ``face_subset``
-    only the faces of that GeomSubset are checked."""
+    """One message per pair of face sets of ``md``
+    (:class:`~usdskin_wrinkles.core.mesh.MeshData` of ``prim``) whose UV triangles
+    overlap in a tile (empty: none). With ``face_subset`` only the faces of that
+    GeomSubset are checked."""
     from usdskin_wrinkles.core.texspace import uv_islands
     from usdskin_wrinkles.core.uv_overlap import find_overlaps
 
