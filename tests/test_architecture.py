@@ -6,8 +6,15 @@ with a literal name) and checked against one explicit rule table:
 
 * no import cycle between modules;
 * no ``pxr`` import under ``core/``;
+* ``pxr`` imported only under ``usd/``, ``render/`` and ``tools/``, and by the CLI's
+  preload (:data:`PXR_ALLOWED`);
 * no import that points up a layer (cli/render/tools > pipeline > usd > core; the
-  top-level ``usdskin_wrinkles/__init__.py`` may import core only).
+  top-level ``usdskin_wrinkles/__init__.py`` may import core only);
+* the texture rooms (:data:`TEXTURE_ROOMS`: bake, compose, workers, masks, frames)
+  reach no ``usd/`` module, directly or through what they import.
+
+The checkers take the package folder, so each rule is also shown to fail on a
+violation planted in a temporary copy of the package.
 
 A second test imports and uses every core module in a fresh interpreter in which
 ``pxr`` cannot be imported.
@@ -16,6 +23,7 @@ A second test imports and uses every core module in a fresh interpreter in which
 from __future__ import annotations
 
 import ast
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -55,18 +63,34 @@ MAY_IMPORT = {
 #: Third-party imports forbidden per layer.
 FORBIDDEN_EXTERNAL = {"core": {"pxr"}, "root": {"pxr"}}
 
+#: Where pxr may be imported: ``{module or package: None (anywhere in it) or the one
+#: function of the module that may}``. Everything else reaches USD through ``usd/``.
+PXR_ALLOWED: dict[str, str | None] = {
+    f"{ROOT}.usd": None,
+    f"{ROOT}.render": None,  # the Storm renders (the render venv's own pxr)
+    f"{ROOT}.tools": None,  # developer tools: schema generation and docs, compare_outputs
+    f"{ROOT}.cli": "_heavy_imports",  # the preload, with signals deferred (issue 12)
+    # until the "discover" branch moves its pxr calls behind usd/ (drop it at merge)
+    f"{ROOT}.pipeline.discover": None,
+}
 
-def module_name(path: Path) -> str:
-    rel = path.relative_to(PKG_DIR.parent).with_suffix("")
+#: The texture rooms: the per-frame bake and what texture workers import. They reach
+#: no ``usd/`` module (plans reach them as numpy arrays and core classes).
+TEXTURE_ROOMS = tuple(f"{ROOT}.pipeline.{m}"
+                      for m in ("bake", "compose", "workers", "masks", "frames"))
+
+
+def module_name(path: Path, pkg_dir: Path = PKG_DIR) -> str:
+    rel = path.relative_to(pkg_dir.parent).with_suffix("")
     parts = list(rel.parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
 
 
-def package_modules() -> dict[str, Path]:
-    """``{dotted name: file}`` of every module of the package."""
-    return {module_name(p): p for p in sorted(PKG_DIR.rglob("*.py"))}
+def package_modules(pkg_dir: Path = PKG_DIR) -> dict[str, Path]:
+    """``{dotted name: file}`` of every module of the package in ``pkg_dir``."""
+    return {module_name(p, pkg_dir): p for p in sorted(pkg_dir.rglob("*.py"))}
 
 
 def layer(name: str) -> str:
@@ -117,8 +141,8 @@ def _internal(target: str, modules: dict[str, Path]) -> str | None:
     return target
 
 
-def import_graph() -> dict[str, dict[str, int]]:
-    modules = package_modules()
+def import_graph(pkg_dir: Path = PKG_DIR) -> dict[str, dict[str, int]]:
+    modules = package_modules(pkg_dir)
     graph: dict[str, dict[str, int]] = {m: {} for m in modules}
     for name, path in modules.items():
         for target, line in imports_of(name, path, modules):
@@ -235,6 +259,125 @@ def test_no_pxr_under_core_or_in_the_top_level_package():
             if target.split(".")[0] in banned:
                 bad.append(f"{name}:{line} imports {target}")
     assert not bad, "\n".join(bad)
+
+
+# ------------------------------------------------------- pxr behind usd/ only
+
+def _pxr_allowed(name: str) -> tuple[bool, str | None]:
+    """Whether module ``name`` may import pxr, and the one function it may do it in."""
+    for where, func in PXR_ALLOWED.items():
+        if name == where and func is not None:
+            return True, func
+        if func is None and (name == where or name.startswith(where + ".")):
+            return True, None
+    return False, None
+
+
+def _function_lines(path: Path, func: str) -> set[int]:
+    """The lines of the module-level function ``func`` of ``path``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    return {ln for node in tree.body
+            if isinstance(node, ast.FunctionDef) and node.name == func
+            for ln in range(node.lineno, node.end_lineno + 1)}
+
+
+def pxr_violations(pkg_dir: Path = PKG_DIR) -> list[str]:
+    """Every pxr import of the package in ``pkg_dir`` outside :data:`PXR_ALLOWED`."""
+    modules = package_modules(pkg_dir)
+    bad = []
+    for name, path in modules.items():
+        ok, func = _pxr_allowed(name)
+        lines = _function_lines(path, func) if func else set()
+        for target, line in imports_of(name, path, modules):
+            if target.split(".")[0] == "pxr" and not (ok and (func is None or line in lines)):
+                bad.append(f"{name}:{line} imports {target}")
+    return bad
+
+
+def test_pxr_is_imported_only_behind_usd():
+    bad = pxr_violations()
+    assert not bad, ("pxr outside usd/, render/, tools/ and the CLI preload "
+                     "(put the call behind a usd/ function):\n" + "\n".join(bad))
+
+
+def texture_room_violations(pkg_dir: Path = PKG_DIR) -> list[str]:
+    """Every ``usd/`` module a texture room reaches, with the chain of imports (parent
+    packages count: importing ``a.b.c`` runs ``a/__init__`` and ``a/b/__init__``)."""
+    graph = import_graph(pkg_dir)
+    bad = []
+    for room in TEXTURE_ROOMS:
+        chain: dict[str, list[str]] = {room: [room]}
+        todo = [room]
+        while todo:
+            m = todo.pop()
+            nexts = list(graph.get(m, {}))
+            parts = m.split(".")
+            nexts += [".".join(parts[:k]) for k in range(1, len(parts))]
+            for t in nexts:
+                if t in graph and t not in chain:
+                    chain[t] = chain[m] + [t]
+                    todo.append(t)
+        bad += [" -> ".join(path) for m, path in sorted(chain.items()) if layer(m) == "usd"]
+    return bad
+
+
+def test_the_texture_rooms_import_no_usd_module():
+    bad = texture_room_violations()
+    assert not bad, "texture rooms reaching usd/:\n" + "\n".join(bad)
+
+
+def _copy_package(tmp_path: Path) -> Path:
+    dst = tmp_path / "pkg" / ROOT
+    shutil.copytree(PKG_DIR, dst, ignore=shutil.ignore_patterns("__pycache__"))
+    return dst
+
+
+def _plant(pkg: Path, rel: str, code: str) -> None:
+    f = pkg / rel
+    f.write_text(f.read_text(encoding="utf-8") + "\n\n" + textwrap.dedent(code),
+                 encoding="utf-8")
+
+
+def test_the_pxr_rule_fails_on_planted_violations(tmp_path):
+    pkg = _copy_package(tmp_path)
+    assert pxr_violations(pkg) == pxr_violations()  # the copy is read like the package
+    _plant(pkg, "pipeline/compose.py", """
+        def _planted():
+            from pxr import Sdf
+            return Sdf
+    """)
+    _plant(pkg, "cli/process_cmd.py", "import pxr.Usd\n")
+    _plant(pkg, "cli/__init__.py", """
+        def _not_the_preload():
+            from pxr import Usd
+            return Usd
+    """)
+    _plant(pkg, "core/geometry.py", "from pxr import Gf  # noqa\n")
+    new = sorted(set(pxr_violations(pkg)) - set(pxr_violations()))
+    assert sorted(v.split(":")[0] for v in new) == [
+        f"{ROOT}.cli", f"{ROOT}.cli.process_cmd", f"{ROOT}.core.geometry",
+        f"{ROOT}.pipeline.compose"], new
+    # the preload itself stays allowed, and so does usd/
+    _plant(pkg, "usd/curves.py", "from pxr import Vt\n")
+    assert sorted(set(pxr_violations(pkg)) - set(pxr_violations())) == new
+
+
+def test_the_texture_room_rule_fails_on_planted_violations(tmp_path):
+    pkg = _copy_package(tmp_path)
+    assert texture_room_violations(pkg) == []
+    _plant(pkg, "pipeline/masks.py", """
+        def _planted():
+            from usdskin_wrinkles.usd.params import MeshParams
+            return MeshParams
+    """)
+    bad = texture_room_violations(pkg)
+    assert f"{ROOT}.pipeline.masks -> {ROOT}.usd.params" in bad
+    # reached through another pipeline module (plan fits the curves through usd/)
+    pkg = _copy_package(tmp_path / "second")
+    _plant(pkg, "pipeline/frames.py", "from usdskin_wrinkles.pipeline import plan  # noqa\n")
+    bad = texture_room_violations(pkg)
+    assert any(b.startswith(f"{ROOT}.pipeline.frames -> {ROOT}.pipeline.plan -> ")
+               and b.split(" -> ")[-1].startswith(f"{ROOT}.usd") for b in bad), bad
 
 
 # ------------------------------------------------------------ core without pxr

@@ -368,3 +368,117 @@ def test_output_layer_comment_names_the_tool(tmp_path, kwargs, expected):
     out.save()
     layer = Sdf.Layer.OpenAsAnonymous(str(tmp_path / "out.usda"))
     assert layer.comment == expected
+
+
+# ---------------------------------------------------------------------------------
+# the usd/ functions the pipeline calls instead of pxr
+# ---------------------------------------------------------------------------------
+
+
+def test_read_points_takes_the_default_then_the_earliest_sample():
+    stage = Usd.Stage.CreateInMemory()
+    mesh, pts = _animated(stage, with_default=False)
+    first = (pts * [1, 0.9, 1]).astype(np.float32)  # the sample at t=1
+    got = read_points(mesh.GetPrim())
+    assert got.dtype == np.float64 and got.shape == (6, 3) and np.array_equal(got, first)
+    assert np.array_equal(read_points(mesh.GetPrim(), 3.0),
+                          (pts * [1, 0.7, 1]).astype(np.float32))
+    stage2 = Usd.Stage.CreateInMemory()
+    mesh2, pts2 = _animated(stage2)  # a default value wins over the samples
+    assert np.array_equal(read_points(mesh2.GetPrim()), pts2.astype(np.float32))
+    empty = UsdGeom.Mesh.Define(stage, "/NoPoints")
+    assert read_points(empty.GetPrim()) is None
+
+
+def test_read_topology_returns_the_authored_arrays_or_empty_ones():
+    stage = Usd.Stage.CreateInMemory()
+    mesh, _ = _quad_mesh(stage)
+    counts, indices = read_topology(mesh.GetPrim())
+    assert counts.dtype == indices.dtype == np.int64
+    assert counts.tolist() == [4, 4] and indices.tolist() == [0, 1, 4, 3, 1, 2, 5, 4]
+    counts, indices = read_topology(UsdGeom.Mesh.Define(stage, "/Bare").GetPrim())
+    assert counts.shape == indices.shape == (0,)
+
+
+def test_usd_errors_become_one_line_naming_where(tmp_path):
+    from usdskin_wrinkles.usd.stages import usd_errors_as
+
+    bad = tmp_path / "broken.usda"
+    bad.write_text("#usda 1.0\ndef Xform \"A\" {\n  float x = \n")
+    with pytest.raises(WrinkleError) as exc, usd_errors_as("USD error here", attr="INPUT"):
+        Usd.Stage.Open(str(bad))
+    msg = str(exc.value)
+    assert msg.startswith("INPUT: USD error here: ") and "\n" not in msg
+    assert "pxrInternal" not in msg and exc.value.__suppress_context__
+    with pytest.raises(KeyError), usd_errors_as("unused"):  # other errors pass through
+        raise KeyError("x")
+
+
+def _bound_stage(tmp_path, bound: bool):
+    from pxr import UsdShade
+
+    src = tmp_path / "in.usda"
+    stage = Usd.Stage.CreateNew(str(src))
+    UsdGeom.Xform.Define(stage, "/World")
+    mesh, _ = _quad_mesh(stage, "/World/Skin")
+    if bound:
+        mat = UsdShade.Material.Define(stage, "/World/Looks/Mat")
+        shader = UsdShade.Shader.Define(stage, "/World/Looks/Mat/Surface")
+        shader.CreateIdAttr("UsdPreviewSurface")
+        mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    stage.GetRootLayer().Save()
+    return src, stage, mesh.GetPrim()
+
+
+@pytest.mark.parametrize("bound,shared", [(False, False), (True, False), (True, True)])
+def test_output_prims_are_the_prims_the_output_layer_defines(tmp_path, bound, shared):
+    """Every prim the output layer defines for a mesh (UsdPreviewSurface material,
+    shaders, guides) is among ``output_prims`` with its type: the preflight that refuses
+    an input prim of another type at those paths sees all of them."""
+    from usdskin_wrinkles.usd.output_footprint import output_prims
+    from usdskin_wrinkles.usd.output_layer import OutputLayer
+
+    src, stage, prim = _bound_stage(tmp_path, bound)
+    out = OutputLayer(src, tmp_path / "out.usda", stage)
+    # a material shared with another processed mesh is copied for this one
+    out.setup_material(prim, "st", "exr", {"/World/Looks/Mat"} if shared else set())
+    out.define_guides(prim, ["a"], [2])
+    defined = set()
+    out.root.Traverse(Sdf.Path.absoluteRootPath, lambda p: defined.add(p))
+    typed = {(str(p), out.root.GetPrimAtPath(p).typeName) for p in defined
+             if p.IsPrimPath() and out.root.GetPrimAtPath(p).specifier == Sdf.SpecifierDef
+             and out.root.GetPrimAtPath(p).typeName}
+    expected = set(output_prims(prim))
+    assert typed and typed <= expected, typed - expected
+    assert ("/World/Skin_skinWrinkleGuides", "BasisCurves") in typed
+    assert any(p.startswith("/World/Looks/Mat_Skin_skinWrinkles") for p, _ in typed) == shared
+    assert any(p.startswith("/World/SkinWrinklesMaterials") for p, _ in typed) == (not bound)
+
+
+def test_layer_comment_and_the_texture_folders_an_output_names(tmp_path):
+    from usdskin_wrinkles.usd.output_footprint import layer_comment, texture_dirs
+
+    layer = Sdf.Layer.CreateNew(str(tmp_path / "out.usda"))
+    layer.comment = "Written by usdskin-wrinkles process; sublayers the input."
+    prim = Sdf.CreatePrimInLayer(layer, "/World/Skin")
+    for name, default, sample in (("skinWrinkles:heightMap", "tex/a/height.exr",
+                                   "tex/b/height.0001.exr"),
+                                  ("skinWrinkles:normalMap", "", "tex/c/normal.0001.exr"),
+                                  ("other:map", "elsewhere/x.exr", None)):
+        attr = Sdf.AttributeSpec(prim, name, Sdf.ValueTypeNames.Asset)
+        if default:
+            attr.default = Sdf.AssetPath(default)
+        if sample:
+            layer.SetTimeSample(attr.path, 1.0, Sdf.AssetPath(sample))
+    layer.Save()
+    plain = Sdf.Layer.CreateNew(str(tmp_path / "plain.usda"))
+    plain.Save()
+    junk = tmp_path / "junk.usda"
+    junk.write_text("not a layer\n")
+    assert layer_comment(tmp_path / "out.usda") == layer.comment
+    assert layer_comment(tmp_path / "plain.usda") == ""
+    assert layer_comment(junk) is None
+    base = tmp_path / "o"
+    got = texture_dirs([tmp_path / "out.usda", None, tmp_path / "missing.usdc", junk], base)
+    assert got == {base / "tex" / "a", base / "tex" / "b", base / "tex" / "c"}
