@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from usdskin_wrinkles.core.errors import WrinkleError
-from usdskin_wrinkles.core.macro.projection import cylindrical_projection, planar_projection
 from usdskin_wrinkles.core.mesh import MeshData, triangulate, weld_by_position
 
 __all__ = ["read_mesh", "read_points", "read_topology"]
@@ -133,6 +132,11 @@ def read_mesh(prim, uv_primvar: str | None = None, projection: str | None = None
                 prim=path, attr=f"primvars:{uv_name}",
             )
     elif proj in ("planar", "cylindrical"):
+        from usdskin_wrinkles.core.macro.projection import (
+            cylindrical_projection,
+            planar_projection,
+        )
+
         base = points if rest_points is None else np.asarray(rest_points, np.float64)
         try:
             if proj == "cylindrical":
