@@ -1,5 +1,6 @@
-"""The geometry kernel (core/geometry.py) and the texel helpers (core/raster.py):
-closed forms, brute force, and the one convention for degenerate triangles."""
+"""The geometry kernel (core/geometry.py), the texel helpers (core/raster.py) and the
+triangulated mesh (core/mesh.py): closed forms, brute force, and the one convention for
+degenerate triangles."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 from usdskin_wrinkles.core import geometry as G
 from usdskin_wrinkles.core import raster
 from usdskin_wrinkles.core.mechanics.bulge import locate_samples
+from usdskin_wrinkles.core.mesh import MeshData, triangulate, weld_by_position
 from usdskin_wrinkles.core.micro.point_location import locate_among
 
 RNG = np.random.default_rng(7)
@@ -208,3 +210,57 @@ def test_padding_source_is_the_nearest_inside_texel_and_matches_dilate():
     full = np.ones((3, 3), bool)
     assert np.array_equal(raster.padding_source(full), np.arange(9))
     assert np.array_equal(raster.padding_source(~full), np.arange(9))
+
+
+# ------------------------------------------------------------ core/mesh.py (no USD)
+
+def test_fan_triangulation_of_quads_and_ngons():
+    counts = np.array([3, 4, 5])
+    idx = np.arange(12)
+    tris, tri_face, corner = triangulate(counts, idx)
+    assert tris.shape == (1 + 2 + 3, 3)
+    assert tri_face.tolist() == [0, 1, 1, 2, 2, 2]
+    assert tris[3].tolist() == [7, 8, 9] and tris[5].tolist() == [7, 10, 11]
+    assert np.array_equal(idx[corner], tris)
+
+
+def test_seam_vertices_are_welded():
+    pts = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0], [0, 0, 1e-9]], float)
+    rep = weld_by_position(pts, tolerance=1e-6)
+    assert rep.tolist() == [0, 1, 1, 3, 0]
+
+
+def _polygons() -> tuple[MeshData, np.ndarray]:
+    """A triangle, a quad and a pentagon (fan-triangulated: 1 + 2 + 3 triangles), and
+    the face-varying UVs ``(12, 2)`` its per-corner UVs come from."""
+    counts = np.array([3, 4, 5])
+    idx = np.arange(12)
+    tris, tri_face, corner = triangulate(counts, idx)
+    uv_fv = RNG.random((12, 2))
+    return MeshData(path="/P", name="P", points=RNG.random((12, 3)), face_counts=counts,
+                    face_indices=idx, tris=tris, tri_face=tri_face, tri_corner=corner,
+                    uv=uv_fv[corner], weld=np.arange(12)), uv_fv
+
+
+def test_face_varying_uv_inverts_the_per_corner_uvs():
+    md, uv_fv = _polygons()
+    assert np.array_equal(md.face_varying_uv(), uv_fv)
+
+
+def test_largest_triangle_of_every_polygon_is_the_brute_force_argmax():
+    md, _ = _polygons()
+    area = RNG.random(len(md.tris))
+    got = md.largest_triangle(area)
+    for f in range(md.n_faces):
+        mine = np.flatnonzero(md.tri_face == f)
+        assert got[f] == mine[np.argmax(area[mine])]
+
+
+def test_tri_to_face_falls_back_to_the_plain_mean_without_weights():
+    md, _ = _polygons()
+    vals = RNG.random((len(md.tris), 2))
+    w = np.array([2.0, 0.0, 0.0, 1.0, 1.0, 2.0])  # the quad's triangles weigh nothing
+    out = md.tri_to_face(vals, w)
+    assert np.allclose(out[0], vals[0])
+    assert np.allclose(out[1], vals[1:3].mean(0))
+    assert np.allclose(out[2], (vals[3] + vals[4] + 2 * vals[5]) / 4.0)

@@ -10,23 +10,12 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.core.errors import WrinkleError
-from usdskin_wrinkles.core.mesh import triangulate, weld_by_position
 from usdskin_wrinkles.usd.deform import Deformer
 from usdskin_wrinkles.usd.mesh_data import read_mesh, read_points, read_topology
 
 # ---------------------------------------------------------------------------------
 # topology and UVs
 # ---------------------------------------------------------------------------------
-
-
-def test_fan_triangulation_of_quads_and_ngons():
-    counts = np.array([3, 4, 5])
-    idx = np.arange(12)
-    tris, tri_face, corner = triangulate(counts, idx)
-    assert tris.shape == (1 + 2 + 3, 3)
-    assert tri_face.tolist() == [0, 1, 1, 2, 2, 2]
-    assert tris[3].tolist() == [7, 8, 9] and tris[5].tolist() == [7, 10, 11]
-    assert np.array_equal(idx[corner], tris)
 
 
 def _quad_mesh(stage, path="/M", uv_mode="vertex"):
@@ -92,12 +81,6 @@ def test_planar_projection_when_asked():
     xy = pts[md.tris].reshape(-1, 3)[:, :2]
     scale = (corners[:, 0].max() - corners[:, 0].min()) / 2.0
     assert np.allclose(corners - corners.min(0), (xy - xy.min(0)) * scale, atol=1e-9)
-
-
-def test_seam_vertices_are_welded():
-    pts = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0], [0, 0, 1e-9]], float)
-    rep = weld_by_position(pts, tolerance=1e-6)
-    assert rep.tolist() == [0, 1, 1, 3, 0]
 
 
 # ---------------------------------------------------------------------------------
