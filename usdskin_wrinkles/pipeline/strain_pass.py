@@ -91,8 +91,9 @@ class MeshMechanics:
             from usdskin_wrinkles.core.geometry import uv_jacobians
 
             jacobians = uv_jacobians(md.uv, rest[md.tris])
+        nu = float(params.poisson_ratio)
         guides = [CurveProbe(c.info.uv, rest, md.tris, md.uv, faces=c.faces,
-                             jacobians=jacobians) for c in fitted]
+                             jacobians=jacobians, poisson=nu) for c in fitted]
         probes = [pr if c.info.kind == "expressive" else None
                   for pr, c in zip(guides, fitted, strict=True)]
         if smooth_radius > 0 and any(p is not None for p in probes):
@@ -100,7 +101,8 @@ class MeshMechanics:
 
             islands = uv_islands(md.uv, md.tris)
             probes = [None if p is None else CurveProbe(p.uv, rest, md.tris, md.uv,
-                                                        faces=p.faces, jacobians=jacobians)
+                                                        faces=p.faces, jacobians=jacobians,
+                                                        poisson=nu)
                       for p in probes]
             for p in probes:
                 if p is not None:
@@ -182,7 +184,7 @@ def _mesh_frame(m: MeshMechanics, pts: np.ndarray, t: float | None, fields: bool
             heights.append(np.asarray(c.static_heights, np.float32))
             strains.append(np.zeros(len(c.uv), np.float32))
             continue
-        lam = probe.stretch(pts)
+        lam = probe.wrinkle_stretch(pts)  # 1 − wrinkling strain across the curve
         strains.append((lam - 1.0).astype(np.float32))
         heights.append(bulge_height(lam, c.band_size, c.gain, c.threshold,
                                     c.bulge_height, c.softening).astype(np.float32))

@@ -36,6 +36,7 @@ Example::
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -76,6 +77,9 @@ __all__ = [
     "stage_meters_per_unit",
     "resolve_defaults",
     "resolved_defaults",
+    "half_wavelength",
+    "onset_strain",
+    "skin_layer",
 ]
 
 _CLASSES = {c._schema_name: c for c in (SkinWrinklesAPI, SkinWrinkleCurveAPI, SkinMuscleAPI)}
@@ -170,6 +174,14 @@ def _physical(metres: float) -> str:
     return f"{metres * 1e6:g} um"
 
 
+_HALF_WAVELENGTH = ("half the buckling wavelength lambda = 2 pi t (r/3)^(1/3) of a "
+                    "stiff layer on a soft substrate (Cerda & Mahadevan 2003), "
+                    "t = skinThickness, r = stiffnessRatio")
+_ONSET = ("onset strain 0.25 (3/r)^(2/3) of the buckling layer, r = stiffnessRatio "
+          "(film on a soft substrate)")
+_NO_REST_FURROW = "0 on an expressive curve: no trace of the line at rest"
+_CREASE = "crease on an expressive curve: one buckled wavelength, the valley deepest"
+
 #: ``{(schema, base): PhysicalDefault}``: every length whose unauthored value is
 #: resolved from a physical size. The schema's own fallbacks are these values at
 #: ``metersPerUnit = 0.01`` (``tests/test_defaults.py`` checks that they agree).
@@ -182,12 +194,14 @@ PHYSICAL_DEFAULTS: dict[tuple[str, str], PhysicalDefault] = {
     ("SkinWrinklesAPI", "micro:ridgeHeight"): PhysicalDefault(
         of="micro:cellSize", ratio=0.1, source="microrelief lines tens of micrometres "
         "deep: 50 um at the default cell"),
+    ("SkinWrinklesAPI", "skinThickness"): PhysicalDefault(
+        metres=3.5e-4, source="the stiff layer that buckles: epidermis and upper "
+        "dermis, a few tenths of a millimetre on the face"),
     ("SkinWrinkleCurveAPI", "bandSize"): PhysicalDefault(
-        metres=3e-3, source="half the spacing of facial expression lines (about 6 mm "
-        "apart on a forehead)"),
+        of="skinThickness", source=_HALF_WAVELENGTH),
     ("SkinWrinkleCurveAPI", "depth"): PhysicalDefault(
         of="bandSize", ratio=0.04, source="a resting furrow a few tenths of a "
-        "millimetre deep at the default band"),
+        "millimetre deep at the default band (static curves; 0 on expressive ones)"),
     ("SkinWrinkleCurveAPI", "bulgeHeight"): PhysicalDefault(
         of="bandSize", ratio=0.1, source="static bulge a tenth of the band"),
     ("SkinMuscleAPI", "radius"): PhysicalDefault(
@@ -201,6 +215,34 @@ _EXPRESSIVE_CAP = ("gain x bandSize: the expressive cap, above every height the 
                    "response reaches (l0·(1 − c0)·gain), so it never saturates")
 
 
+def half_wavelength(thickness: float, stiffness_ratio: float) -> float:
+    """``λ/2 = π·t·(r/3)^⅓``: the scalar form of
+    :func:`usdskin_wrinkles.core.mechanics.buckling.half_wavelength` (numpy-free, so
+    that ``inspect`` and ``validate`` do not load the numeric stack)."""
+    return math.pi * float(thickness) * (float(stiffness_ratio) / 3.0) ** (1.0 / 3.0)
+
+
+def onset_strain(stiffness_ratio: float) -> float:
+    """``ε_c = ¼·(3/r)^⅔``: the scalar form of
+    :func:`usdskin_wrinkles.core.mechanics.buckling.onset_strain`."""
+    return 0.25 * (3.0 / float(stiffness_ratio)) ** (2.0 / 3.0)
+
+
+def skin_layer(prim: Usd.Prim, mpu: float) -> dict[str, float]:
+    """The mesh's buckling layer: ``{"skinThickness": t (scene units, the unit-resolved
+    default when unauthored), "stiffnessRatio": r}``, checked against the schema."""
+    out = {}
+    for base in ("skinThickness", "stiffnessRatio"):
+        attr = prim.GetAttribute(SkinWrinklesAPI.FindPropertyInfo(base).name(""))
+        if attr and attr.HasAuthoredValue():
+            out[base] = float(read_value(prim, SkinWrinklesAPI, base))
+        elif base == "skinThickness":
+            out[base] = PHYSICAL_DEFAULTS[("SkinWrinklesAPI", base)].resolve(mpu, {})
+        else:
+            out[base] = float(SkinWrinklesAPI.FindPropertyInfo(base).fallback)
+    return out
+
+
 def stage_meters_per_unit(prim: Usd.Prim) -> float:
     """``metersPerUnit`` of the prim's stage (USD's fallback 0.01 when unauthored)."""
     stage = prim.GetStage()
@@ -208,7 +250,7 @@ def stage_meters_per_unit(prim: Usd.Prim) -> float:
 
 
 def resolve_defaults(schema_name: str, values: dict[str, Any], authored: frozenset[str],
-                     mpu: float) -> dict[str, str]:
+                     mpu: float, skin: dict[str, float] | None = None) -> dict[str, str]:
     """In place: replace the unauthored lengths of ``values`` (one schema instance, as
     read by :func:`_read`) by their resolved physical defaults; returns ``{base:
     where it came from}`` for every resolved one.
@@ -217,14 +259,46 @@ def resolve_defaults(schema_name: str, values: dict[str, Any], authored: frozens
     (``depth`` = 0.04 × the *resolved or authored* ``bandSize``...). An unauthored
     ``bulgeHeight`` of an expressive curve is ``gain × bandSize`` (the cap the
     response never reaches).
+
+    A curve's defaults follow the mesh's skin layer ``skin`` (``{"skinThickness": t
+    in scene units, "stiffnessRatio": r}``, :func:`skin_layer`; the schema fallbacks
+    when None): ``bandSize`` = λ/2 (``core.mechanics.buckling``); ``threshold`` = the
+    onset strain; and on an expressive curve ``depth`` = 0 (a clean rest pose) and
+    ``bulgeShape`` = ``crease``.
     """
     if not mpu > 0:
         mpu = 0.01
     sources: dict[str, str] = {}
     table = [(b, d) for (sc, b), d in PHYSICAL_DEFAULTS.items() if sc == schema_name]
+    curve = schema_name == "SkinWrinkleCurveAPI"
+    expressive = curve and str(values.get("type")) == "expressive"
+    if curve:
+        if skin is None:
+            skin = {"skinThickness": PHYSICAL_DEFAULTS[("SkinWrinklesAPI", "skinThickness")
+                                                       ].resolve(mpu, {}),
+                    "stiffnessRatio": float(SkinWrinklesAPI.FindPropertyInfo(
+                        "stiffnessRatio").fallback)}
+        ratio = float(skin["stiffnessRatio"])
+        if "threshold" not in authored and "threshold" in values:
+            values["threshold"] = onset_strain(ratio)
+            sources["threshold"] = _ONSET
+        if expressive and "bulgeShape" not in authored and "bulgeShape" in values:
+            values["bulgeShape"] = "crease"
+            sources["bulgeShape"] = _CREASE
     for absolute in (True, False):
         for base, d in table:
-            if base in authored or bool(d.of) == absolute or base not in values:
+            if base in authored or base not in values:
+                continue
+            if curve and base == "bandSize":  # absolute: from the mesh's skin layer
+                if absolute:
+                    values[base] = half_wavelength(float(skin["skinThickness"]), ratio)
+                    sources[base] = d.source
+                continue
+            if bool(d.of) == absolute:
+                continue
+            if expressive and base == "depth":
+                values[base] = 0.0
+                sources[base] = _NO_REST_FURROW
                 continue
             if (schema_name == "SkinWrinkleCurveAPI" and base == "bulgeHeight"
                     and str(values.get("type")) == "expressive"):
@@ -245,9 +319,11 @@ def resolved_defaults(prim: Usd.Prim) -> dict[tuple[str, str], dict[str, tuple[A
     todo = [(SkinWrinklesAPI, "")] if prim.HasAPI("SkinWrinklesAPI") else []
     todo += [(SkinWrinkleCurveAPI, n) for n in _instances(prim, "SkinWrinkleCurveAPI")]
     todo += [(SkinMuscleAPI, n) for n in _instances(prim, "SkinMuscleAPI")]
+    skin = skin_layer(prim, mpu)
     for cls, name in todo:
         v, authored, _ = _read(prim, cls, name)
-        sources = resolve_defaults(cls._schema_name, v, authored, mpu)
+        sources = resolve_defaults(cls._schema_name, v, authored, mpu,
+                                   skin if cls is SkinWrinkleCurveAPI else None)
         out[(cls._schema_name, name)] = {b: (v[b], src) for b, src in sources.items()}
     return out
 
@@ -473,6 +549,10 @@ class MeshParams:
     face_subset: str = ""
     meters_per_unit: float = 0.01
     sources: dict[str, str] = field(default_factory=dict)
+    #: the buckling layer (``skinThickness`` in scene units, ``stiffnessRatio``):
+    #: wavelength and onset of the wrinkles (``core.mechanics.buckling``)
+    skin_thickness: float = 0.035
+    stiffness_ratio: float = 30.0
 
     @staticmethod
     def limits() -> dict[str, Limit]:
@@ -501,9 +581,11 @@ def read_curve_params(prim: Usd.Prim) -> tuple[CurveParams, ...]:
     """
     out = []
     mpu = stage_meters_per_unit(prim)
-    for name in _instances(prim, "SkinWrinkleCurveAPI"):
+    names = _instances(prim, "SkinWrinkleCurveAPI")
+    skin = skin_layer(prim, mpu) if names else None
+    for name in names:
         v, authored, _ = _read(prim, SkinWrinkleCurveAPI, name)
-        sources = resolve_defaults("SkinWrinkleCurveAPI", v, authored, mpu)
+        sources = resolve_defaults("SkinWrinkleCurveAPI", v, authored, mpu, skin)
         out.append(CurveParams(
             prim=str(prim.GetPath()), name=name,
             points=_points(v["points"], 3), uv_points=_points(v["uvPoints"], 2),
@@ -570,4 +652,5 @@ def read_mesh_params(prim: Usd.Prim) -> MeshParams:
         projection=str(v["projection"]), projection_axis=str(v["projectionAxis"]),
         micro=micro, youngs_modulus=v["youngsModulus"], poisson_ratio=v["poissonRatio"],
         curves=read_curve_params(prim), muscles=read_muscle_params(prim), authored=authored,
-        face_subset=str(v["faceSubset"] or ""), meters_per_unit=mpu, sources=sources)
+        face_subset=str(v["faceSubset"] or ""), meters_per_unit=mpu, sources=sources,
+        skin_thickness=float(v["skinThickness"]), stiffness_ratio=float(v["stiffnessRatio"]))

@@ -44,6 +44,19 @@ triangle   ``S(x) = 1 - |x|``
 box        ``S(x) = 1`` for ``|x| < 1``, else 0
 =========  =====================================================================
 
+``crease`` (the default of expressive curves) is not a bulge between furrows but one
+buckled wavelength centred on the line (``docs/look.md``)::
+
+    crease(v) = -k (1 - v^2)^2 (1 - 7 v^2)   for |v| <= 1, else 0,   k = sqrt(154)/32
+
+Its valley on the line (``-k = -0.388``) is the deepest point; the shoulders at
+``|v| = sqrt(3/7)`` rise to ``+32k/49 = 0.253`` and meet the band edge with zero height
+and slope; its mean over the band is 0 (the buckled skin keeps its volume: what the
+valley loses the shoulders gain). ``k`` makes ``∫ crease'(v)² dv = 2`` over [-1, 1],
+the value of the paper's straight-sided fold of rise 1 (``l0² = l² + d²`` on each half
+of the band): at small slopes a crease of height ``d`` is exactly as much longer than
+its chord as that fold, so it takes up the same compression.
+
 Crossing curves combine without spikes: the bulge image is the texel-wise **max** of
 the curves' bulges and the furrow image the max of their furrow depths, and the macro
 height is ``bulge - furrow`` (never a sum of two bulges). Outside every band the macro
@@ -70,13 +83,17 @@ __all__ = [
     "shape_function",
     "bulge_profile",
     "furrow_profile",
+    "crease_profile",
     "band_coordinates",
     "macro_height",
 ]
 
 log = logging.getLogger("usdskin_wrinkles.core.macro.bands")
 
-PROFILES = ("cosine", "gaussian", "parabolic", "triangle", "box")
+PROFILES = ("cosine", "gaussian", "parabolic", "triangle", "box", "crease")
+#: profiles that are a whole wrinkle (valley and shoulders), not a bulge between furrows
+CREASE_PROFILES = ("crease",)
+CREASE_SCALE = float(np.sqrt(154.0)) / 32.0
 GAUSSIAN_SIGMA = 1.0 / 3.0
 
 
@@ -91,6 +108,9 @@ def shape_function(name: str, x: np.ndarray) -> np.ndarray:
     """
     x = np.abs(np.asarray(x, dtype=np.float64))
     inside = x < 1.0
+    if name in CREASE_PROFILES:
+        raise ValueError(f"{name!r} is a whole-wrinkle profile, not a bulge shape "
+                         "function: use bulge_profile")
     if name == "cosine":
         y = 0.5 * (1.0 + np.cos(np.pi * x))
     elif name == "gaussian":
@@ -114,8 +134,19 @@ def bulge_profile(name: str, v: np.ndarray) -> np.ndarray:
     band edges). The bulge is 0 on the line and at the edges and 1 at ``|v| = 0.5``:
     "macro lines bulge between the furrow lines" (paper 3.1.2, Figs. 8-10).
     """
+    if name in CREASE_PROFILES:
+        return crease_profile(v)
     a = np.abs(np.asarray(v, dtype=np.float64))
     return np.where(a <= 1.0, shape_function(name, 2.0 * a - 1.0), 0.0)
+
+
+def crease_profile(v: np.ndarray) -> np.ndarray:
+    """One buckled wavelength across the band (module doc): ``-k(1 - v²)²(1 - 7v²)``
+    for ``|v| ≤ 1``, else 0, ``k = sqrt(154)/32``. Valley ``-k`` on the line, shoulders
+    ``+32k/49`` at ``|v| = sqrt(3/7)``, zero height and slope at the band edges, zero
+    mean, and the arc length of the paper's straight fold (``∫ crease'² = 2``)."""
+    a2 = np.asarray(v, dtype=np.float64) ** 2
+    return np.where(a2 <= 1.0, -CREASE_SCALE * (1.0 - a2) ** 2 * (1.0 - 7.0 * a2), 0.0)
 
 
 def furrow_profile(v: np.ndarray, width: float = 0.5) -> np.ndarray:
@@ -382,6 +413,8 @@ class BandGeometry:
     shape: tuple[int, int]
     n_heights: int
     default_heights: np.ndarray
+    #: the profile is negative somewhere (a crease's valley)
+    has_valley: bool = False
 
     @classmethod
     def build(cls, curve: MacroCurve | dict, shape: tuple[int, int]) -> BandGeometry:
@@ -418,7 +451,8 @@ class BandGeometry:
             bulge_w=(taper * bulge_profile(c.profile, bc.v)).astype(np.float32),
             furrow=(taper * c.depth * furrow_profile(bc.v, c.furrow_width)).astype(np.float32),
             shape=(int(shape[0]), int(shape[1])), n_heights=n_heights,
-            default_heights=_check_heights(heights, n_heights))
+            default_heights=_check_heights(heights, n_heights),
+            has_valley=c.profile in CREASE_PROFILES)
 
     def bulge(self, heights: float | np.ndarray | None = None) -> np.ndarray:
         """Bulge value per band texel ``(K,)`` for per-sample ``heights`` (scene units)."""
@@ -482,12 +516,24 @@ class MacroBands:
 
     def bulge_union(self, heights: Sequence[float | np.ndarray | None] | None = None
                     ) -> np.ndarray:
-        """Texel-wise max of the curves' bulges on :attr:`union` texels ``(U,)`` float32."""
+        """Texel-wise max of the curves' bulges on :attr:`union` texels ``(U,)`` float32.
+
+        A crease (:func:`crease_profile`) is negative at its valley: the positive parts
+        combine by max and the valleys by the max of their depths, subtracted (like the
+        furrows), so crossing creases never add up and a valley is never lost under
+        another curve's zero."""
         self._check(heights)
         out = np.zeros(len(self.union), np.float32)
+        valley = None
         for k, (g, pos) in enumerate(zip(self.geometries, self._pos, strict=True)):
             vals = g.bulge(None if heights is None else heights[k])
+            if g.has_valley:
+                if valley is None:
+                    valley = np.zeros(len(self.union), np.float32)
+                valley[pos] = np.maximum(valley[pos], -vals)
             out[pos] = np.maximum(out[pos], vals)
+        if valley is not None:
+            out -= valley
         return out
 
     def bulge(self, heights: Sequence[float | np.ndarray | None] | None = None) -> np.ndarray:

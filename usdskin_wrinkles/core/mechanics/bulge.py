@@ -9,7 +9,17 @@ because the map from texture space to a triangle is linear).
 
 The paper's bulge relation (Figure 13) is ``l0² = l² + d²``: a strip of rest
 width ``l0`` compressed to ``l = λ·l0`` bulges out by ``d = l0·sqrt(1 − λ²)``
-(zero when λ ≥ 1). ``l0`` is the curve's ``bandSize``.
+(zero when λ ≥ 1). ``l0`` is the curve's ``bandSize``: half a buckling wavelength
+(``core.mechanics.buckling``).
+
+What shortens the strip is not the raw strain across the curve but the skin's
+**wrinkling strain** (``core.mechanics.tension_field``): the membrane carries no
+compression, so only the contraction beyond Poisson, ``drive = max(0, −(ε2 + ν·ε1))``,
+is taken up by wrinkles, and a curve whose across direction is ``n`` sees
+``drive·(n·e2)²``. :meth:`CurveProbe.wrinkle_stretch` gives ``λ = 1 −`` that, from the
+strain tensor interpolated over the surface: per face, averaged to the vertices
+(area-weighted) and sampled barycentrically at each polyline sample, so that the
+height varies continuously along the curve instead of stepping at mesh edges.
 
 Pure numpy; no USD.
 """
@@ -29,6 +39,7 @@ __all__ = [
     "softened_excess",
     "smooth_over_frames",
     "CurveProbe",
+    "TensorInterpolator",
 ]
 
 
@@ -217,6 +228,107 @@ def smooth_over_frames(values: np.ndarray, window: int) -> np.ndarray:
     return (cs[hi] - cs[lo]) / (hi - lo).reshape((-1,) + (1,) * (v.ndim - 1))
 
 
+class TensorInterpolator:
+    """Green–Lagrange strain tensors of a mesh's faces, interpolated at surface points.
+
+    The tensor of face ``f`` in rest 3D coordinates is ``E_f = ½·P_f·(G_def − G_rest)·P_fᵀ``
+    with the edge matrices ``E_r = [x1 − x0, x2 − x0]`` (rest, ``(3, 2)``), their metrics
+    ``G = EᵀE`` and ``P_f = E_r·G_rest⁻¹`` (so ``aᵀ·E_f·a = ½(|F a|² − |a|²)`` for a rest
+    tangent ``a``: exact for large deformations, frame-free). The values at the query
+    points are ``S @ E`` with one sparse ``(Q, K)`` matrix built once: the area-weighted
+    vertex average of the faces around each corner (the same weights as
+    :func:`..strain.vertex_average_matrix`), then the barycentric weights of the query
+    point in its face. Only the ``K`` faces that touch a query face's corners are
+    evaluated per frame.
+
+    Args:
+        rest: ``(V, 3)`` rest points.
+        tris: ``(F, 3)`` triangles.
+        faces: ``(Q,)`` face of each query point (``-1``: none, its row is 0).
+        bary: ``(Q, 3)`` barycentric coordinates in those faces.
+        weights: optional precomputed ``(W (Q, K) csr, cols (K,))`` replacing ``S``
+            (a spatial smoothing kernel over faces, :meth:`CurveProbe.set_smoothing`).
+    """
+
+    def __init__(self, rest: np.ndarray, tris: np.ndarray, faces: np.ndarray,
+                 bary: np.ndarray, weights: tuple | None = None) -> None:
+        import scipy.sparse as sp
+
+        rest = np.asarray(rest, np.float64)
+        tris = np.asarray(tris, np.int64)
+        faces = np.asarray(faces)
+        found = faces >= 0
+        if weights is None:
+            p = rest[tris]
+            area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+            nv = rest.shape[0]
+            inc = sp.csr_matrix((np.repeat(area, 3), (tris.ravel(),
+                                 np.repeat(np.arange(len(tris)), 3))), shape=(nv, len(tris)))
+            q = np.flatnonzero(found)
+            corner = tris[faces[q]]  # (Qf, 3) vertices
+            bsel = sp.csr_matrix((np.asarray(bary, np.float64)[q].ravel(),
+                                  (np.repeat(q, 3), corner.ravel())), shape=(len(faces), nv))
+            total = np.asarray(inc.sum(axis=1)).ravel()
+            norm = sp.diags(np.where(total > 0, 1.0 / np.where(total > 0, total, 1.0), 0.0))
+            s_mat = (bsel @ norm @ inc).tocsr()
+            cols = np.unique(s_mat.indices)
+            s_mat = s_mat[:, cols].tocsr()
+        else:
+            s_mat, cols = weights
+        self.matrix = s_mat
+        self.cols = np.asarray(cols, np.int64)
+        self.tris = tris[self.cols]
+        p = rest[self.tris]
+        er = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)  # (K, 3, 2)
+        self.g_rest = np.einsum("kia,kib->kab", er, er)
+        g_inv, ok = inverse_2x2(self.g_rest)
+        self.proj = np.einsum("kia,kab->kib", er, g_inv)  # (K, 3, 2)
+        self.proj[~ok] = 0.0
+
+    def tensors(self, points: np.ndarray) -> np.ndarray:
+        """``(Q, 3, 3)`` interpolated Green–Lagrange tensors (rest 3D coordinates) for
+        deformed ``points (V, 3)``."""
+        q = np.asarray(points, np.float64)[self.tris]
+        ed = np.stack([q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]], axis=2)
+        dg = np.einsum("kia,kib->kab", ed, ed) - self.g_rest
+        e3 = 0.5 * np.einsum("kia,kab,kjb->kij", self.proj, dg, self.proj)
+        return np.asarray(self.matrix @ e3.reshape(-1, 9)).reshape(-1, 3, 3)
+
+
+def wrinkling_across(tensor3: np.ndarray, tangent3: np.ndarray, across3: np.ndarray,
+                     poisson: float) -> tuple[np.ndarray, np.ndarray]:
+    """Wrinkling strain across a curve from 3D Green–Lagrange tensors.
+
+    The tensor is restricted to the rest tangent plane spanned by the curve's unit
+    tangent ``t`` and across direction ``n`` (orthonormal), its principal values become
+    engineering strains ``sqrt(1 + 2E) − 1``, and the wrinkling strain across the
+    curve is ``drive·(n·e2)²`` (:func:`..tension_field.wrinkle_drive`,
+    :func:`..tension_field.across_drive`).
+
+    Args:
+        tensor3: ``(M, 3, 3)``; tangent3, across3: ``(M, 3)`` unit vectors.
+        poisson: ν.
+
+    Returns:
+        ``(across (M,), drive (M,))``, both ≥ 0.
+    """
+    from usdskin_wrinkles.core.mechanics.tension_field import wrinkle_drive
+
+    ett = np.einsum("mi,mij,mj->m", tangent3, tensor3, tangent3)
+    enn = np.einsum("mi,mij,mj->m", across3, tensor3, across3)
+    etn = np.einsum("mi,mij,mj->m", tangent3, tensor3, across3)
+    half = 0.5 * (ett - enn)
+    rad = np.hypot(half, etn)
+    mean = 0.5 * (ett + enn)
+    e1 = np.sqrt(np.maximum(1.0 + 2.0 * (mean + rad), 0.0)) - 1.0
+    e2 = np.sqrt(np.maximum(1.0 + 2.0 * (mean - rad), 0.0)) - 1.0
+    drive = wrinkle_drive(e1, e2, poisson)
+    # the major axis makes the angle φ with t, cos 2φ = half/rad; the minor one the same
+    # angle with n: (n·e2)² = cos²φ = ½(1 + half/rad) (isotropic: any direction, 1)
+    cos2 = np.where(rad > 1e-15, 0.5 * (1.0 + half / np.where(rad > 1e-15, rad, 1.0)), 1.0)
+    return drive * np.clip(cos2, 0.0, 1.0), drive
+
+
 class CurveProbe:
     """Precomputed per-sample data of one wrinkle polyline on one mesh.
 
@@ -229,11 +341,17 @@ class CurveProbe:
         jacobians: optional precomputed rest ``(J (F, 3, 2), ok (F,))`` of every
             triangle (:func:`uv_jacobians`, or the mesh's texture-space Jacobians),
             so that the probes of one mesh share one computation.
+        poisson: the skin's Poisson ratio ν for :meth:`wrinkle_stretch` (None: that
+            method is unavailable; :meth:`stretch` does not need it).
     """
 
     def __init__(self, uv_polyline: np.ndarray, rest_points: np.ndarray, tris: np.ndarray,
                  tri_uv: np.ndarray, faces: np.ndarray | None = None,
-                 jacobians: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 jacobians: tuple[np.ndarray, np.ndarray] | None = None,
+                 poisson: float | None = None) -> None:
+        self.poisson = poisson
+        self._rest = rest_points
+        self._interp: TensorInterpolator | None = None
         self.uv = np.asarray(uv_polyline, dtype=np.float64)
         self.tris = np.asarray(tris)
         self.tri_uv = np.asarray(tri_uv, dtype=np.float64)
@@ -248,7 +366,8 @@ class CurveProbe:
         f = np.where(self.found, self.faces, 0)
         self.rest_jac = jac_all[f]
         self.rest_jac[~self.found] = 0.0
-        self.across = across_directions(self.rest_jac, polyline_tangents(self.uv))
+        self.tangent_uv = polyline_tangents(self.uv)
+        self.across = across_directions(self.rest_jac, self.tangent_uv)
         self._sub_tris = self.tris[f]
         self._sub_uv = self.tri_uv[f]
         c = self._sub_uv
@@ -289,6 +408,41 @@ class CurveProbe:
         w = w[:, cols].tocsr()
         g_rest = np.einsum("fki,fkj->fij", jac[cols], jac[cols])
         self._smooth = (w, cols, np.asarray(w @ g_rest.reshape(-1, 4)).reshape(-1, 2, 2))
+        # the wrinkle drive averages the faces' tensors with the same kernel
+        wn = w.multiply(1.0 / np.maximum(np.asarray(w.sum(axis=1)), 1e-300)).tocsr()
+        self._interp = TensorInterpolator(rest, self.tris, self.faces, np.zeros((len(self.uv),
+                                          3)), weights=(wn, cols))
+
+    def _frame3(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unit rest tangent and across directions ``(M, 3)`` of the samples."""
+        a3 = np.einsum("mij,mj->mi", self.rest_jac, self.across)
+        t3 = np.einsum("mij,mj->mi", self.rest_jac, self.tangent_uv)
+        t3 = t3 - np.einsum("mi,mi->m", t3, a3)[:, None] * a3
+        n = np.linalg.norm(t3, axis=1, keepdims=True)
+        return t3 / np.where(n > 0, n, 1.0), a3
+
+    def wrinkle_drive(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Wrinkling strain across the curve and the full drive at each sample, ``(M,)``
+        each, for deformed ``points (V, 3)`` (module doc): 0 on taut skin, the
+        contraction beyond Poisson across the curve elsewhere; continuous along the
+        curve (tensors interpolated per vertex, sampled barycentrically)."""
+        if self.poisson is None:
+            raise ValueError("CurveProbe.wrinkle_drive needs the Poisson ratio (poisson=)")
+        if self._interp is None:
+            self.positions(self._rest)  # barycentrics of the samples
+            self._interp = TensorInterpolator(self._rest, self.tris, self.faces, self.bary)
+        ten = self._interp.tensors(points)
+        t3, a3 = self._frame3()
+        across, drive = wrinkling_across(ten, t3, a3, float(self.poisson))
+        ok = self.found & (np.linalg.norm(a3, axis=1) > 0)
+        return np.where(ok, across, 0.0), np.where(ok, drive, 0.0)
+
+    def wrinkle_stretch(self, points: np.ndarray) -> np.ndarray:
+        """``λ = 1 − (wrinkling strain across the curve)``, ``(M,)``: the stretch that
+        :func:`bulge_height` turns into a height (``l = λ·l0``, the strip shortened by
+        the wrinkles only). 1 on taut skin (a stretched skin's Poisson contraction
+        raises no wrinkle)."""
+        return 1.0 - self.wrinkle_drive(points)[0]
 
     def stretch(self, points: np.ndarray) -> np.ndarray:
         """λ across the wrinkle at each sample for deformed ``points (V, 3)``, ``(M,)``."""
