@@ -178,11 +178,12 @@ def _profile_plot(name: str, w: int, h: int, height: float = 1.0,
 def figure9(path: Path) -> Path:
     """Five bulge shapes: profile across the band and a shaded wavy band."""
     row_h, w = 100, 512
-    img = np.ones((row_h * len(M.PROFILES), w, 3)) * BG
+    shapes = [p for p in M.PROFILES if p not in M.CREASE_PROFILES]  # the paper's five
+    img = np.ones((row_h * len(shapes), w, 3)) * BG
     band_shape = (row_h, 256)
     wave = M.sample_polyline(np.c_[np.linspace(6, 250, 200),
                                    50 + 10 * np.sin(np.linspace(0, 2 * np.pi, 200))])
-    for k, name in enumerate(M.PROFILES):
+    for k, name in enumerate(shapes):
         r0 = k * row_h
         img[r0:r0 + row_h, :256] = _profile_plot(name, 256, row_h)
         hgt = M.macro_height(band_shape, [M.MacroCurve(wave, 30.0, depth=0.45, heights=1.0,

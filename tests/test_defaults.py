@@ -36,6 +36,7 @@ def test_schema_fallbacks_are_the_physical_defaults_at_one_centimetre():
     p = read_mesh_params(prim)
     got = {("SkinWrinklesAPI", "micro:cellSize"): p.micro.cell_size,
            ("SkinWrinklesAPI", "micro:ridgeHeight"): p.micro.ridge_height,
+           ("SkinWrinklesAPI", "skinThickness"): p.skin_thickness,
            ("SkinWrinkleCurveAPI", "bandSize"): p.curves[0].band_size,
            ("SkinWrinkleCurveAPI", "depth"): p.curves[0].depth,
            ("SkinWrinkleCurveAPI", "bulgeHeight"): p.curves[0].bulge_height,
@@ -53,7 +54,11 @@ def test_physical_sizes_in_any_unit(mpu):
     p = read_mesh_params(prim)
     c = p.curves[0]
     assert p.micro.cell_size * mpu == pytest.approx(0.5e-3)  # 0.5 mm
-    assert c.band_size * mpu == pytest.approx(3e-3)  # 3 mm
+    # half the buckling wavelength 2 pi t (r/3)^(1/3) of a 0.35 mm layer, r = 30
+    assert p.skin_thickness * mpu == pytest.approx(0.35e-3)
+    assert c.band_size * mpu == pytest.approx(np.pi * 0.35e-3 * (30 / 3) ** (1 / 3))
+    assert 2e-3 <= 2 * c.band_size * mpu <= 10e-3  # a facial spacing of a few mm
+    assert c.threshold == pytest.approx(0.25 * (3 / 30) ** (2 / 3))  # onset strain
     assert c.depth == pytest.approx(0.04 * c.band_size)
     assert c.bulge_height == pytest.approx(0.1 * c.band_size)  # static curve
     assert p.micro.ridge_height == pytest.approx(0.1 * p.micro.cell_size)
@@ -66,8 +71,40 @@ def test_authored_values_win_and_relative_defaults_follow_them():
     prim.GetAttribute("skinWrinkles:curve:brow:gain").Set(0.5)
     c = read_mesh_params(prim).curves[0]
     assert c.band_size == 5.0 and "bandSize" not in c.sources
-    assert c.depth == pytest.approx(0.2)  # 0.04 x the authored band
+    assert c.depth == 0.0  # expressive: no rest furrow unless authored (issue 21)
     assert c.bulge_height == pytest.approx(2.5)  # expressive cap: gain x bandSize
+    assert c.bulge_shape == "crease"
+    # a static curve's relative default follows the authored band
+    prim.GetAttribute("skinWrinkles:curve:brow:type").Set("static")
+    c = read_mesh_params(prim).curves[0]
+    assert c.depth == pytest.approx(0.2) and c.bulge_shape == "cosine"
+    # the authored depth of an expressive curve keeps its meaning
+    prim.GetAttribute("skinWrinkles:curve:brow:type").Set("expressive")
+    prim.GetAttribute("skinWrinkles:curve:brow:depth").Set(0.1)
+    assert read_mesh_params(prim).curves[0].depth == pytest.approx(0.1)
+
+
+def test_band_and_onset_follow_the_authored_skin_layer():
+    _, prim = bare(0.001, kind="expressive")
+    prim.GetAttribute("skinWrinkles:skinThickness").Set(0.7)  # 0.7 mm: twice the default
+    prim.GetAttribute("skinWrinkles:stiffnessRatio").Set(240.0)  # 8 x: λ doubles again
+    c = read_mesh_params(prim).curves[0]
+    assert c.band_size == pytest.approx(4 * np.pi * 0.35 * (30 / 3) ** (1 / 3))
+    assert c.threshold == pytest.approx(0.25 * (3 / 240) ** (2 / 3))
+    # an authored band and threshold keep their meaning
+    prim.GetAttribute("skinWrinkles:curve:brow:bandSize").Set(3.0)
+    prim.GetAttribute("skinWrinkles:curve:brow:threshold").Set(0.02)
+    c = read_mesh_params(prim).curves[0]
+    assert c.band_size == 3.0 and c.threshold == pytest.approx(0.02)
+
+
+def test_scalar_laws_of_params_are_those_of_core():
+    from usdskin_wrinkles.core.mechanics import buckling
+    from usdskin_wrinkles.usd.params import half_wavelength, onset_strain
+
+    for t, r in ((0.035, 30.0), (0.5, 2.0), (1e-4, 900.0)):
+        assert half_wavelength(t, r) == pytest.approx(float(buckling.half_wavelength(t, r)))
+        assert onset_strain(r) == pytest.approx(float(buckling.onset_strain(r)))
 
 
 def test_inspect_shows_the_resolved_value_and_its_source():
@@ -77,7 +114,16 @@ def test_inspect_shows_the_resolved_value_and_its_source():
     assert line.split()[1] == "0.5"
     assert "default: 0.5 mm at metersPerUnit 0.001; plateaus of the skin microrelief" in line
     line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["depth"])
-    assert line.split()[1] == "0.12" and "0.04 x bandSize" in line
+    band = np.pi * 0.35 * 10 ** (1 / 3)  # mm
+    assert float(line.split()[1]) == pytest.approx(0.04 * band, rel=1e-4)
+    assert "0.04 x bandSize" in line
+    line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["skinThickness"])
+    assert line.split()[1] == "0.35" and "0.35 mm at metersPerUnit 0.001" in line
+    line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["bandSize"])
+    assert float(line.split()[1]) == pytest.approx(band, rel=1e-4)
+    assert "buckling wavelength" in line and "Cerda & Mahadevan 2003" in line
+    line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["threshold"])
+    assert "onset strain" in line
 
 
 def patch(path: Path, mpu: float) -> Path:

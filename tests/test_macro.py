@@ -29,7 +29,10 @@ CLOSED = {
 def closed_profile(name: str, v: np.ndarray, height: float, depth: float,
                    furrow_width: float = 0.5) -> np.ndarray:
     a = np.abs(v)
-    bulge = np.where(a < 1, CLOSED[name](2 * a - 1), 0.0)
+    if name == "crease":  # one buckled wavelength: -k (1 - v²)² (1 - 7 v²), k = √154/32
+        bulge = np.where(a < 1, -(154 ** 0.5 / 32) * (1 - a * a) ** 2 * (1 - 7 * a * a), 0.0)
+    else:
+        bulge = np.where(a < 1, CLOSED[name](2 * a - 1), 0.0)
     if name == "box":
         bulge = np.where((a > 0) & (a < 1), 1.0, 0.0)
     furrow = np.where(a < furrow_width, 0.5 * (1 + np.cos(np.pi * a / furrow_width)), 0.0)

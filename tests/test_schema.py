@@ -3,6 +3,7 @@ USD's own generic API (Usd.Prim.ApplyAPI / GetAttribute)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom
 
@@ -156,8 +157,10 @@ def test_author_with_usd_read_with_classes(stage):
     curves = SkinWrinkleCurveAPI.GetAll(prim)
     assert [c.GetName() for c in curves] == ["crow"]
     assert curves[0].GetTypeAttr().Get() == "static"
-    # fallback of schema.usda (issue 13: 3 mm at metersPerUnit 0.01)
-    assert curves[0].GetBandSizeAttr().Get() == pytest.approx(0.3)
+    # fallback of schema.usda (issue 21: half the buckling wavelength of the default
+    # skin layer, pi t (r/3)^(1/3) with t = 0.035 cm, r = 30, at metersPerUnit 0.01)
+    assert curves[0].GetBandSizeAttr().Get() == pytest.approx(np.pi * 0.035 * 10 ** (1 / 3),
+                                                              rel=1e-5)
     assert SkinWrinkleCurveAPI.Get(stage, "/Face", "crow").GetTypeAttr().Get() == "static"
 
 
@@ -233,6 +236,7 @@ def test_attribute_names_come_from_registry():
     curve_bases = {i.base for i in SkinWrinkleCurveAPI.GetSchemaPropertyInfos()}
     assert {"points", "uvPoints", "bandSize", "bulgeShape", "heights"} <= curve_bases
     info = SkinWrinkleCurveAPI.FindPropertyInfo("bulgeShape")
-    assert info.allowed_tokens == ("cosine", "gaussian", "parabolic", "triangle", "box")
+    assert info.allowed_tokens == ("cosine", "gaussian", "parabolic", "triangle", "box",
+                                   "crease")
     assert info.name("brow") == "skinWrinkles:curve:brow:bulgeShape"
     assert SkinWrinklesAPI.FindPropertyInfo("material").is_relationship

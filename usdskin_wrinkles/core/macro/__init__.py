@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from usdskin_wrinkles.core.macro import bands, curves, projection
 from usdskin_wrinkles.core.macro.bands import (
+    CREASE_PROFILES,
     PROFILES,
     BandCoordinates,
     BandGeometry,
@@ -15,6 +16,7 @@ from usdskin_wrinkles.core.macro.bands import (
     MacroCurve,
     band_coordinates,
     bulge_profile,
+    crease_profile,
     furrow_profile,
     macro_height,
     shape_function,

@@ -76,6 +76,7 @@ from usdskin_wrinkles.core.raster import hull_texels
 
 __all__ = [
     "PROFILES",
+    "CREASE_PROFILES",
     "MacroCurve",
     "BandCoordinates",
     "BandGeometry",

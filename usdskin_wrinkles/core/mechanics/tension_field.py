@@ -42,10 +42,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from usdskin_wrinkles.core.mechanics.strain import SLACK, TAUT, WRINKLED, tension_field_state
+from usdskin_wrinkles.core.mechanics.strain import (  # noqa: F401 (states re-exported)
+    SLACK,
+    TAUT,
+    WRINKLED,
+    tension_field_state,
+)
 
-__all__ = ["wrinkle_drive", "tension_field_class", "across_drive", "TAUT", "WRINKLED",
-           "SLACK"]
+__all__ = ["wrinkle_drive", "tension_field_class", "across_drive"]
 
 
 def wrinkle_drive(eps1: np.ndarray, eps2: np.ndarray, poisson: float) -> np.ndarray:
