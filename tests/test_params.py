@@ -105,8 +105,8 @@ class Case:
         """The value as the message must print it (``-1``, ``0``, ``60.015625``)."""
         if self.is_int:
             return str(int(self.value))
-        t = repr(float(self.value))
-        return t[:-2] if t.endswith(".0") else t
+        # the shortest text that reads back as the same float32 (a USD float)
+        return np.format_float_positional(np.float32(self.value), unique=True, trim="-")
 
     @property
     def set_name(self) -> str:
