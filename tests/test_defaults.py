@@ -54,11 +54,11 @@ def test_physical_sizes_in_any_unit(mpu):
     p = read_mesh_params(prim)
     c = p.curves[0]
     assert p.micro.cell_size * mpu == pytest.approx(0.5e-3)  # 0.5 mm
-    # half the buckling wavelength 2 pi t (r/3)^(1/3) of a 0.35 mm layer, r = 30
-    assert p.skin_thickness * mpu == pytest.approx(0.35e-3)
-    assert c.band_size * mpu == pytest.approx(np.pi * 0.35e-3 * (30 / 3) ** (1 / 3))
+    # half the buckling wavelength 2 pi t (r/3)^(1/3) of a 0.5 mm layer, r = 10
+    assert p.skin_thickness * mpu == pytest.approx(0.5e-3)
+    assert c.band_size * mpu == pytest.approx(np.pi * 0.5e-3 * (10 / 3) ** (1 / 3))
     assert 2e-3 <= 2 * c.band_size * mpu <= 10e-3  # a facial spacing of a few mm
-    assert c.threshold == pytest.approx(0.25 * (3 / 30) ** (2 / 3))  # onset strain
+    assert c.threshold == pytest.approx(0.25 * (3 / 10) ** (2 / 3))  # onset strain
     assert c.depth == pytest.approx(0.04 * c.band_size)
     assert c.bulge_height == pytest.approx(0.1 * c.band_size)  # static curve
     assert p.micro.ridge_height == pytest.approx(0.1 * p.micro.cell_size)
@@ -86,11 +86,11 @@ def test_authored_values_win_and_relative_defaults_follow_them():
 
 def test_band_and_onset_follow_the_authored_skin_layer():
     _, prim = bare(0.001, kind="expressive")
-    prim.GetAttribute("skinWrinkles:skinThickness").Set(0.7)  # 0.7 mm: twice the default
-    prim.GetAttribute("skinWrinkles:stiffnessRatio").Set(240.0)  # 8 x: λ doubles again
+    prim.GetAttribute("skinWrinkles:skinThickness").Set(1.0)  # 1 mm: twice the default
+    prim.GetAttribute("skinWrinkles:stiffnessRatio").Set(80.0)  # 8 x: λ doubles again
     c = read_mesh_params(prim).curves[0]
-    assert c.band_size == pytest.approx(4 * np.pi * 0.35 * (30 / 3) ** (1 / 3))
-    assert c.threshold == pytest.approx(0.25 * (3 / 240) ** (2 / 3))
+    assert c.band_size == pytest.approx(4 * np.pi * 0.5 * (10 / 3) ** (1 / 3))
+    assert c.threshold == pytest.approx(0.25 * (3 / 80) ** (2 / 3))
     # an authored band and threshold keep their meaning
     prim.GetAttribute("skinWrinkles:curve:brow:bandSize").Set(3.0)
     prim.GetAttribute("skinWrinkles:curve:brow:threshold").Set(0.02)
@@ -114,11 +114,11 @@ def test_inspect_shows_the_resolved_value_and_its_source():
     assert line.split()[1] == "0.5"
     assert "default: 0.5 mm at metersPerUnit 0.001; plateaus of the skin microrelief" in line
     line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["depth"])
-    band = np.pi * 0.35 * 10 ** (1 / 3)  # mm
+    band = np.pi * 0.5 * (10 / 3) ** (1 / 3)  # mm
     assert float(line.split()[1]) == pytest.approx(0.04 * band, rel=1e-4)
     assert "0.04 x bandSize" in line
     line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["skinThickness"])
-    assert line.split()[1] == "0.35" and "0.35 mm at metersPerUnit 0.001" in line
+    assert line.split()[1] == "0.5" and "0.5 mm at metersPerUnit 0.001" in line
     line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["bandSize"])
     assert float(line.split()[1]) == pytest.approx(band, rel=1e-4)
     assert "buckling wavelength" in line and "Cerda & Mahadevan 2003" in line

@@ -112,7 +112,7 @@ def test_sheet_under_compression_gives_furrows_at_the_wavelength_and_amplitude()
     uniaxial compression Δ: the baked height has its valleys on the lines, one per λ,
     and valley to crest the paper's fold rise d (the crease's 81/49·k of it), and the
     profile is as much longer than its chord as the compression it takes up."""
-    t, r = 0.035, 30.0  # cm
+    t, r = 0.05, 10.0  # cm: the default skin layer
     lam = float(buckling.wavelength(t, r))
     l0 = lam / 2
     delta = 0.06  # drive beyond the onset (threshold 0 here)

@@ -158,8 +158,8 @@ def test_author_with_usd_read_with_classes(stage):
     assert [c.GetName() for c in curves] == ["crow"]
     assert curves[0].GetTypeAttr().Get() == "static"
     # fallback of schema.usda (issue 21: half the buckling wavelength of the default
-    # skin layer, pi t (r/3)^(1/3) with t = 0.035 cm, r = 30, at metersPerUnit 0.01)
-    assert curves[0].GetBandSizeAttr().Get() == pytest.approx(np.pi * 0.035 * 10 ** (1 / 3),
+    # skin layer, pi t (r/3)^(1/3) with t = 0.05 cm, r = 10, at metersPerUnit 0.01)
+    assert curves[0].GetBandSizeAttr().Get() == pytest.approx(np.pi * 0.05 * (10 / 3) ** (1 / 3),
                                                               rel=1e-5)
     assert SkinWrinkleCurveAPI.Get(stage, "/Face", "crow").GetTypeAttr().Get() == "static"
 

@@ -195,8 +195,8 @@ PHYSICAL_DEFAULTS: dict[tuple[str, str], PhysicalDefault] = {
         of="micro:cellSize", ratio=0.1, source="microrelief lines tens of micrometres "
         "deep: 50 um at the default cell"),
     ("SkinWrinklesAPI", "skinThickness"): PhysicalDefault(
-        metres=3.5e-4, source="the stiff layer that buckles: epidermis and upper "
-        "dermis, a few tenths of a millimetre on the face"),
+        metres=5e-4, source="the stiff layer that buckles: epidermis and upper "
+        "dermis, about half a millimetre on the face"),
     ("SkinWrinkleCurveAPI", "bandSize"): PhysicalDefault(
         of="skinThickness", source=_HALF_WAVELENGTH),
     ("SkinWrinkleCurveAPI", "depth"): PhysicalDefault(
@@ -551,8 +551,8 @@ class MeshParams:
     sources: dict[str, str] = field(default_factory=dict)
     #: the buckling layer (``skinThickness`` in scene units, ``stiffnessRatio``):
     #: wavelength and onset of the wrinkles (``core.mechanics.buckling``)
-    skin_thickness: float = 0.035
-    stiffness_ratio: float = 30.0
+    skin_thickness: float = 0.05
+    stiffness_ratio: float = 10.0
 
     @staticmethod
     def limits() -> dict[str, Limit]:
