@@ -124,6 +124,8 @@ def test_inspect_shows_the_resolved_value_and_its_source():
     assert "buckling wavelength" in line and "Cerda & Mahadevan 2003" in line
     line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["threshold"])
     assert "onset strain" in line
+    line = next(ln for ln in text.splitlines() if ln.split()[:1] == ["stiffnessRatio"])
+    assert line.split()[1] == "10" and "dermis against subcutaneous fat" in line
 
 
 def patch(path: Path, mpu: float) -> Path:

@@ -179,6 +179,8 @@ _HALF_WAVELENGTH = ("half the buckling wavelength lambda = 2 pi t (r/3)^(1/3) of
                     "t = skinThickness, r = stiffnessRatio")
 _ONSET = ("onset strain 0.25 (3/r)^(2/3) of the buckling layer, r = stiffnessRatio "
           "(film on a soft substrate)")
+_STIFFNESS = ("dermis against subcutaneous fat: tens of kPa against a few kPa "
+              "(order of magnitude); sets lambda with skinThickness and the onset strain")
 _NO_REST_FURROW = "0 on an expressive curve: no trace of the line at rest"
 _CREASE = "crease on an expressive curve: one buckled wavelength, the valley deepest"
 
@@ -272,6 +274,9 @@ def resolve_defaults(schema_name: str, values: dict[str, Any], authored: frozens
     table = [(b, d) for (sc, b), d in PHYSICAL_DEFAULTS.items() if sc == schema_name]
     curve = schema_name == "SkinWrinkleCurveAPI"
     expressive = curve and str(values.get("type")) == "expressive"
+    if (schema_name == "SkinWrinklesAPI" and "stiffnessRatio" not in authored
+            and "stiffnessRatio" in values):
+        sources["stiffnessRatio"] = _STIFFNESS
     if curve:
         if skin is None:
             skin = {"skinThickness": PHYSICAL_DEFAULTS[("SkinWrinklesAPI", "skinThickness")
