@@ -219,3 +219,31 @@ def test_process_smooth_radius(tmp_path):
     assert np.all(h[2.0][inner] < 0.9 * h[0.0][inner])
     with pytest.raises(WrinkleError, match="--smooth-radius must be >= 0"):
         process_stage(src, tmp_path / "bad.usda", resolution=64, smooth_radius=-1.0)
+
+
+def test_rest_frame_equals_the_static_base_exactly(tmp_path):
+    """Issue 21: with the defaults, an expressive line leaves no trace at rest (no
+    static furrow, zero drive): frame 0 (the rest pose) bakes exactly the textures of
+    the same mesh without the curve, and the compressed frame does not."""
+    import OpenImageIO as oiio
+
+    def textures(d: Path, with_curve: bool) -> dict[str, np.ndarray]:
+        d.mkdir()
+        src = patch(d / "in.usda", 0.01)
+        if not with_curve:
+            stage = Usd.Stage.Open(str(src))
+            stage.GetPrimAtPath("/Patch").RemoveAPI("SkinWrinkleCurveAPI", "line")
+            stage.GetRootLayer().Save()
+        s = process_stage(src, d / "out.usda", resolution=64)
+        assert s.validation_errors == []
+        return {p.name: np.asarray(oiio.ImageBuf(str(p)).get_pixels(oiio.FLOAT))
+                for p in s.textures}
+
+    with_curve = textures(tmp_path / "curve", True)
+    base = textures(tmp_path / "base", False)
+    rest = [n for n in with_curve if ".0000." in n or n.endswith(".0.exr")]
+    assert rest, sorted(with_curve)
+    for name in rest:
+        assert np.array_equal(with_curve[name], base[name]), name
+    peak = [n for n in with_curve if n.startswith("height") and ".0002." in n]
+    assert peak and not np.array_equal(with_curve[peak[0]], base[peak[0]])
