@@ -215,6 +215,7 @@ def _two_curve_animated(path: Path) -> Path:
         c2.CreateBandSizeAttr(0.2)
         c2.CreateDepthAttr(0.0)
         c2.CreateBulgeHeightAttr(0.05)  # capped from frame 1 on
+        c2.CreateThresholdAttr(0.01)  # below frame 1's 10 % (the default onset is 11 %)
         c.GetDepthAttr().Set(0.0)
 
     return patch_stage(path, kind="expressive", animate=True, extra=extra)
@@ -460,6 +461,7 @@ def test_wrinkle_map_blends_inside_the_band_by_activation(tmp_path):
         c.GetBulgeHeightAttr().Set(1.0)
         c.GetBandSizeAttr().Set(0.2)
         c.GetDepthAttr().Set(0.0)
+        c.GetThresholdAttr().Set(0.01)  # frame 1 (10 %) bulges: the default onset is 11 %
         mesh.GetPrim().GetAttribute("skinWrinkles:curve:line:wrinkleMap").Set(
             Sdf.AssetPath("./sculpt.exr"))
 

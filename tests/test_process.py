@@ -274,10 +274,8 @@ def test_heights_follow_compression_across_the_wrinkles(forehead_run):
         assert np.all(np.asarray(hs.Get(8)) == 0.0)
         peak = np.asarray(hs.Get(4))
         assert peak.max() > 0.05
-        # strain across the wrinkle, exact: the deformation moves y only, so each
-        # triangle's vertical stretch is the secant (y'(y1) − y'(y0))/(y1 − y0) of its
-        # grid row; the across direction a (surface normal × curve tangent, on the
-        # forehead z = −x²/40) then stretches by |diag(1, λy, 1)·a|
+        # the deformation moves y only: each triangle's vertical stretch is the secant
+        # (y'(y1) − y'(y0))/(y1 − y0) of its grid row (on the forehead z = −x²/40)
         xy = forehead.uv_to_rest_xy(poly)
         y = xy[:, 1]
         rows = np.linspace(0.0, forehead.HEIGHT, forehead.NY)
@@ -288,18 +286,38 @@ def test_heights_follow_compression_across_the_wrinkles(forehead_run):
             return forehead.deform(np.stack([np.zeros_like(v), v, np.zeros_like(v)], 1),
                                    forehead.amount(4, 8))[:, 1]
 
-        lam_y = (moved(y1) - moved(y0)) / (y1 - y0)
+        # issue 21: the wrinkling strain across the curve, from the strain tensor
+        # interpolated over the surface. The motion is along y only, so every face's
+        # Green–Lagrange tensor is c·ŷŷᵀ, c = ½(λy² − 1) of its row; a vertex takes the
+        # area-weighted mean of its faces (the two rows around it, equal areas), a
+        # sample the linear interpolation between its row's vertices. In the rest
+        # tangent frame (t along the curve, a across) the tensor is rank one: principal
+        # strains 0 and sqrt(1 + 2 c p²) − 1, p² = t_y² + a_y², so the drive is
+        # −(ε2 + ν·0), its direction ŷ projected, and the wrinkling strain across the
+        # curve drive·a_y²/p²
+        lam_rows = (moved(rows[1:]) - moved(rows[:-1])) / np.diff(rows)
+        c_rows = 0.5 * (lam_rows ** 2 - 1.0)
+        c_vert = np.r_[c_rows[0], 0.5 * (c_rows[:-1] + c_rows[1:]), c_rows[-1]]
+        f = (y - y0) / (y1 - y0)
+        c_s = (1 - f) * c_vert[k] + f * c_vert[k + 1]
         tan = np.gradient(xy, axis=0)
         t3 = np.stack([tan[:, 0], tan[:, 1], tan[:, 0] * (-xy[:, 0] / 20.0)], 1)
+        t3 /= np.linalg.norm(t3, axis=1, keepdims=True)
         nrm = np.stack([xy[:, 0] / 20.0, np.zeros(len(xy)), np.ones(len(xy))], 1)
         a = np.cross(nrm, t3)
         a /= np.linalg.norm(a, axis=1, keepdims=True)
-        expect = np.sqrt(a[:, 0] ** 2 + a[:, 2] ** 2 + (lam_y * a[:, 1]) ** 2) - 1.0
+        p2 = t3[:, 1] ** 2 + a[:, 1] ** 2
+        eps2 = np.sqrt(1.0 + 2.0 * c_s * p2) - 1.0
+        wrinkling = np.clip(-eps2, 0.0, None) * a[:, 1] ** 2 / p2
         got = np.asarray(ss.Get(4))
-        assert np.allclose(got, expect, atol=5e-4)
-        # and the height is the l0² = l² + d² bulge, gained and capped
-        lam = 1.0 + got
-        d_ = np.minimum(0.6 * 0.35 * np.sqrt(np.clip(1 - lam**2, 0, None)), 0.12)
+        assert np.allclose(got, -wrinkling, atol=5e-4)
+        # and the height is the l_b² = l² + d² bulge beyond the onset (unauthored
+        # threshold: ¼(3/r)^⅔ of the default stiffness ratio r = 10), softened over
+        # w = 0.02, gained and capped
+        c0, w = 0.25 * (3 / 10) ** (2 / 3), 0.02
+        e = np.clip(-got - c0, 0.0, None)
+        es = np.where(e < w, e * e / (2 * w), e - w / 2)
+        d_ = np.minimum(0.6 * 0.35 * np.sqrt(es * (2 * (1 - c0) - es)), 0.12)
         assert np.allclose(peak, d_, atol=1e-5)
         mid = [float(np.asarray(hs.Get(t)).max()) for t in range(9)]
         assert mid[0] < mid[2] < mid[4] and mid[4] > mid[6] > mid[8]
@@ -355,7 +373,9 @@ def test_frames_differ_only_inside_the_bands(forehead_run):
     assert not changed[dist > band_px + 1.5].any()
     nchanged = np.abs(n4 - n0).max(axis=-1) > 0
     assert nchanged.any() and not nchanged[dist > band_px + 3.0].any()
-    assert h4.max() > h0.max() + 0.05
+    # issue 21: an expressive line is a crease (valley on the line, shoulders beside
+    # it), so the bulge shows in the relief's range, not only in its maximum
+    assert h4.max() - h4.min() > h0.max() - h0.min() + 0.05
 
 
 def test_jobs_give_byte_identical_outputs(tmp_path):
@@ -715,10 +735,12 @@ def test_errors_are_wrinkle_errors(tmp_path):
 
 def test_blend_shape_animation_drives_wrinkles(tmp_path):
     """A UsdSkel blend shape that squashes the sheet across the curve by s = 0.7 at full
-    weight: heights follow l_b² = l² + d² beyond the default buckling threshold
-    c0 = 0.01 with the default softening w = 0.02 (issue 13; docs/macro.md):
-    d = l0·sqrt((1 − c0)² − (1 − c0 − e_s)²), e_s = e − w/2 for e = c − c0 ≥ w,
-    c = 1 − λ = 0.3·weight."""
+    weight: heights follow l_b² = l² + d² beyond the default buckling threshold (the
+    onset strain c0 = ¼(3/r)^⅔ of the default stiffness ratio r = 10, issue 21) with the
+    default softening w = 0.02 (issue 13; docs/macro.md):
+    d = l0·sqrt((1 − c0)² − (1 − c0 − e_s)²), e_s = e − w/2 for e = c − c0 ≥ w, where
+    c = 0.3·weight is the drive (uniaxial compression across the curve, nothing along
+    it: the full compression, docs/look.md)."""
     from pxr import UsdSkel
 
     path = patch_stage(tmp_path / "bs.usda", kind="expressive", band=0.4)
@@ -750,10 +772,12 @@ def test_blend_shape_animation_drives_wrinkles(tmp_path):
     assert s.frames == [0.0, 1.0, 2.0]
     out = Usd.Stage.Open(str(tmp_path / "out.usda"))
     hs = out.GetPrimAtPath("/World/Patch").GetAttribute("skinWrinkles:curve:line:heights")
+    c0 = 0.25 * (3 / 10) ** (2 / 3)
     for t, w in ((0, 0.0), (1, 0.5), (2, 1.0)):
         c = 0.3 * w
-        es = max(c - 0.01 - 0.01, 0.0)  # e − w/2, e = c − 0.01 ≥ w here (or 0 at rest)
-        assert np.allclose(np.asarray(hs.Get(t)), 0.4 * np.sqrt(0.99**2 - (0.99 - es)**2),
+        es = max(c - c0 - 0.01, 0.0)  # e − w/2, e = c − c0 ≥ w here (or 0 at rest)
+        lb = 1 - c0
+        assert np.allclose(np.asarray(hs.Get(t)), 0.4 * np.sqrt(lb**2 - (lb - es)**2),
                            atol=1e-5)
 
 
