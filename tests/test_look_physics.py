@@ -147,3 +147,27 @@ def test_sheet_under_compression_gives_furrows_at_the_wavelength_and_amplitude()
     # straight fold of rise d: sqrt(1 + (d/l0)²) − 1 over each half wavelength; the
     # crease has the same ∫ slope² (small slopes): 1/(1 − Δ) − 1 ≈ Δ to 10 %
     assert arc / chord - 1 == pytest.approx(delta, rel=0.15)
+
+
+def test_vertices_split_at_a_seam_are_averaged_as_one_when_welded():
+    """A mesh whose vertices are duplicated along a seam (as UV seams split them)
+    interpolates exactly like the unsplit mesh once the duplicates are welded."""
+    pts, tris, uv = sheet(5)  # the seam column x = 0.5 is a grid column
+    c = 0.25 * np.sin(np.pi * pts[:, 0]) ** 2
+    deformed = pts.copy()
+    deformed[:, 1] = 0.5 + (pts[:, 1] - 0.5) * (1 - c)
+    ref = probe(pts, tris, uv).wrinkle_drive(deformed)[0]
+    # split: the faces right of the seam column x = 0.5 use copies of its vertices
+    seam = np.flatnonzero(np.isclose(pts[:, 0], 0.5))
+    copy = {int(v): len(pts) + k for k, v in enumerate(seam)}
+    right = pts[tris].mean(axis=1)[:, 0] > 0.5
+    tris2 = tris.copy()
+    for f in np.flatnonzero(right):
+        tris2[f] = [copy.get(int(v), int(v)) for v in tris[f]]
+    pts2 = np.vstack([pts, pts[seam]])
+    def2 = np.vstack([deformed, deformed[seam]])
+    weld = np.r_[np.arange(len(pts)), seam]
+    got = CurveProbe(line(), pts2, tris2, uv, poisson=NU, weld=weld).wrinkle_drive(def2)[0]
+    assert np.allclose(got, ref, atol=1e-12)
+    split = CurveProbe(line(), pts2, tris2, uv, poisson=NU).wrinkle_drive(def2)[0]
+    assert not np.allclose(split, ref, atol=1e-6)  # control: unwelded, the seam shows

@@ -93,7 +93,7 @@ class MeshMechanics:
             jacobians = uv_jacobians(md.uv, rest[md.tris])
         nu = float(params.poisson_ratio)
         guides = [CurveProbe(c.info.uv, rest, md.tris, md.uv, faces=c.faces,
-                             jacobians=jacobians, poisson=nu) for c in fitted]
+                             jacobians=jacobians, poisson=nu, weld=md.weld) for c in fitted]
         probes = [pr if c.info.kind == "expressive" else None
                   for pr, c in zip(guides, fitted, strict=True)]
         if smooth_radius > 0 and any(p is not None for p in probes):
@@ -102,7 +102,7 @@ class MeshMechanics:
             islands = uv_islands(md.uv, md.tris)
             probes = [None if p is None else CurveProbe(p.uv, rest, md.tris, md.uv,
                                                         faces=p.faces, jacobians=jacobians,
-                                                        poisson=nu)
+                                                        poisson=nu, weld=md.weld)
                       for p in probes]
             for p in probes:
                 if p is not None:

@@ -248,10 +248,13 @@ class TensorInterpolator:
         bary: ``(Q, 3)`` barycentric coordinates in those faces.
         weights: optional precomputed ``(W (Q, K) csr, cols (K,))`` replacing ``S``
             (a spatial smoothing kernel over faces, :meth:`CurveProbe.set_smoothing`).
+        weld: optional ``(V,)`` representative of each vertex (vertices split at UV
+            seams welded by position), so that the vertex average crosses seams.
     """
 
     def __init__(self, rest: np.ndarray, tris: np.ndarray, faces: np.ndarray,
-                 bary: np.ndarray, weights: tuple | None = None) -> None:
+                 bary: np.ndarray, weights: tuple | None = None,
+                 weld: np.ndarray | None = None) -> None:
         import scipy.sparse as sp
 
         rest = np.asarray(rest, np.float64)
@@ -262,10 +265,11 @@ class TensorInterpolator:
             p = rest[tris]
             area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
             nv = rest.shape[0]
-            inc = sp.csr_matrix((np.repeat(area, 3), (tris.ravel(),
+            vt = tris if weld is None or len(weld) != nv else np.asarray(weld)[tris]
+            inc = sp.csr_matrix((np.repeat(area, 3), (vt.ravel(),
                                  np.repeat(np.arange(len(tris)), 3))), shape=(nv, len(tris)))
             q = np.flatnonzero(found)
-            corner = tris[faces[q]]  # (Qf, 3) vertices
+            corner = vt[faces[q]]  # (Qf, 3) (welded) vertices
             bsel = sp.csr_matrix((np.asarray(bary, np.float64)[q].ravel(),
                                   (np.repeat(q, 3), corner.ravel())), shape=(len(faces), nv))
             total = np.asarray(inc.sum(axis=1)).ravel()
@@ -343,13 +347,16 @@ class CurveProbe:
             so that the probes of one mesh share one computation.
         poisson: the skin's Poisson ratio ν for :meth:`wrinkle_stretch` (None: that
             method is unavailable; :meth:`stretch` does not need it).
+        weld: optional ``(V,)`` representative vertex of each vertex (UV seams), for
+            the vertex average of :class:`TensorInterpolator`.
     """
 
     def __init__(self, uv_polyline: np.ndarray, rest_points: np.ndarray, tris: np.ndarray,
                  tri_uv: np.ndarray, faces: np.ndarray | None = None,
                  jacobians: tuple[np.ndarray, np.ndarray] | None = None,
-                 poisson: float | None = None) -> None:
+                 poisson: float | None = None, weld: np.ndarray | None = None) -> None:
         self.poisson = poisson
+        self._weld = weld
         self._rest = rest_points
         self._interp: TensorInterpolator | None = None
         self.uv = np.asarray(uv_polyline, dtype=np.float64)
@@ -430,7 +437,8 @@ class CurveProbe:
             raise ValueError("CurveProbe.wrinkle_drive needs the Poisson ratio (poisson=)")
         if self._interp is None:
             self.positions(self._rest)  # barycentrics of the samples
-            self._interp = TensorInterpolator(self._rest, self.tris, self.faces, self.bary)
+            self._interp = TensorInterpolator(self._rest, self.tris, self.faces, self.bary,
+                                              weld=self._weld)
         ten = self._interp.tensors(points)
         t3, a3 = self._frame3()
         across, drive = wrinkling_across(ten, t3, a3, float(self.poisson))
