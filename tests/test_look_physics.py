@@ -153,7 +153,7 @@ def test_vertices_split_at_a_seam_are_averaged_as_one_when_welded():
     """A mesh whose vertices are duplicated along a seam (as UV seams split them)
     interpolates exactly like the unsplit mesh once the duplicates are welded."""
     pts, tris, uv = sheet(5)  # the seam column x = 0.5 is a grid column
-    c = 0.25 * np.sin(np.pi * pts[:, 0]) ** 2
+    c = 0.3 * pts[:, 0] ** 2  # compression across the curve, growing along it
     deformed = pts.copy()
     deformed[:, 1] = 0.5 + (pts[:, 1] - 0.5) * (1 - c)
     ref = probe(pts, tris, uv).wrinkle_drive(deformed)[0]
