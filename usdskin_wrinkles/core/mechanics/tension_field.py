@@ -74,6 +74,8 @@ def tension_field_class(eps1: np.ndarray, eps2: np.ndarray, poisson: float) -> n
     The state of :func:`..strain.tension_field_state` applied to the plane-stress
     principal stresses ``∝ (ε1 + ν·ε2, ε2 + ν·ε1)``: WRINKLED exactly where
     :func:`wrinkle_drive` > 0 and ``ε1 + ν·ε2 ≥ 0``, SLACK where ``ε1 + ν·ε2 < 0``.
+    (``StrainAnalyzer``'s per-face state applies the same test to the Green–Lagrange
+    principal values ``½(λ² − 1)``; the two agree to first order in the strain.)
     """
     e1, e2 = np.broadcast_arrays(np.asarray(eps1, np.float64), np.asarray(eps2, np.float64))
     nu = float(poisson)
