@@ -78,7 +78,7 @@ def test_clips_equal_single_layer_at_every_frame(runs):
                 assert b.ValueMightBeTimeVarying(), a.GetPath()
             for t in times:
                 va, vb = _values(a, t), _values(b, t)
-                if t == int(t) or not isinstance(va, list) or va == vb:
+                if t == int(t) or not isinstance(va, (list, float)) or va == vb:
                     assert va == vb, (a.GetPath(), t)  # the baked frames: exactly
                 else:  # between frames: USD interpolates, the clip path in double
                     np.testing.assert_allclose(vb, va, rtol=1e-6, atol=1e-12,

@@ -168,11 +168,23 @@ def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
     s = process_stage(tmp_path / "brow.usda", tmp_path / "out.usda", resolution=128)
     assert s.validation_errors == []
     assert s.frames == [0.0, 1.0, 2.0]
+    # issue 21: a curve bulges where the wrinkling strain across it (the contraction
+    # beyond Poisson) passes the skin layer's onset strain, ¼(3/r)^⅔ at r = 10
+    onset = 0.25 * (3 / 10) ** (2 / 3)
+    out_stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    out = out_stage.GetPrimAtPath("/Head/Face")
+    bulged = 0
     for k in range(2):
         h = s.curve_heights[("/Head/Face", f"forehead{k}")]
-        assert h[0] == 0.0  # rest
-        assert h[2] > 0.005  # full weight: compressed forehead skin bulges
-        assert h[2] >= h[1] - 1e-6
+        w = -np.asarray(out.GetAttribute(f"skinWrinkles:curve:forehead{k}:strains").Get(2))
+        assert np.max(h[0]) == 0.0  # rest
+        assert np.all(np.asarray(h[2]) >= np.asarray(h[1]) - 1e-6)
+        if w.max() > onset + 0.005:
+            assert np.max(h[2]) > 0.005  # full weight: compressed forehead skin bulges
+            bulged += 1
+        elif w.max() <= onset:
+            assert np.max(h[2]) == 0.0  # below the onset the skin stays flat
+    assert bulged >= 1  # the lower line, just above the brows
 
 
 # ---------------------------------------------------------------------------------
