@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import math
 import os
 import subprocess
 import sys
@@ -89,7 +90,10 @@ def test_schema_plugin_alone_in_a_plain_usd_core_host(usd_core_only_python, tmp_
     assert out["scipy"] is False and out["OpenImageIO"] is False
     assert out["found"] == {name: True for name in SCHEMAS}
     # the bandSize fallback: 3 mm at metersPerUnit 0.01 (issue 13)
-    assert out["applied"] is True and abs(out["band"] - 0.3) < 1e-6
+    # the fallback: half the buckling wavelength of the default skin layer at 1 cm
+    # (issue 21: pi t (r/3)^(1/3), t = 0.05 cm, r = 10)
+    band = math.pi * 0.05 * (10 / 3) ** (1 / 3)
+    assert out["applied"] is True and abs(out["band"] - band) < 1e-6
     # stock validators load and run: the in-memory stage has no defaultPrim, upAxis
     # or metersPerUnit, which USD's own StageMetadataChecker reports
     assert len(out["validators"]) >= 10

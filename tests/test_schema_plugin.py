@@ -5,6 +5,7 @@ is in sync."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -101,7 +102,8 @@ def test_plugin_path_alone_makes_schemas_visible_without_our_package(tmp_path):
     assert result["imported"] is False
     assert result["found"] == {name: True for name in SCHEMAS}
     assert result["applied"] == ["SkinWrinkleCurveAPI:brow"]
-    assert result["band"] == pytest.approx(0.3)  # issue 13: 3 mm at metersPerUnit 0.01
+    # issue 21: half the buckling wavelength of the default skin layer at 1 cm
+    assert result["band"] == pytest.approx(math.pi * 0.05 * (10 / 3) ** (1 / 3), rel=1e-6)
 
 
 def test_without_plugin_path_the_schemas_are_unknown(tmp_path):
@@ -178,7 +180,8 @@ def test_reference_lists_every_property_with_type_fallback_and_tokens(repo_root)
             first_words = " ".join(spec.documentation.split()[:5])
             assert first_words in ref, spec.name
     assert "| `uniform token` | `\"uv\"` |  | `uv`, `planar`, `cylindrical` |" in ref
-    assert "`skinWrinkles:curve:<name>:bandSize` | `uniform float` | `0.3` | `(0, inf)`" in ref
+    assert "`skinWrinkles:curve:<name>:bandSize` | `uniform float` | `0.234646` | `(0, inf)`" \
+        in ref
 
 
 def test_replace_section_keeps_the_rest(tmp_path):
