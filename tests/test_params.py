@@ -105,8 +105,8 @@ class Case:
         """The value as the message must print it (``-1``, ``0``, ``60.015625``)."""
         if self.is_int:
             return str(int(self.value))
-        t = repr(float(self.value))
-        return t[:-2] if t.endswith(".0") else t
+        # the shortest text that reads back as the same float32 (a USD float)
+        return np.format_float_positional(np.float32(self.value), unique=True, trim="-")
 
     @property
     def set_name(self) -> str:
@@ -203,7 +203,7 @@ def test_every_numeric_property_has_limits():
                 name = template.replace("__INSTANCE_NAME__", INSTANCE[schema] or "")
                 assert name in limited, name
     # + micro:stretchBlur, micro:compressionSharpen (#16), curve softening (issue 13)
-    assert len(limited) == 28
+    assert len(limited) == 30  # + skinThickness, stiffnessRatio (issue 21)
     assert {c.name for c in OUTSIDE} == limited - {"skinWrinkles:micro:orientation"}
 
 
@@ -424,7 +424,7 @@ def test_generated_schema_carries_the_limits_of_schema_usda():
                 "SkinWrinkleCurveAPI": "skinWrinkles:curve:__INSTANCE_NAME__:",
                 "SkinMuscleAPI": "skinWrinkles:muscle:__INSTANCE_NAME__:"}
     expected = {(schema, prefixes[schema] + name): v for (schema, name), v in src.items()}
-    assert len(src) == 28
+    assert len(src) == 30
     assert gen == expected
 
 
