@@ -1,8 +1,12 @@
-"""``usdskin-wrinkles discover``: find wrinkle curves in the deformation (issue 13)."""
+"""``usdskin-wrinkles discover``: find wrinkle curves in the deformation (issue 13, 21)."""
 
 from __future__ import annotations
 
 import argparse
+
+from usdskin_wrinkles.core.errors import UsageError
+
+_NO_VALUE = object()
 
 
 def register(subparsers) -> None:
@@ -10,10 +14,12 @@ def register(subparsers) -> None:
         "discover",
         help="find wrinkle curves where the skin compresses and author them in a new layer",
         description="From the deformation of each mesh (its blend-shape targets, or the "
-        "frames of its animation), find where the skin compresses persistently, trace "
-        "wrinkle lines across the compression and author them as SkinWrinkleCurveAPI "
-        "instances (uvPoints, bandSize) in OUTPUT, a new layer that sublayers INPUT. "
-        "INPUT is never written; `process OUTPUT` bakes the curves.",
+        "frames of its animation), find where the skin would carry compressive stress "
+        "(the drive max(0, -(e2 + nu*e1)) of the principal strains e1 >= e2, nu the "
+        "mesh's skinWrinkles:poissonRatio), trace wrinkle lines across the compression "
+        "one spacing apart and author them as SkinWrinkleCurveAPI instances (uvPoints, "
+        "bandSize = spacing/2, depth 0, fullDrive) in OUTPUT, a new layer that sublayers "
+        "INPUT. INPUT is never written; `process OUTPUT` bakes the curves.",
     )
     p.add_argument("input", metavar="INPUT", help="input stage")
     p.add_argument("-o", "--output", metavar="OUTPUT", required=True,
@@ -26,10 +32,20 @@ def register(subparsers) -> None:
     p.add_argument("--targets", action="append", metavar="A[+B...]",
                    help="blend-shape target group (repeatable): the targets joined by + "
                    "at full weight form one pose; default one pose per target")
-    p.add_argument("--min-compression", type=float, default=0.05, metavar="C",
-                   help="least persistent compressive strain of a wrinkle (default 0.05)")
-    p.add_argument("--max-curves", type=int, default=8, metavar="N",
-                   help="most wrinkle lines per mesh and pose (default 8)")
+    p.add_argument("--min-drive", "--min-compression", type=float, default=0.05,
+                   metavar="C", dest="min_drive",
+                   help="least wrinkle drive (contraction beyond the Poisson contraction) "
+                   "of a line (default 0.05)")
+    p.add_argument("--spacing", type=float, default=None, metavar="S",
+                   help="distance between parallel lines, scene units (default 6 mm "
+                   "through metersPerUnit)")
+    p.add_argument("--max-curves", type=int, default=None, metavar="N",
+                   help="most wrinkle lines per mesh and pose (default: no limit); what "
+                   "it drops is reported")
+    p.add_argument("--static-depth", nargs="?", type=float, default=None,
+                   const=_NO_VALUE, metavar="D",
+                   help="give the discovered curves a static furrow of depth D, scene "
+                   "units (default: none, depth 0)")
     p.set_defaults(func=run)
 
 
@@ -38,10 +54,14 @@ def run(args: argparse.Namespace) -> int:
 
     from usdskin_wrinkles.pipeline.discover import discover_stage
 
+    if args.static_depth is _NO_VALUE:
+        raise UsageError("--static-depth: needs a depth D (scene units), e.g. "
+                           "--static-depth 0.01")
     targets = [t.split("+") for t in args.targets] if args.targets else None
     s = discover_stage(args.input, args.output, prims=args.prims, frames=args.frames,
-                       min_compression=args.min_compression, max_curves=args.max_curves,
-                       targets=targets)
+                       min_drive=args.min_drive, max_curves=args.max_curves,
+                       targets=targets, spacing=args.spacing,
+                       static_depth=args.static_depth)
     log = logging.getLogger("usdskin_wrinkles.cli.discover")
     for mesh, curves in s.curves.items():
         log.info("%s: %d curve(s): %s", mesh, len(curves),
@@ -52,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
 
         emit("discover", {
             "input": args.input, "output": str(s.output),
-            "curves": [{"mesh": mesh, "curve": n, "band_size": float(b), "pose": lbl}
-                       for mesh, cs in s.curves.items() for n, b, lbl in cs]})
+            "curves": [{"mesh": mesh, "curve": n, "band_size": float(b), "pose": lbl,
+                        "full_drive": float(s.full_drive[(mesh, n)])}
+                       for mesh, cs in s.curves.items() for n, b, lbl in cs],
+            "dropped": [{"mesh": m, "pose": p, "reason": r, "count": int(c)}
+                        for m, p, r, c in s.dropped],
+            "no_line": [{"mesh": m, "pose": p, "message": msg} for m, p, msg in s.no_line]})
     return 0

@@ -144,6 +144,12 @@ SCHEMAS: dict[str, dict] = {
     "discover": _obj({
         "input": _STR, "output": _STR,
         "curves": {"type": "array", "items": _obj({
-            "mesh": _STR, "curve": _STR, "band_size": _NUM, "pose": _STR})},
+            "mesh": _STR, "curve": _STR, "band_size": _NUM, "pose": _STR},
+            {"full_drive": _NUM})},
+    }, {
+        "dropped": {"type": "array", "items": _obj({
+            "mesh": _STR, "pose": _STR, "reason": _STR, "count": _INT})},
+        "no_line": {"type": "array", "items": _obj({
+            "mesh": _STR, "pose": _STR, "message": _STR})},
     }),
 }

@@ -1,12 +1,15 @@
-"""``usdskin-wrinkles discover``: wrinkle curves found in the deformation (issue 13).
+"""``usdskin-wrinkles discover``: wrinkle curves found in the deformation (issue 13, 21).
 
 Orchestration only: for every selected mesh, the rest pose and the poses (the frames
 of its animation, or one pose per blend-shape target or group of targets) are read
 through :mod:`usdskin_wrinkles.usd.deform` / :mod:`usdskin_wrinkles.usd.discovered`,
-the lines are found by :func:`usdskin_wrinkles.core.discovery.discover_lines` and
-authored as ``SkinWrinkleCurveAPI`` instances (``uvPoints``, ``bandSize``) in a new
-layer that sublayers INPUT (INPUT is never written). ``process`` bakes them as they
-are. Band sizes are clipped to [1 mm, 6 mm] (resolved through ``metersPerUnit``).
+the lines are found by :func:`usdskin_wrinkles.core.discovery.discover` (the
+tension-field drive with the mesh's ``skinWrinkles:poissonRatio``, lines one
+``spacing`` apart) and authored as ``SkinWrinkleCurveAPI`` instances (``uvPoints``,
+``bandSize`` = spacing / 2, ``depth`` 0 unless asked, ``fullDrive``) in a new layer that
+sublayers INPUT (INPUT is never written). ``process`` bakes them as they are. What
+is dropped, and why, and a pose with compression but no line, are logged and kept in
+:class:`DiscoverSummary`.
 """
 
 from __future__ import annotations
@@ -21,21 +24,36 @@ from usdskin_wrinkles.core.errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.discover")
 
-__all__ = ["DiscoverSummary", "discover_stage", "MIN_BAND_M", "MAX_BAND_M"]
+__all__ = ["DiscoverSummary", "discover_stage", "DEFAULT_SPACING_M", "NOISE_DRIVE"]
 
-#: clip of the discovered band size, metres (a fold narrower than 1 mm is micro
-#: relief; wider than 6 mm the compressed region holds several parallel folds)
-MIN_BAND_M = 1e-3
-MAX_BAND_M = 6e-3
+#: a drive below this is rounding noise (a stretch with exact Poisson contraction)
+NOISE_DRIVE = 1e-6
+
+#: spacing of discovered lines, metres, when none is given: 6 mm, the fallback until
+#: the buckling wavelength comes from the skin attributes (thickness, stiffness
+#: ratio); facial wrinkles are a few millimetres apart (2–10 mm)
+DEFAULT_SPACING_M = 6e-3
 
 
 @dataclass
 class DiscoverSummary:
-    """What :func:`discover_stage` wrote: ``curves`` ``{mesh: [(name, band, pose)]}``."""
+    """What :func:`discover_stage` wrote.
+
+    Attributes:
+        output: the layer written.
+        curves: ``{mesh: [(name, band, pose)]}``.
+        lines: ``{mesh: [WrinkleLine]}``.
+        full_drive: ``{(mesh, curve): reference drive}`` (``fullDrive``).
+        dropped: ``[(mesh, pose, reason, count)]`` lines traced and not kept.
+        no_line: ``[(mesh, pose, message)]`` poses with compression but no line.
+    """
 
     output: Path
     curves: dict[str, list[tuple[str, float, str]]] = field(default_factory=dict)
-    lines: dict[str, list] = field(default_factory=dict)  # mesh -> [WrinkleLine]
+    lines: dict[str, list] = field(default_factory=dict)
+    full_drive: dict[tuple[str, str], float] = field(default_factory=dict)
+    dropped: list[tuple[str, str, str, int]] = field(default_factory=list)
+    no_line: list[tuple[str, str, str]] = field(default_factory=list)
 
 
 def _poses(prim, deformer, rest, frames, targets):
@@ -68,8 +86,10 @@ def _poses(prim, deformer, rest, frames, targets):
 
 def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
                    prims: Sequence[str] | None = None, frames: str | None = None,
-                   min_compression: float = 0.05, max_curves: int = 8,
-                   targets: Sequence[Sequence[str]] | None = None) -> DiscoverSummary:
+                   min_drive: float = 0.05, max_curves: int | None = None,
+                   targets: Sequence[Sequence[str]] | None = None,
+                   spacing: float | None = None,
+                   static_depth: float | None = None) -> DiscoverSummary:
     """Discover wrinkle curves on the meshes of ``input_path`` and write ``output``.
 
     Args:
@@ -78,49 +98,50 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
         prims: mesh paths (default: every mesh with SkinWrinklesAPI).
         frames: ``A:B[:STEP]`` of the animation to use (default: blend-shape targets
             when the mesh has them, else the animated range).
-        min_compression: least persistent compressive strain of a wrinkle.
-        max_curves: most lines per mesh and pose group.
+        min_drive: least wrinkle drive (excess contraction beyond Poisson) of a line.
+        max_curves: most lines per mesh and pose group (default: no limit; what a
+            limit drops is reported).
         targets: groups of blend-shape names (``[["browInnerUp_L",
             "browInnerUp_R"]]``: one pose with both at full weight); default one group
             per target.
+        spacing: distance between parallel lines, scene units (default
+            :data:`DEFAULT_SPACING_M` through ``metersPerUnit``).
+        static_depth: static furrow depth of the discovered curves, scene units
+            (default None: 0, no furrow at rest).
     """
-    from pxr import Usd, UsdGeom
-
-    from usdskin_wrinkles.core.discovery import discover_lines
+    from usdskin_wrinkles.core.discovery import discover
     from usdskin_wrinkles.pipeline import preflight as pre
     from usdskin_wrinkles.usd.authoring import new_sublayer, open_stage, write_layer_atomic
     from usdskin_wrinkles.usd.deform import Deformer
-    from usdskin_wrinkles.usd.discovered import author_lines
+    from usdskin_wrinkles.usd.discovered import (
+        author_lines,
+        open_layer_stage,
+        select_meshes,
+        skin_poisson_ratio,
+    )
     from usdskin_wrinkles.usd.layer_stack import refuse_input_overlap
     from usdskin_wrinkles.usd.mesh_data import read_mesh
     from usdskin_wrinkles.usd.params import stage_meters_per_unit
 
     in_path = os.fspath(pre.check_input_path(input_path))
     out_path = os.fspath(pre.check_output_path(output))
-    if not 0 < float(min_compression) < 1:
-        raise WrinkleError(f"--min-compression: {min_compression} is outside (0, 1)")
-    if int(max_curves) < 1:
+    if not 0 < float(min_drive) < 1:
+        raise WrinkleError(f"--min-drive: {min_drive} is outside (0, 1)")
+    if max_curves is not None and int(max_curves) < 1:
         raise WrinkleError(f"--max-curves: {max_curves} is outside [1, inf)")
+    if spacing is not None and not float(spacing) > 0:
+        raise WrinkleError(f"--spacing: {spacing} is outside (0, inf)")
+    if static_depth is not None and not float(static_depth) >= 0:
+        raise WrinkleError(f"--static-depth: {static_depth} is outside [0, inf) "
+                           "(skinWrinkles:curve:<name>:depth)")
     stage = open_stage(in_path)
     pre.check_stage(stage, in_path)
     # OUTPUT is no file of the input (root, sublayers, references, clips, symlinks)
     refuse_input_overlap(in_path, {"OUTPUT": out_path}, stage=stage)
-    if prims:
-        meshes = []
-        for p in prims:
-            prim = stage.GetPrimAtPath(p)
-            if not prim or not prim.IsA(UsdGeom.Mesh):
-                raise WrinkleError("is not a Mesh on the stage", prim=p)
-            meshes.append(prim)
-    else:
-        meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)
-                  and p.HasAPI("SkinWrinklesAPI")]
-        if not meshes:
-            raise WrinkleError(f"{os.fspath(input_path)}: no mesh with SkinWrinklesAPI "
-                               "(name one with --prim)")
+    meshes = select_meshes(stage, prims, os.fspath(input_path))
     layer = new_sublayer(stage.GetRootLayer(), out_path)
     layer.documentation = "Wrinkle curves discovered by usdskin-wrinkles discover."
-    out_stage = Usd.Stage.Open(layer)
+    out_stage = open_layer_stage(layer)
     summary = DiscoverSummary(output=Path(out_path))
     for prim in meshes:
         path = str(prim.GetPath())
@@ -131,6 +152,8 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
             raise WrinkleError("discover needs texture coordinates", prim=path,
                                attr=f"primvars:{md.uv_primvar}")
         mpu = stage_meters_per_unit(prim)
+        gap = float(spacing) if spacing is not None else DEFAULT_SPACING_M / mpu
+        poisson = skin_poisson_ratio(prim)
         tris = md.weld[md.tris]
         oprim = out_stage.GetPrimAtPath(path)
         if not oprim.HasAPI("SkinWrinklesAPI"):
@@ -138,20 +161,32 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
         summary.curves[path], summary.lines[path] = [], []
         for label, poses in _poses(prim, deformer, rest, frames, targets):
             try:
-                lines = discover_lines(rest, tris, poses, min_compression=float(min_compression),
-                                       max_curves=int(max_curves), min_band=MIN_BAND_M / mpu,
-                                       max_band=MAX_BAND_M / mpu)
+                found = discover(rest, tris, poses, gap, poisson=poisson,
+                                 min_drive=float(min_drive),
+                                 max_curves=None if max_curves is None else int(max_curves))
             except ValueError as exc:
                 raise WrinkleError(str(exc), prim=path) from None
+            lines = found.lines
             prefix = "discovered" if label == "frames" else \
                 "".join(ch if ch.isalnum() else "_" for ch in label) + "_"
             if not (prefix[0].isalpha() or prefix[0] == "_"):
                 prefix = "t" + prefix  # an instance name must be an identifier
-            authored = author_lines(oprim, md, lines, prefix=prefix)
+            authored = author_lines(oprim, md, lines, prefix=prefix,
+                                    static_depth=float(static_depth or 0.0))
             summary.lines[path] += lines
             summary.curves[path] += [(a.name, a.band, label) for a in authored]
-            log.info("%s: %s: %d wrinkle line(s), %d curve(s)", path, label, len(lines),
-                     len(authored))
+            summary.full_drive.update({(path, a.name): a.full_drive for a in authored})
+            log.info("%s: %s: %d wrinkle line(s), %d curve(s), spacing %.4g", path, label,
+                     len(lines), len(authored), gap)
+            for reason, count in found.dropped.items():
+                summary.dropped.append((path, label, reason, count))
+                log.warning("%s: %s: dropped %d line(s): %s", path, label, count, reason)
+            if not lines and found.peak_drive > NOISE_DRIVE:
+                x, y, z = (float(v) for v in found.peak_at)
+                msg = (f"compression but no wrinkle line: largest drive {found.peak_drive:.3g} "
+                       f"at ({x:.4g}, {y:.4g}, {z:.4g}) (--min-drive {float(min_drive):.3g})")
+                summary.no_line.append((path, label, msg))
+                log.warning("%s: %s: %s", path, label, msg)
     root = stage.GetRootLayer()
     write_layer_atomic(layer, out_path, sublayer_abs=root.realPath or root.identifier)
     return summary

@@ -8,8 +8,11 @@ polylines into texture-space curves: every line is split where it crosses a UV s
 (a curve lives in one UV island and tile, without a jump in texture space),
 resampled to a few control points by arc length and authored as
 ``SkinWrinkleCurveAPI:<name>`` with ``uvPoints``,
-``bandSize`` (the half-width of the compressed region), ``type = expressive`` and
-nothing else, so every other parameter keeps its (unit-resolved) default.
+``bandSize`` (half the spacing: a band is half a wavelength wide), ``type =
+expressive``, ``depth`` (0: no static furrow, unless the user sets one) and the
+reference drive ``fullDrive`` (a custom float until the schema has it); every other
+parameter keeps its (unit-resolved) default. :func:`select_meshes` and
+:func:`open_layer_stage` keep pxr out of the pipeline.
 """
 
 from __future__ import annotations
@@ -18,13 +21,45 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Usd, UsdSkel, Vt
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
 
 __all__ = ["blend_shape_targets", "split_by_island", "control_points", "AuthoredCurve",
-           "author_lines"]
+           "author_lines", "select_meshes", "open_layer_stage", "skin_poisson_ratio"]
+
+
+def select_meshes(stage: Usd.Stage, prims: Sequence[str] | None, input_name: str
+                  ) -> list[Usd.Prim]:
+    """The meshes to analyse: ``prims`` (each must be a Mesh), else every Mesh with
+    SkinWrinklesAPI (none: one-line error naming ``input_name``)."""
+    if prims:
+        meshes = []
+        for p in prims:
+            prim = stage.GetPrimAtPath(p)
+            if not prim or not prim.IsA(UsdGeom.Mesh):
+                raise WrinkleError("is not a Mesh on the stage", prim=p)
+            meshes.append(prim)
+        return meshes
+    meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)
+              and p.HasAPI("SkinWrinklesAPI")]
+    if not meshes:
+        raise WrinkleError(f"{input_name}: no mesh with SkinWrinklesAPI (name one with --prim)")
+    return meshes
+
+
+def open_layer_stage(layer: Sdf.Layer) -> Usd.Stage:
+    """A stage on ``layer`` (its edit target), to author the discovered curves."""
+    return Usd.Stage.Open(layer)
+
+
+def skin_poisson_ratio(prim: Usd.Prim) -> float:
+    """The mesh's ``skinWrinkles:poissonRatio`` (authored or default, checked
+    against the limit table)."""
+    from usdskin_wrinkles.usd.params import read_mesh_params
+
+    return float(read_mesh_params(prim).poisson_ratio)
 
 
 def blend_shape_targets(prim: Usd.Prim, rest: np.ndarray) -> dict[str, np.ndarray]:
@@ -89,20 +124,24 @@ def control_points(points: np.ndarray, uv: np.ndarray, spacing: float,
 
 @dataclass
 class AuthoredCurve:
-    """One authored curve: instance name, ``(K, 2)`` uvPoints, band size, its line."""
+    """One authored curve: instance name, ``(K, 2)`` uvPoints, band size, its line,
+    and its reference drive (mean full-weight drive over its samples)."""
 
     name: str
     uv_points: np.ndarray
     band: float
     line: int
     rest_points: np.ndarray  # (N, 3) the run's rest samples
+    full_drive: float = 0.0
 
 
 def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered",
-                 min_samples: int = 3) -> list[AuthoredCurve]:
+                 min_samples: int = 3, static_depth: float = 0.0) -> list[AuthoredCurve]:
     """Author every line of ``lines`` (``WrinkleLine``, faces indexing ``md.tris``) on
     ``prim`` (edit target: the output layer) as ``SkinWrinkleCurveAPI:<prefix><k>``
-    (``<prefix><k>_<j>`` for the pieces of a line cut by UV seams)."""
+    (``<prefix><k>_<j>`` for the pieces of a line cut by UV seams), with ``depth =
+    static_depth`` (scene units; 0: no static furrow) and the custom float
+    ``skinWrinkles:curve:<name>:fullDrive`` (the piece's mean full-weight drive)."""
     from usdskin_wrinkles.core.texspace import face_tiles, uv_islands
 
     islands = uv_islands(md.uv, md.tris)
@@ -126,6 +165,10 @@ def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered"
             api.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(cps.astype(np.float32)))
             api.CreateBandSizeAttr(float(line.band))
             api.CreateTypeAttr("expressive")
+            api.CreateDepthAttr(float(static_depth))
+            full = float(np.mean(line.full_drive[r]))
+            prim.CreateAttribute(f"skinWrinkles:curve:{name}:fullDrive",
+                                 Sdf.ValueTypeNames.Float, custom=True).Set(full)
             out.append(AuthoredCurve(name=name, uv_points=cps, band=float(line.band), line=li,
-                                     rest_points=line.points[r]))
+                                     rest_points=line.points[r], full_drive=full))
     return out
