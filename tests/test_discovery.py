@@ -1,7 +1,8 @@
-"""Automatic wrinkle discovery (issue 13) on a synthetic bent tube: one wrinkle line,
-a ring (arc) around the tube at the bend, on its compressed (inner) side; through
-USD, ``discover`` authors it as a uvPoints curve in a layer that sublayers the input
-and ``process`` bakes it unchanged."""
+"""Automatic wrinkle discovery (issues 13, 21) on a synthetic bent tube: one wrinkle
+line, a ring (arc) around the tube at the bend, on its compressed (inner) side;
+through USD, ``discover`` authors it as a uvPoints curve in a layer that sublayers
+the input and ``process`` bakes it unchanged. Flat sheets (``test_discovery_sheets``)
+check the tension-field criterion and the spacing in closed form."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main
 from usdskin_wrinkles.core.discovery import discover_lines
+
+SPACING = 1.0  # cm: the bend zone is about 1 cm long, one ring
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
 
@@ -70,21 +73,26 @@ def check_ring(points: np.ndarray, tangents: np.ndarray) -> None:
 
 def test_bent_tube_gives_one_ring_at_the_bend():
     pts, quads, _ = tube()
-    lines = discover_lines(pts, welded(pts, quads), [bend(pts)], min_compression=0.05)
+    lines = discover_lines(pts, welded(pts, quads), [bend(pts)], SPACING, min_drive=0.05)
     assert len(lines) == 1
     line = lines[0]
     check_ring(line.points, line.tangents())
-    assert line.compression.min() > 0.05
+    assert line.drive.min() > 0.05
+    assert line.band == SPACING / 2  # a band is half a wavelength wide
     # a straight tube has nothing to discover
-    assert discover_lines(pts, welded(pts, quads), [pts * 1.0], min_compression=0.05) == []
+    assert discover_lines(pts, welded(pts, quads), [pts * 1.0], SPACING) == []
 
 
 def test_bad_arguments():
     pts, quads, _ = tube(nu=8, nz=5)
-    with pytest.raises(ValueError, match="min_compression"):
-        discover_lines(pts, tris_of(quads), [pts], min_compression=1.5)
+    with pytest.raises(ValueError, match="min_drive"):
+        discover_lines(pts, tris_of(quads), [pts], SPACING, min_drive=1.5)
     with pytest.raises(ValueError, match="max_curves"):
-        discover_lines(pts, tris_of(quads), [pts], max_curves=0)
+        discover_lines(pts, tris_of(quads), [pts], SPACING, max_curves=0)
+    with pytest.raises(ValueError, match="spacing"):
+        discover_lines(pts, tris_of(quads), [pts], 0.0)
+    with pytest.raises(ValueError, match="poisson"):
+        discover_lines(pts, tris_of(quads), [pts], SPACING, poisson=0.5)
 
 
 def tube_stage(path) -> None:
@@ -114,7 +122,8 @@ def test_discover_cli_authors_a_curve_that_process_bakes(tmp_path):
     tube_stage(src)
     before = src.read_bytes()
     out = tmp_path / "tube_discovered.usda"
-    assert main(["-q", "discover", str(src), "-o", str(out), "--min-compression", "0.05"]) == 0
+    assert main(["-q", "discover", str(src), "-o", str(out), "--min-drive", "0.05",
+                 "--spacing", str(SPACING)]) == 0
     assert src.read_bytes() == before  # INPUT is never written
     layer = Sdf.Layer.FindOrOpen(str(out))
     assert list(layer.subLayerPaths) == ["./tube.usda"]
@@ -126,8 +135,10 @@ def test_discover_cli_authors_a_curve_that_process_bakes(tmp_path):
     uvp = np.asarray(c.GetUvPointsAttr().Get(), np.float64)
     assert 4 <= len(uvp) <= 12
     assert c.GetTypeAttr().Get() == "expressive"
-    band = c.GetBandSizeAttr().Get()
-    assert 0.1 <= band <= 0.6  # clipped to [1 mm, 6 mm] in cm
+    assert c.GetBandSizeAttr().Get() == pytest.approx(SPACING / 2)
+    assert c.GetDepthAttr().Get() == 0.0  # no static furrow unless asked
+    full = prim.GetAttribute("skinWrinkles:curve:discovered0:fullDrive").Get()
+    assert 0.05 < full < 1.0  # the drive under the curve at the full bend
     # the control points lie on the inner side of the bend, at its axial middle
     ang = (uvp[:, 0] - 0.01) / 0.98 * 2 * np.pi - np.pi
     z = (uvp[:, 1] - 0.01) / 0.98 * 8.0 - 4.0
@@ -147,21 +158,78 @@ def test_discover_json(tmp_path, capsys):
 
     src = tmp_path / "tube.usda"
     tube_stage(src)
-    rc = main(["--json", "-q", "discover", str(src), "-o", str(tmp_path / "d.usda")])
+    rc = main(["--json", "-q", "discover", str(src), "-o", str(tmp_path / "d.usda"),
+               "--spacing", str(SPACING)])
     doc = json.loads(capsys.readouterr().out)
     check(doc, BASE_SCHEMA)
     check(doc, SCHEMAS["discover"])
     assert rc == 0 and doc["ok"] and doc["command"] == "discover"
     assert [c["curve"] for c in doc["curves"]] == ["discovered0"]
     assert doc["curves"][0]["mesh"] == "/Tube" and doc["curves"][0]["pose"] == "frames"
+    assert doc["curves"][0]["full_drive"] > 0.05
+    assert doc["no_line"] == []
+    assert all(d["count"] > 0 and d["reason"] for d in doc["dropped"])
+
+
+def test_a_limit_reports_what_it_drops(tmp_path, capsys):
+    import json
+
+    src = tmp_path / "tube.usda"
+    tube_stage(src)
+    rc = main(["--json", "-q", "discover", str(src), "-o", str(tmp_path / "d.usda"),
+               "--spacing", "0.3", "--max-curves", "1"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and len(doc["curves"]) >= 1
+    limit = [d for d in doc["dropped"] if "limit of 1" in d["reason"]]
+    assert len(limit) == 1 and limit[0]["count"] >= 1  # several rings at 3 mm, one kept
+
+
+def test_compression_but_no_line_says_so(tmp_path, caplog):
+    """Every line needs a drive of 0.99: none; one warning names the largest drive and
+    where it is (on the inner side of the bend, x > 0, at z = 0)."""
+    import logging
+    import re
+
+    from usdskin_wrinkles.pipeline.discover import discover_stage
+
+    src = tmp_path / "tube.usda"
+    tube_stage(src)
+    with caplog.at_level(logging.WARNING, logger="usdskin_wrinkles.pipeline.discover"):
+        s = discover_stage(src, tmp_path / "d.usda", min_drive=0.99, spacing=SPACING)
+    assert s.lines["/Tube"] == []
+    (mesh, pose, msg), = s.no_line
+    assert mesh == "/Tube" and pose == "frames"
+    m = re.search(r"largest drive ([0-9.e-]+) at \(([-0-9.e]+), ([-0-9.e]+), ([-0-9.e]+)\)",
+                  msg)
+    assert m, msg
+    drive, x, _y, z = (float(g) for g in m.groups())
+    assert 0.05 < drive < 0.99 and x > 0.5 and abs(z) < 0.5
+    assert sum("no wrinkle line" in r.getMessage() for r in caplog.records) == 1
+
+
+def test_static_depth_needs_a_value(tmp_path, capsys):
+    src = tmp_path / "tube.usda"
+    tube_stage(src)
+    out = tmp_path / "d.usda"
+    assert main(["discover", str(src), "-o", str(out), "--static-depth"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--static-depth" in err[0] and not out.exists()
+    assert main(["discover", str(src), "-o", str(out), "--static-depth", "-1"]) != 0
+    assert "--static-depth" in capsys.readouterr().err and not out.exists()
+    assert main(["-q", "discover", str(src), "-o", str(out), "--spacing", str(SPACING),
+                 "--static-depth", "0.01"]) == 0
+    stage = Usd.Stage.Open(str(out))
+    prim = stage.GetPrimAtPath("/Tube")
+    assert [c.GetDepthAttr().Get() for c in SkinWrinkleCurveAPI.GetAll(prim)] == \
+        [pytest.approx(0.01)]
 
 
 def test_discover_cli_errors(tmp_path, capsys):
     src = tmp_path / "tube.usda"
     tube_stage(src)
     assert main(["discover", str(src), "-o", str(tmp_path / "o.usda"),
-                 "--min-compression", "2"]) != 0
-    assert "--min-compression: 2.0 is outside (0, 1)" in capsys.readouterr().err
+                 "--min-drive", "2"]) != 0
+    assert "--min-drive: 2.0 is outside (0, 1)" in capsys.readouterr().err
     assert main(["discover", str(src), "-o", str(tmp_path / "o.usda"), "--prim", "/Nope"]) != 0
     assert "/Nope" in capsys.readouterr().err
     assert main(["discover", str(src), "-o", str(src)]) != 0
@@ -190,7 +258,7 @@ def test_a_line_across_a_uv_seam_is_one_line_and_two_curves(tmp_path):
         Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
     SkinWrinklesAPI.Apply(mesh.GetPrim())
     stage.GetRootLayer().Save()
-    s = discover_stage(tmp_path / "seam.usda", tmp_path / "out.usda")
+    s = discover_stage(tmp_path / "seam.usda", tmp_path / "out.usda", spacing=SPACING)
     assert len(s.lines["/Tube"]) == 1
     check_ring(s.lines["/Tube"][0].points, s.lines["/Tube"][0].tangents())
     names = sorted(n for n, _, _ in s.curves["/Tube"])

@@ -205,7 +205,7 @@ def drive_field(rest: np.ndarray, tris: np.ndarray, poses: Sequence[np.ndarray],
         pr = np.asarray(r.principal, np.float64)
         drv = _wrinkle_drive(pr[:, 0], pr[:, 1], poisson)
         per_pose.append(avg @ drv)
-        take = drv > best
+        take = drv > np.maximum(best, 1e-9)  # rounding noise has no direction
         best = np.where(take, drv, best)
         dirs[take] = np.asarray(r.rest_direction, np.float64)[take]
     if smooth:
@@ -291,7 +291,9 @@ class _Surface:
         c = np.einsum("kj,kj->k", b, self.cv[corners])
         dvs = self.dv[corners]
         ref = dvs[:, 0] if ref_d is None else np.broadcast_to(ref_d, (len(f), 3))
-        d = _unit(np.einsum("kj,kji->ki", b, _align(dvs, ref[:, None, :])))
+        # weighted by the drive: a vertex without drive has no direction to give
+        wd = b * (self.cv[corners] + 1e-12)
+        d = _unit(np.einsum("kj,kji->ki", wd, _align(dvs, ref[:, None, :])))
         n = _unit(np.einsum("kj,kji->ki", b, self.nv[corners]))
         d = _unit(d - np.einsum("ki,ki->k", d, n)[:, None] * n)
         return c, d, n
