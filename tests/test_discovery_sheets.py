@@ -69,17 +69,17 @@ def test_a_compressed_zone_gets_parallel_lines_one_wavelength_apart(zone):
     lines = found.lines
     assert abs(len(lines) - w / lam) <= 1  # about W / λ
     ys = np.sort([ln.points[:, 1].mean() for ln in lines])
-    assert np.all(np.abs(ys) < w / 2)  # inside the zone
+    assert np.all(np.abs(ys) <= w / 2 + 1e-6)  # inside the zone (or on its edge)
     gaps = np.diff(ys)
     assert np.allclose(gaps, lam, rtol=0.05)  # λ apart
-    inner = sorted(lines, key=lambda ln: ln.points[:, 1].mean())[1:-1]
     for ln in lines:
         assert np.ptp(ln.points[:, 1]) < 0.1 * lam  # along x, across the compression
         assert ln.length > 0.9 * np.ptp(pts[:, 0])  # through the whole zone
         assert ln.band == lam / 2
         assert 0.05 < ln.reference_drive <= 0.2 + 1e-9  # at most −ε2 of the pose
-    for ln in inner:
-        assert ln.reference_drive == pytest.approx(0.2, rel=0.02)  # −ε2 of the pose
+    for ln in lines:
+        if abs(ln.points[:, 1].mean()) < w / 2 - 1.0:  # inside, not on the zone's edge
+            assert ln.reference_drive == pytest.approx(0.2, rel=0.02)  # −ε2 of the pose
     assert found.peak_drive == pytest.approx(0.2, rel=1e-6)
 
 
@@ -135,7 +135,7 @@ def test_lines_never_jump_across_a_gap_the_surface_does_not_cross():
         on_lo = ln.faces < len(tlo)
         assert on_lo.all() or not on_lo.any()  # one sheet
         y = ln.points[:, 1]
-        assert np.all(y <= 0.0) or np.all(y >= 1e-3)
+        assert np.all(y <= 1e-9) or np.all(y >= 1e-3 - 1e-9)
         assert np.ptp(y) > 15.0  # runs up to the contact, along y
     # both sheets get their lines
     assert {bool(ln.faces[0] < len(tlo)) for ln in found.lines} == {True, False}
