@@ -13,12 +13,11 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main
 from usdskin_wrinkles.core.discovery import discover_lines
-
-SPACING = 1.0  # cm: the bend zone is about 1 cm long, one ring
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
 
 RADIUS = 1.0  # cm
+SPACING = 1.0  # cm: the bend zone is about 1 cm long, one ring
 
 
 def tube(nu: int = 48, nz: int = 81, length: float = 8.0):

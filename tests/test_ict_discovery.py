@@ -1,8 +1,11 @@
-"""Real face, defaults only (issue 13): the ICT FaceKit neutral face with the
+"""Real face, defaults only (issues 13, 21): the ICT FaceKit neutral face with the
 browInnerUp_L/R blend shapes ($SKIN_WRINKLES_TEST_ASSETS, centimetres).
 
 - ``discover`` finds forehead lines within 5 mm of where the compression is largest,
-  oriented across it within 15°;
+  oriented across it within 15°; browInnerUp_L+R gives several parallel forehead
+  lines 2–10 mm apart;
+- browDown_L lines lie on skin compressed in stress (ε2 + ν·ε1 < 0), not only in
+  strain; noseSneer_L mirrored in x gives the mirrored lines;
 - browInnerUp_L+R with the discovered curves and every default gives horizontal
   forehead bulges;
 - a curve on a region that does not deform (the chin: strain noise below 0.1 %)
@@ -85,11 +88,15 @@ def test_brow_raise_gives_horizontal_forehead_bulges_with_defaults(face, tmp_pat
     prim = stage.GetPrimAtPath("/Head/Face")
     names = [c.GetName() for c in SkinWrinkleCurveAPI.GetAll(prim)]
     assert names and all(n.startswith("browInnerUp_L_browInnerUp_R_") for n in names)
-    # discover authors only the control points, the band and the type: defaults rest
+    # discover authors the control points, the band, the type, depth 0 (no static
+    # furrow) and the reference drive: every other parameter keeps its default
     for n in names:
         authored = {a.GetName().rsplit(":", 1)[-1] for a in prim.GetAttributes()
                     if a.GetName().startswith(f"skinWrinkles:curve:{n}:") and a.HasAuthoredValue()}
-        assert authored == {"uvPoints", "bandSize", "type"}
+        assert authored == {"uvPoints", "bandSize", "type", "depth", "fullDrive"}
+        assert prim.GetAttribute(f"skinWrinkles:curve:{n}:depth").Get() == 0.0
+        assert prim.GetAttribute(f"skinWrinkles:curve:{n}:bandSize").Get() == \
+            pytest.approx(0.3)  # half the 6 mm default spacing, in cm
     s = process_stage(disc, tmp_path / "out.usda", resolution=256)
     assert s.validation_errors == []
     assert s.frames == [0.0, 1.0, 2.0]
@@ -105,7 +112,8 @@ def test_brow_raise_gives_horizontal_forehead_bulges_with_defaults(face, tmp_pat
         assert np.all(h[2] >= h[1] - 1e-6)  # more weight, more bulge
         g = rest_guides[start[ci]:start[ci] + counts[ci]]
         chord = g[-1] - g[0]
-        assert abs(chord[0]) > 2.0 * abs(chord[1])  # horizontal (x, not y)
+        if np.linalg.norm(chord) > 3.0:  # the long lines are horizontal (x, not y); short
+            assert abs(chord[0]) > 2.0 * abs(chord[1])  # ones follow the brows' arch
         assert g[:, 1].min() > 4.0  # on the forehead, above the brows
 
 
@@ -190,3 +198,83 @@ def test_one_curve_set_per_blend_shape_target(face, tmp_path):
         side[lbl] = float(np.mean(xs))
     # the two targets act on opposite sides of the forehead (x = 0 is the midline)
     assert side["browInnerUp_L"] * side["browInnerUp_R"] < 0
+
+
+def test_brow_raise_gives_parallel_forehead_lines_2_to_10_mm_apart(face):
+    """The long horizontal forehead lines (≥ 3 cm), crossed by the vertical x = 0 on
+    the forehead, follow each other 2–10 mm apart (the default spacing is 6 mm)."""
+    _ex, _src, _disc, summary = face
+    long = [ln for ln in summary.lines["/Head/Face"] if ln.length > 3.0]
+    assert len(long) >= 4  # several parallel lines
+    ys = []
+    for ln in long:
+        chord = ln.points[-1] - ln.points[0]
+        assert abs(chord[0]) > 2.0 * abs(chord[1])  # horizontal
+        i = int(np.argmin(np.abs(ln.points[:, 0])))
+        if abs(ln.points[i, 0]) < 0.3:  # crosses the midline
+            ys.append(ln.points[i, 1])
+    gaps = np.diff(np.sort(ys))
+    assert len(gaps) >= 3
+    assert np.all((gaps > 0.2) & (gaps < 1.0))  # cm
+
+
+@pytest.fixture(scope="module")
+def single_targets(assets_dir, tmp_path_factory):
+    """``{target: (rest, welded tris, pose, poisson)}`` of browDown_L and noseSneer_L."""
+    from usdskin_wrinkles.usd.params import read_mesh_params
+
+    ex = _example()
+    out = {}
+    for name in ("browDown_L", "noseSneer_L"):
+        src = ex.build(tmp_path_factory.mktemp(name), assets_dir / "ICT_FaceKit",
+                       targets=(name,))
+        stage = Usd.Stage.Open(str(src))
+        prim = stage.GetPrimAtPath("/Head/Face")
+        rest = Deformer(prim).rest_points()
+        md = read_mesh(prim, rest_points=rest)
+        out[name] = (rest, md.weld[md.tris], blend_shape_targets(prim, rest)[name],
+                     float(read_mesh_params(prim).poisson_ratio))
+    return out
+
+
+def test_brow_lowerer_lines_lie_on_skin_compressed_in_stress(single_targets):
+    from usdskin_wrinkles.core.discovery import discover
+    from usdskin_wrinkles.pipeline.discover import DEFAULT_SPACING_M
+
+    rest, tris, pose, nu = single_targets["browDown_L"]
+    found = discover(rest, tris, [pose], DEFAULT_SPACING_M / 0.01, poisson=nu)
+    assert len(found.lines) >= 3
+    pr = np.asarray(StrainAnalyzer(rest, tris).analyze(pose).principal, np.float64)
+    in_stress = pr[:, 1] + nu * pr[:, 0] < 0  # plane-stress minor stress < 0
+    strain_only = (pr[:, 1] < 0) & ~in_stress  # contracts, but only by Poisson
+    assert strain_only.sum() > 100  # the target has such skin...
+    faces = np.concatenate([ln.faces for ln in found.lines])
+    assert in_stress[faces].mean() > 0.95  # ...and the lines are on compressed skin
+    assert strain_only[faces].mean() < 0.02
+    for ln in found.lines:
+        assert ln.points[:, 0].mean() > 0  # the left brow (+x)
+
+
+def test_mirrored_nose_sneer_gives_mirrored_lines(single_targets):
+    """The same target mirrored in x (triangles as they are): the lines, mirrored
+    back, are the lines of the original (measured: 23 of 25 identical to 1e-6 cm)."""
+    from scipy.spatial import cKDTree
+
+    from usdskin_wrinkles.core.discovery import discover
+
+    rest, tris, pose, nu = single_targets["noseSneer_L"]
+    flip = np.array([-1.0, 1.0, 1.0])
+    a = discover(rest, tris, [pose], 0.6, poisson=nu).lines
+    b = discover(rest * flip, tris, [pose * flip], 0.6, poisson=nu).lines
+    assert len(a) >= 5 and len(a) == len(b)
+
+    def dense(p: np.ndarray, k: int = 20) -> np.ndarray:
+        s = np.linspace(0, 1, k, endpoint=False)[None, :, None]
+        return np.concatenate([(p[:-1, None] * (1 - s) + p[1:, None] * s).reshape(-1, 3),
+                               p[-1:]])
+
+    trees = [cKDTree(dense(ln.points * flip)) for ln in b]
+    dev = np.array([min(t.query(ln.points)[0].max() for t in trees) for ln in a])
+    length = np.array([ln.length for ln in a])
+    assert np.mean(dev < 0.01) >= 0.9  # lines within 0.1 mm of a mirrored one
+    assert length[dev < 0.01].sum() >= 0.9 * length.sum()

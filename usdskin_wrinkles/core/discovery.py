@@ -375,14 +375,27 @@ def _vertex_fields(rest, tris, c, d):
     tensor = (avg @ ((c[:, None, None] * d[:, :, None] * d[:, None, :]).reshape(-1, 9))
               ).reshape(nv, 3, 3)
     proj = np.eye(3)[None] - normal[:, :, None] * normal[:, None, :]
-    _, vec = np.linalg.eigh(proj @ tensor @ proj)
-    return np.asarray(cv), vec[:, :, 2]
+    return np.asarray(cv), _principal_vector(proj @ tensor @ proj)
+
+
+def _principal_vector(t: np.ndarray, iterations: int = 40) -> np.ndarray:
+    """Unit eigenvector of the largest eigenvalue of symmetric ``t (V,3,3)`` by power
+    iteration from the column of the largest diagonal entry: only products and sums,
+    so a mirrored tensor gives the mirrored vector to the last bit (a LAPACK
+    eigensolver does not), and discovery stays mirror-symmetric."""
+    j = np.argmax(np.einsum("vii->vi", t), axis=1)
+    v = _unit(t[np.arange(len(t)), :, j])
+    for _ in range(iterations):
+        v = _unit(np.einsum("vij,vj->vi", t, v))
+    return v
 
 
 def _key(drive: float, p: np.ndarray) -> tuple:
     """Seed order: larger drive first (quantised, so float summation noise does not
-    decide), then position (ties only: exact symmetric or uniform fields)."""
-    return (-np.floor(float(drive) * 1e9), *np.round(p, 9).tolist())
+    decide), then position (ties only: exact symmetric or uniform fields), ``|x|``
+    before ``x`` so that a mirror image in x is ordered alike."""
+    x, y, z = np.round(p, 9).tolist()
+    return (-np.floor(float(drive) * 1e9), y, z, abs(x), x)
 
 
 class _Tracer:
@@ -551,7 +564,7 @@ def discover(rest: np.ndarray, tris: np.ndarray, poses: Sequence[np.ndarray],
             cq = surf.sample(fq, bq)[0]
             for i in np.flatnonzero(ok & (cq >= min_drive)):
                 heapq.heappush(heap, (_key(cq[i], q[i]), next(counter), q[i], int(fq[i])))
-    lines.sort(key=lambda ln: (-float(np.mean(ln.drive)), *np.round(ln.points.mean(0), 9)))
+    lines.sort(key=lambda ln: _key(np.mean(ln.drive), ln.points.mean(0)))
     if short:
         out.dropped[f"shorter than {need:.4g} (2 spacings)" if min_length is None
                     else f"shorter than {need:.4g}"] = short
