@@ -1,7 +1,8 @@
 """``usdskin-wrinkles render``: PNG previews of a stage with real Storm, headless.
 
     usdskin-wrinkles render STAGE -o OUTDIR [--frames FRAMES | --time T ...]
-        [--camera PATH] [--size WxH] [--light-dir x,y,z|auto|camera|none]
+        [--camera PATH] [--frame-all] [--size WxH]
+        [--light-dir x,y,z|auto|grazing|camera|none] [--faceted]
         [--view-dir x,y,z] [--purpose render|proxy|guide ...] [--complexity C]
         [--linear] [--prefix NAME] [--timeout S] [--render-python PY]
     usdskin-wrinkles render --setup
@@ -20,6 +21,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from usdskin_wrinkles.core.errors import UsageError
+
+#: The --light-dir words (the rest is x,y,z); the same as render.storm.LIGHT_MODES.
+LIGHT_MODES = ("auto", "grazing", "camera", "none")
 
 
 def parse_frames(text: str) -> list[float]:
@@ -75,20 +79,31 @@ def render(
     show_progress: bool = False,
     render_python: str | None = None,
     view: str | None = None,
+    frame_all: bool = False,
+    faceted: bool = False,
 ) -> list[Path]:
     """Python form of ``usdskin-wrinkles render`` (same parameters); returns the
     PNG paths. ``frames`` is ``A:B[:STEP]``; ``time`` a list of time codes;
-    neither: the stage's start time (or the default time)."""
+    neither: the stage's start time (or the default time). Every argument is checked
+    before the render worker starts."""
     from usdskin_wrinkles.render import render_stage
 
     if frames is not None and time:
         raise UsageError("give --frames or --time, not both")
     times = parse_frames(frames) if frames is not None else (list(time) if time else None)
     width, height = parse_size(size) if isinstance(size, str) else size
-    if isinstance(light_dir, str) and light_dir not in ("auto", "camera", "none"):
+    if isinstance(light_dir, str) and light_dir not in LIGHT_MODES:
         light_dir = parse_vector(light_dir, "--light-dir")
     if isinstance(view_dir, str):
         view_dir = parse_vector(view_dir, "--view-dir")
+    if not (math.isfinite(complexity) and 1.0 <= complexity <= 2.0):
+        raise UsageError(f"--complexity {complexity:g}: must lie in [1.0, 2.0]")
+    if not (math.isfinite(timeout) and timeout > 0):
+        raise UsageError(f"--timeout {timeout:g}: must be a positive number of seconds")
+    out = Path(output)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"-o {out}: exists and is not a folder (-o names the folder the "
+                         "images go into)")
 
     progress = None
     if show_progress:
@@ -106,6 +121,7 @@ def render(
         purposes=tuple(purpose) if purpose else ("render",), complexity=complexity,
         color_correction="disabled" if linear else "sRGB", prefix=prefix, timeout=timeout,
         progress=progress, python=render_python, view=view,
+        frame="all" if frame_all else "wrinkles", smooth=not faceted,
     )
 
 
@@ -113,7 +129,11 @@ def _run(args: argparse.Namespace) -> int:
     if args.setup:
         from usdskin_wrinkles.render.storm import render_available, setup_render_venv
 
-        python = setup_render_venv(args.render_python_venv, quiet=args.quiet)
+        def say(line: str) -> None:
+            print(line, file=sys.stderr, flush=True)
+
+        python = setup_render_venv(args.render_python_venv, quiet=args.quiet,
+                                   progress=None if args.quiet else say)
         ok, why = render_available(python)
         if args.json:
             from usdskin_wrinkles.cli.output import emit
@@ -132,7 +152,7 @@ def _run(args: argparse.Namespace) -> int:
                    view_dir=args.view_dir, purpose=args.purpose, complexity=args.complexity,
                    linear=args.linear, prefix=args.prefix, timeout=args.timeout,
                    show_progress=not args.quiet, render_python=args.render_python,
-                   view=args.view)
+                   view=args.view, frame_all=args.frame_all, faceted=args.faceted)
     if args.json:
         from usdskin_wrinkles.cli.output import emit
 
@@ -173,13 +193,20 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
                       help="a time code to render (repeatable)")
     parser.add_argument("--camera", metavar="PATH",
                         help="UsdGeom.Camera prim to render through (default: a camera "
-                        "framing the whole stage)")
+                        "framing the wrinkled skin of the processed meshes, or the whole "
+                        "stage when nothing wrinkles)")
+    parser.add_argument("--frame-all", action="store_true",
+                        help="frame the whole stage instead of the wrinkled skin")
     parser.add_argument("--size", default="512x512", metavar="WxH",
                         help="image size in pixels (default 512x512)")
     parser.add_argument("--light-dir", default="auto", metavar="x,y,z",
-                        help="world direction towards a distant light; 'auto' (default: "
-                        "grazing from the upper left, shows bumps), 'camera' (head light) "
-                        "or 'none' (the stage's own lights)")
+                        help="world direction towards one distant light; 'auto' (default: "
+                        "a key from the upper left, a fill, a rim and a dim dome), "
+                        "'grazing' (one harsh light from the upper left, shows every "
+                        "bump), 'camera' (head light) or 'none' (the stage's own lights)")
+    parser.add_argument("--faceted", action="store_true",
+                        help="draw the processed meshes as authored (default: smooth "
+                        "normals, catmullClark in the render's session layer)")
     parser.add_argument("--view-dir", metavar="x,y,z",
                         help="direction from the scene towards the framing camera "
                         "(default +Z, or -Y for Z-up stages)")

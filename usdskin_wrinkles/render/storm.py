@@ -43,7 +43,10 @@ log = logging.getLogger("usdskin_wrinkles.render")
 PYTHON_ENV = "USDSKIN_WRINKLES_RENDER_PYTHON"
 WORKER = Path(__file__).resolve().with_name("storm_worker.py")
 PURPOSES = ("render", "proxy", "guide")
-LIGHT_MODES = ("auto", "camera", "none")
+LIGHT_MODES = ("auto", "grazing", "camera", "none")
+FRAMINGS = ("wrinkles", "all")
+COMPLEXITY = (1.0, 2.0)
+MAX_SIZE = 16384
 #: What the render venv holds (the same pins as the Makefile's render-env).
 RENDER_REQUIREMENTS = ("bpy==5.0.1", "numpy<2", "PyOpenGL>=3.1.7,<4")
 _SETUP_HINT = f"run `usdskin-wrinkles render --setup`, or set {PYTHON_ENV} or --render-python"
@@ -68,12 +71,22 @@ def render_python(python: str | os.PathLike | None = None) -> Path:
     return managed_venv() / "bin" / "python"
 
 
+#: pip output lines worth relaying as setup progress (the rest is noise).
+_PIP_NEWS = ("Collecting", "Downloading", "Installing", "Successfully", "Requirement already")
+#: Seconds of silence from pip after which setup says it is still working.
+HEARTBEAT_S = 15.0
+
+
 def setup_render_venv(path: str | os.PathLike | None = None, base_python: str | None = None,
-                      quiet: bool = False, requirements: Sequence[str] | None = None) -> Path:
+                      quiet: bool = False, requirements: Sequence[str] | None = None,
+                      progress: Callable[[str], None] | None = None) -> Path:
     """Create (or complete) the render venv at ``path`` (default :func:`managed_venv`)
     with ``requirements`` (default :data:`RENDER_REQUIREMENTS`); returns its Python.
     Needs the package index (or a pip configuration that reaches one). ``base_python``:
     the interpreter to base it on (default this one; bpy 5.0 needs Python 3.11).
+    ``progress``: called with one line per step (``render venv 2/3: ...``), with pip's
+    ``Collecting``/``Downloading``/``Installing`` lines as they come, and every
+    :data:`HEARTBEAT_S` seconds of silence (the bpy wheel is several hundred MB).
 
     Raises:
         WrinkleError: one line when venv or pip fail (with pip's last lines).
@@ -83,23 +96,86 @@ def setup_render_venv(path: str | os.PathLike | None = None, base_python: str | 
     base = base_python or getattr(sys, "_base_executable", None) or sys.executable
     steps = []
     if not python.is_file():
-        steps.append([base, "-m", "venv", str(venv)])
+        steps.append((f"creating {venv}", [base, "-m", "venv", str(venv)]))
     wanted = RENDER_REQUIREMENTS if requirements is None else tuple(requirements)
     if wanted:
-        steps.append([str(python), "-m", "pip", "install", *(["--quiet"] if quiet else []),
-                      *wanted])
+        steps.append((f"pip install {' '.join(wanted)} (the bpy wheel is several hundred MB: "
+                      "minutes on a slow link)",
+                      [str(python), "-m", "pip", "install", "--progress-bar", "off",
+                       *(["--quiet"] if quiet else []), *wanted]))
+    total = len(steps) + 1                       # + the Storm check (render --setup)
+    say = progress or (lambda line: None)
     venv.parent.mkdir(parents=True, exist_ok=True)
-    for cmd in steps:
+    for i, (what, cmd) in enumerate(steps, 1):
         log.info("render venv: %s", " ".join(cmd))
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, env=_worker_env())
-        except OSError as exc:
-            raise WrinkleError(f"render venv {venv}: cannot run {cmd[0]}: {exc}") from None
-        if proc.returncode != 0:
+        say(f"render venv {i}/{total}: {what}")
+        returncode, output = _run_reporting(cmd, venv, say)
+        if returncode != 0:
             raise WrinkleError(f"render venv {venv}: {' '.join(cmd[1:3])} failed: "
-                               f"{_tail(proc.stderr or proc.stdout, 2)}")
+                               f"{_tail(output, 2)}")
+    say(f"render venv {total}/{total}: checking headless Storm with {python}")
     _probe.cache_clear()
     return python
+
+
+def _run_reporting(cmd: list[str], venv: Path, say: Callable[[str], None]) -> tuple[int, str]:
+    """Run ``cmd``, relaying pip's progress lines to ``say`` and a heartbeat every
+    :data:`HEARTBEAT_S` s of silence; returns (exit status, all output)."""
+    import time
+
+    try:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, env=_worker_env())
+    except OSError as exc:
+        raise WrinkleError(f"render venv {venv}: cannot run {cmd[0]}: {exc}") from None
+    lines: list[str] = []
+    start = time.monotonic()
+    mark = [start]                              # the last output or heartbeat
+    done = threading.Event()
+
+    def beat() -> None:
+        while not done.wait(1.0):
+            now = time.monotonic()
+            if now - mark[0] >= HEARTBEAT_S:
+                say(f"render venv: {' '.join(cmd[1:4])} still running ({now - start:.0f} s)")
+                mark[0] = now
+
+    ticker = threading.Thread(target=beat, daemon=True)
+    ticker.start()
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            lines.append(line)
+            mark[0] = time.monotonic()
+            text = line.strip()
+            if text.startswith(_PIP_NEWS):
+                say(f"  {text}")
+        proc.wait()
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+    finally:
+        done.set()
+        ticker.join()
+    return proc.returncode, "".join(lines)
+
+
+def materialx_libraries() -> str | None:
+    """The ``libraries`` folder of the ``MaterialX`` Python package this process can
+    import (``pip install materialx``), found without importing it, or None. The
+    worker uses it when the render venv has no MaterialX package of its own."""
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("MaterialX")
+    except (ImportError, ValueError):
+        return None
+    for root in (spec.submodule_search_locations or []) if spec else []:
+        folder = Path(root) / "libraries"
+        if (folder / "stdlib" / "stdlib_defs.mtlx").is_file():
+            return str(folder)
+    return None
 
 
 def _worker_env() -> dict[str, str]:
@@ -183,6 +259,8 @@ def render_stage(
     progress: Callable[[int, int], None] | None = None,
     python: str | os.PathLike | None = None,
     view: str | None = None,
+    frame: str = "wrinkles",
+    smooth: bool = True,
 ) -> list[Path]:
     """Render ``stage_path`` with Storm at each time code; return the PNG paths.
 
@@ -197,13 +275,23 @@ def render_stage(
     camera : prim path of a ``UsdGeom.Camera`` on the stage. Its vertical
         aperture is set (in the session layer) to match ``width / height``,
         keeping the horizontal field of view. ``None``: a perspective camera
-        framing the stage's bounds (over all ``times``) from ``view_dir``.
+        framing ``frame`` (over all ``times``) from ``view_dir``.
+    frame : what that camera frames: ``"wrinkles"`` (default), the wrinkled skin of
+        the processed meshes at ``times`` (:func:`usdskin_wrinkles.render.framing.
+        wrinkle_region`; the whole stage when nothing wrinkles); ``"all"``, the
+        stage's bounds.
+    smooth : shade the processed meshes with smooth normals (``catmullClark`` in the
+        session layer, so the input's facets do not show); False draws them as
+        authored.
     view_dir : (3,) world direction from the scene's centre towards the framing
         camera; default +Z for a Y-up stage, -Y for a Z-up one.
-    light_dir : (3,) world direction *towards* a ``UsdLux.DistantLight`` added
-        in the session layer; ``"auto"``: grazing, from the camera's upper left
-        (best for bump and normal maps); ``"camera"``: only a head light at the
-        camera; ``"none"``: the stage's own lights only.
+    light_dir : (3,) world direction *towards* one ``UsdLux.DistantLight`` added
+        in the session layer; ``"auto"``: a key (upper left), a fill (lower
+        right, a third of the key), a rim (behind, above) and a dim dome, placed from
+        the camera; ``"grazing"``: one light from the camera's upper left, about 30
+        degrees above a surface facing the camera (harsh, shows every bump);
+        ``"camera"``: only a head light at the camera; ``"none"``: the stage's own
+        lights only.
     light_intensity : illuminance of that light (1: a white Lambert surface
         facing it renders at about 1 before colour correction).
     camera_light : the FrameRecorder head light; default only for ``"camera"``.
@@ -223,32 +311,8 @@ def render_stage(
         worker's stderr tail).
     """
     stage_path = Path(stage_path)
-    if not stage_path.is_file():
-        raise WrinkleError(f"stage {stage_path}: no such file")
-    if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
-        raise WrinkleError(f"image size must be positive integers, got {width}x{height}")
-    if width > 16384 or height > 16384:
-        raise WrinkleError(f"image size {width}x{height} is larger than 16384")
-    bad = [p for p in purposes if p not in (*PURPOSES, "default")]
-    if bad:
-        raise WrinkleError(f"unknown purpose {bad[0]!r}: choose from {', '.join(PURPOSES)}")
-    if color_correction not in ("sRGB", "disabled"):
-        raise WrinkleError(f"color correction {color_correction!r}: use sRGB or disabled")
-    if isinstance(light_dir, str):
-        if light_dir not in LIGHT_MODES:
-            raise WrinkleError(f"light direction {light_dir!r}: give x,y,z or one of "
-                               f"{', '.join(LIGHT_MODES)}")
-        light: list[float] | str = light_dir
-    else:
-        light = _vector(light_dir, "light direction")
-    if not (math.isfinite(light_intensity) and light_intensity >= 0):
-        raise WrinkleError(f"light intensity must be >= 0, got {light_intensity}")
-
-    python = render_python(python)
-    ok, why = render_available(python)
-    if not ok:
-        raise WrinkleError(why)
-
+    light = _check_arguments(stage_path, out_dir, width, height, purposes, color_correction,
+                             light_dir, light_intensity, complexity, timeout, frame)
     if times is None:
         times = [_default_time(stage_path)]
     times = [None if t is None else float(t) for t in times]
@@ -256,17 +320,34 @@ def render_stage(
         raise WrinkleError("no times to render")
     if any(t is not None and not math.isfinite(t) for t in times):
         raise WrinkleError(f"times must be finite: {times}")
-
     out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise WrinkleError(f"output folder {out_dir}: {exc.strerror}") from exc
     prefix = prefix or stage_path.name.split(".")[0]
     outputs = [out_dir / f"{prefix}.{frame_label(t)}.png" for t in times]
     if len(set(outputs)) != len(outputs):
         raise WrinkleError("two requested times give the same image name")
     manifest = out_dir / f"{prefix}.render.json"
+
+    python = render_python(python)
+    ok, why = render_available(python)
+    if not ok:
+        raise WrinkleError(why)
+
+    region = None
+    if camera is None and frame == "wrinkles":
+        from usdskin_wrinkles.render.framing import wrinkle_region
+
+        region = wrinkle_region(stage_path, times)
+        if region is None:
+            log.info("framing: nothing wrinkles in %s at these frames; framing the whole "
+                     "stage", stage_path)
+        else:
+            log.info("framing the wrinkled skin of %s (%d curve(s)%s)",
+                     ", ".join(region.meshes), region.curves,
+                     ", where they wrinkle at any frame" if region.whole_animation else "")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise WrinkleError(f"output folder {out_dir}: {exc.strerror}") from exc
 
     from usdskin_wrinkles import plugin_path
 
@@ -286,6 +367,9 @@ def render_stage(
         "color_correction": color_correction,
         "plugin_path": plugin_path(),
         "variants": {"skinWrinklesView": view} if view else {},
+        "mtlx_libraries": materialx_libraries(),
+        "frame_box": None if region is None else [region.lo.tolist(), region.hi.tolist()],
+        "smooth": bool(smooth),
     }
     if camera_light is not None:
         job["camera_light"] = bool(camera_light)
@@ -317,6 +401,49 @@ def render_stage(
     for line in stdout.splitlines():
         log.debug("%s", line)
     return outputs
+
+
+def _check_arguments(stage_path: Path, out_dir: str | os.PathLike, width: int, height: int,
+                     purposes: Sequence[str], color_correction: str,
+                     light_dir: Sequence[float] | str, light_intensity: float,
+                     complexity: float, timeout: float, frame: str) -> list[float] | str:
+    """Every argument check that needs no worker, in one place (before the worker
+    starts); returns the light (a mode or a unit-less (3,) direction).
+
+    Raises:
+        WrinkleError: one line naming the argument and what is wrong.
+    """
+    if not stage_path.is_file():
+        what = "is a folder" if stage_path.is_dir() else "no such file"
+        raise WrinkleError(f"stage {stage_path}: {what}")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise WrinkleError(f"output folder {out}: exists and is not a folder (-o names the "
+                           "folder the images go into)")
+    if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
+        raise WrinkleError(f"image size must be positive integers, got {width}x{height}")
+    if width > MAX_SIZE or height > MAX_SIZE:
+        raise WrinkleError(f"image size {width}x{height} is larger than {MAX_SIZE}")
+    bad = [p for p in purposes if p not in (*PURPOSES, "default")]
+    if bad:
+        raise WrinkleError(f"unknown purpose {bad[0]!r}: choose from {', '.join(PURPOSES)}")
+    if color_correction not in ("sRGB", "disabled"):
+        raise WrinkleError(f"color correction {color_correction!r}: use sRGB or disabled")
+    if not (isinstance(complexity, (int, float)) and COMPLEXITY[0] <= complexity <= COMPLEXITY[1]):
+        raise WrinkleError(f"complexity {complexity}: must lie in [{COMPLEXITY[0]}, "
+                           f"{COMPLEXITY[1]}]")
+    if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+        raise WrinkleError(f"timeout {timeout}: must be a positive number of seconds")
+    if frame not in FRAMINGS:
+        raise WrinkleError(f"framing {frame!r}: use {' or '.join(FRAMINGS)}")
+    if not (math.isfinite(light_intensity) and light_intensity >= 0):
+        raise WrinkleError(f"light intensity must be >= 0, got {light_intensity}")
+    if isinstance(light_dir, str):
+        if light_dir not in LIGHT_MODES:
+            raise WrinkleError(f"light direction {light_dir!r}: give x,y,z or one of "
+                               f"{', '.join(LIGHT_MODES)}")
+        return light_dir
+    return _vector(light_dir, "light direction")  # type: ignore[return-value]
 
 
 def _run_worker(python: Path, job_path: Path, tmp: Path, timeout: float, total: int,

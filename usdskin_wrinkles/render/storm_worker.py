@@ -61,7 +61,9 @@ P = SimpleNamespace()
 
 CAMERA_PATH = "/UsdSkinWrinklesPreviewCamera"
 LIGHT_PATH = "/UsdSkinWrinklesPreviewLight"
+LIGHTS_PATH = "/UsdSkinWrinklesPreviewLights"
 RENDERER = "HdStormRendererPlugin"
+LIGHT_MODES = ("auto", "grazing", "camera", "none")
 SUN_INTENSITY = 50000.0    # UsdLux.DistantLight fallbacks
 SUN_ANGLE = 0.53
 
@@ -136,7 +138,26 @@ def make_gl_context():
     return f"{version.decode()} / {renderer.decode()}"
 
 
-def import_pxr(plugin_path: str | None) -> None:
+def materialx_libraries(site: str, fallback: str | None) -> str | None:
+    """The MaterialX standard libraries folder for Storm: that of the ``MaterialX``
+    Python package this interpreter sees (the one bundled in bpy's site-packages, or
+    one pip installed in the render venv), else ``fallback`` (the usd-core venv's
+    package, from the job), else None."""
+    found = []
+    for root in (site, *sys.path):
+        found.append(os.path.join(root, "MaterialX", "libraries"))
+    spec = importlib.util.find_spec("MaterialX")
+    if spec is not None and spec.submodule_search_locations:
+        found.extend(os.path.join(r, "libraries") for r in spec.submodule_search_locations)
+    if fallback:
+        found.append(fallback)
+    for folder in found:
+        if os.path.isfile(os.path.join(folder, "stdlib", "stdlib_defs.mtlx")):
+            return folder
+    return None
+
+
+def import_pxr(plugin_path: str | None, mtlx_fallback: str | None = None) -> None:
     """Put bpy's pxr on sys.path (with our schema plugin on PXR_PLUGINPATH_NAME,
     set before the first ``import pxr``) and fill :data:`P` with its modules."""
     if plugin_path:
@@ -144,11 +165,13 @@ def import_pxr(plugin_path: str | None) -> None:
         if plugin_path not in paths:
             os.environ["PXR_PLUGINPATH_NAME"] = os.pathsep.join([plugin_path, *paths])
     site = bpy_pxr_site_packages()
-    # bpy's USD does not find its MaterialX standard library by itself: without it
-    # every MaterialX network (process --material materialx) renders the fallback
-    mtlx = os.path.join(site, "MaterialX", "libraries")
-    if os.path.isdir(mtlx) and not os.environ.get("PXR_MTLX_STDLIB_SEARCH_PATHS"):
-        os.environ["PXR_MTLX_STDLIB_SEARCH_PATHS"] = mtlx
+    # bpy's USD does not find the MaterialX standard libraries by itself: without
+    # them every MaterialX network (process --material materialx) renders grey.
+    # A search path the user set wins.
+    if not os.environ.get("PXR_MTLX_STDLIB_SEARCH_PATHS"):
+        mtlx = materialx_libraries(site, mtlx_fallback)
+        if mtlx:
+            os.environ["PXR_MTLX_STDLIB_SEARCH_PATHS"] = mtlx
     sys.path.insert(0, site)
     from pxr import Gf, Tf, Usd, UsdAppUtils, UsdGeom, UsdLux, UsdSkel
 
@@ -258,9 +281,16 @@ def select_variants(stage, selections: dict) -> None:
             raise JobError(f"no prim has the variant set {vset_name} (process the stage first)")
 
 
+def _corners(box, centre):
+    """The 8 corners of a Gf.Range3d, relative to ``centre``."""
+    lo, hi = box.GetMin(), box.GetMax()
+    return [[(lo, hi)[(i >> k) & 1][k] - centre[k] for k in range(3)] for i in range(8)]
+
+
 def define_framing_camera(stage, job, times):
-    """A perspective camera in the session layer that frames the stage's box,
-    seen from ``view_dir``, with the image's aspect ratio."""
+    """A perspective camera in the session layer that frames ``frame_box`` (the
+    wrinkled region, world ``[lo, hi]``), else the stage's box, seen from
+    ``view_dir``, with the image's aspect ratio."""
     width, height = job["width"], job["height"]
     up_axis = P.UsdGeom.GetStageUpAxis(stage)
     up = [0.0, 0.0, 1.0] if up_axis == P.UsdGeom.Tokens.z else [0.0, 1.0, 0.0]
@@ -272,10 +302,12 @@ def define_framing_camera(stage, job, times):
     right = _normalized(_cross(up, back))
     cam_up = _cross(back, right)
 
-    box = stage_bounds(stage, times, job["purposes"])
+    whole = stage_bounds(stage, times, job["purposes"])
+    region = job.get("frame_box")
+    box = (P.Gf.Range3d(P.Gf.Vec3d(*region[0]), P.Gf.Vec3d(*region[1])) if region
+           else whole)
     centre = box.GetMidpoint()
-    lo, hi = box.GetMin(), box.GetMax()
-    corners = [[(lo, hi)[(i >> k) & 1][k] - centre[k] for k in range(3)] for i in range(8)]
+    corners = _corners(box, centre)
 
     focal, h_ap = 50.0, 36.0
     v_ap = fit_aperture(width, height, h_ap)
@@ -285,10 +317,12 @@ def define_framing_camera(stage, job, times):
     for c in corners:
         x, y, z = _dot(c, right), _dot(c, cam_up), _dot(c, back)
         dist = max(dist, z + abs(x) / (tan_h * margin), z + abs(y) / (tan_v * margin))
-    size = max(hi[k] - lo[k] for k in range(3)) or 1.0
+    size = max(box.GetMax()[k] - box.GetMin()[k] for k in range(3)) or 1.0
     dist = max(dist, 1e-3 * size)
-    depths = [dist - _dot(c, back) for c in corners]
-    near = max(min(depths) * 0.5, dist * 1e-4)
+    # clip against the whole stage, so that nothing in front of a framed region
+    # (a nose before the brow) is cut by the near plane
+    depths = [dist - _dot(c, back) for c in (*corners, *_corners(whole, centre))]
+    near = max(min(depths) * 0.5, dist * 1e-3)
     far = max(depths) * 2.0 + near
 
     eye = [centre[k] + dist * back[k] for k in range(3)]
@@ -358,7 +392,38 @@ def auto_light_dir(camera, t):
                                                                           strict=True)])
 
 
-def define_distant_light(stage, toward, intensity):
+#: The default rig, per light: (weights of the camera's right, up and back axes in
+#: the direction towards the light, illuminance). The key comes from the upper left,
+#: about 45 degrees off the view axis (it models the wrinkles); the fill from the
+#: lower right at a third of the key (1:3, a portrait ratio), so no side facing the
+#: camera is left unlit; the rim from behind and above outlines the silhouette. A
+#: dome adds a little even light everywhere.
+RIG = {
+    "Key": ((-0.55, 0.55, 0.63), 0.85),
+    "Fill": ((0.7, -0.2, 0.68), 0.3),
+    "Rim": ((0.35, 0.6, -0.72), 0.45),
+}
+DOME_INTENSITY = 0.12
+
+
+def define_light_rig(stage, camera, t, intensity):
+    """Key, fill and rim UsdLux.DistantLights placed from the camera's axes, and a
+    DomeLight, under ``LIGHTS_PATH`` in the session layer; returns the key's
+    direction (world, towards the light)."""
+    right, up, back = camera_axes(camera, t)
+    P.UsdGeom.Scope.Define(stage, LIGHTS_PATH)
+    key = None
+    for name, (w, level) in RIG.items():
+        toward = _normalized([w[0] * r + w[1] * u + w[2] * b
+                              for r, u, b in zip(right, up, back, strict=True)])
+        define_distant_light(stage, toward, level * intensity, f"{LIGHTS_PATH}/{name}")
+        key = key or toward
+    dome = P.UsdLux.DomeLight.Define(stage, f"{LIGHTS_PATH}/Dome")
+    dome.CreateIntensityAttr(DOME_INTENSITY * float(intensity))
+    return key
+
+
+def define_distant_light(stage, toward, intensity, path=None):
     """A UsdLux.DistantLight (it shines down its local -Z) in the session layer,
     coming from ``toward`` (world direction towards the light)."""
     toward = _normalized(toward)
@@ -367,13 +432,38 @@ def define_distant_light(stage, toward, intensity):
     y = _cross(toward, x)
     m = P.Gf.Matrix4d(x[0], x[1], x[2], 0.0, y[0], y[1], y[2], 0.0,
                     toward[0], toward[1], toward[2], 0.0, 0.0, 0.0, 0.0, 1.0)
-    light = P.UsdLux.DistantLight.Define(stage, LIGHT_PATH)
+    light = P.UsdLux.DistantLight.Define(stage, path or LIGHT_PATH)
     # UsdLux's fallback sun (intensity 50000 over a 0.53 degree disc) gives an
     # illuminance of about 1 in Storm: a white Lambert surface facing it is ~1.
     light.CreateIntensityAttr(SUN_INTENSITY * float(intensity))
     light.CreateAngleAttr(SUN_ANGLE)
     light.MakeMatrixXform().Set(m)
     return light
+
+
+# --------------------------------------------------------------------------- shading
+
+def smooth_shading(stage):
+    """Shade every processed mesh (``SkinWrinklesAPI``) smoothly; returns their paths.
+
+    Storm shades a mesh whose ``subdivisionScheme`` is ``none`` or ``bilinear`` with
+    flat normals unless it authors its own (and a skinned mesh's authored normals
+    are not used), so the input's facets would show through the wrinkles. Set to
+    ``catmullClark`` in the session layer, Storm computes smooth vertex normals at
+    every frame; at the default complexity (1.0) it draws the control mesh itself, and
+    ``faceVaryingLinearInterpolation = all`` keeps the UVs, so the baked textures
+    land where they were baked."""
+    smoothed = []
+    for prim in stage.Traverse():
+        if prim.GetTypeName() != "Mesh" or "SkinWrinklesAPI" not in prim.GetAppliedSchemas():
+            continue
+        mesh = P.UsdGeom.Mesh(prim)
+        if mesh.GetSubdivisionSchemeAttr().Get() not in ("none", "bilinear"):
+            continue
+        mesh.GetSubdivisionSchemeAttr().Set(P.UsdGeom.Tokens.catmullClark)
+        mesh.GetFaceVaryingLinearInterpolationAttr().Set(P.UsdGeom.Tokens.all)
+        smoothed.append(str(prim.GetPath()))
+    return smoothed
 
 
 # --------------------------------------------------------------------------- textures
@@ -427,7 +517,7 @@ def _harmless(message: str) -> bool:
 def render(job: dict) -> int:
     t_start = time.perf_counter()
     gl_version = make_gl_context()
-    import_pxr(job.get("plugin_path"))
+    import_pxr(job.get("plugin_path"), job.get("mtlx_libraries"))
     Tf, Usd = P.Tf, P.Usd
 
     stage_path = job["stage"]
@@ -459,14 +549,18 @@ def render(job: dict) -> int:
     else:
         camera = define_framing_camera(stage, job, times)
     light = job.get("light_dir", "auto")
+    intensity = job.get("light_intensity", 1.0)
     if isinstance(light, str):
-        if light not in ("auto", "camera", "none"):
-            raise JobError(f"light_dir {light!r}: give x,y,z, 'auto', 'camera' or 'none'")
-        light_dir = auto_light_dir(camera, times[0]) if light == "auto" else None
+        if light not in LIGHT_MODES:
+            raise JobError(f"light_dir {light!r}: give x,y,z or one of {', '.join(LIGHT_MODES)}")
+        light_dir = auto_light_dir(camera, times[0]) if light == "grazing" else None
     else:
         light_dir = _normalized([float(c) for c in light])
-    if light_dir is not None:
-        define_distant_light(stage, light_dir, job.get("light_intensity", 1.0))
+    if light == "auto":
+        light_dir = define_light_rig(stage, camera, times[0], intensity)
+    elif light_dir is not None:
+        define_distant_light(stage, light_dir, intensity)
+    smoothed = smooth_shading(stage) if job.get("smooth", True) else []
     camera_light = bool(job.get("camera_light", light == "camera"))
 
     for line in missing_textures(stage, times):
@@ -513,7 +607,10 @@ def render(job: dict) -> int:
         "gl": gl_version,
         "setup_seconds": t_setup,
         "light_dir": light_dir,
+        "light_rig": light == "auto",
+        "mtlx_stdlib": os.environ.get("PXR_MTLX_STDLIB_SEARCH_PATHS", ""),
         "camera_light": camera_light,
+        "smoothed": smoothed,
         "convention": "clip = [x,y,z,1] @ view @ projection; px = (ndc_x+1)/2*W, "
                       "py = (1-ndc_y)/2*H, row 0 at the top",
         "images": images,
