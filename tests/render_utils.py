@@ -19,6 +19,7 @@ at the top; pixel ``[i, j]`` has its centre at ``(x, y) = (j + 0.5, i + 0.5)``.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -52,9 +53,13 @@ def require_storm() -> None:
 def storm_fixture() -> Callable[..., list[Path]]:
     """Fixture ``storm``: :func:`usdskin_wrinkles.render.render_stage`, after
     :func:`require_storm`. Import ``storm_fixture`` into a test module (with
-    ``# noqa: F401``) and ask for ``storm`` in a test's parameters."""
+    ``# noqa: F401``) and ask for ``storm`` in a test's parameters.
+
+    Its framing camera frames the whole stage (``frame="all"``) unless the test
+    passes ``frame``: the default, the wrinkled skin, depends on what is baked, and
+    tests compare renders of stages with and without wrinkles pixel for pixel."""
     require_storm()
-    return render_stage
+    return functools.partial(render_stage, frame="all")
 
 
 # --------------------------------------------------------------------------- images

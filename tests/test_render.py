@@ -383,5 +383,11 @@ def test_render_setup_makes_the_managed_venv_under_the_user_cache(tmp_path, monk
     python = tmp_path / "cache" / "usdskin-wrinkles" / "render-venv" / "bin" / "python"
     assert python.exists() and doc["python"] == str(python)
     assert rc == 1 and doc["ok"] is False and "headless Storm unavailable" in doc["storm"]
+    # progress on stderr: one line per step, numbered (and a heartbeat while a step is
+    # slow), then the one error line
+    lines = [ln for ln in err.strip().splitlines() if "still working" not in ln]
+    assert lines[0] == f"render venv 1/2: creating {python.parent.parent}"
+    assert lines[1].startswith("render venv 2/2: checking headless Storm")
+    assert len(lines) == 3 and lines[2].startswith("usdskin-wrinkles: error: ")
     assert storm.render_python() == python
     storm._probe.cache_clear()

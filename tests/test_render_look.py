@@ -158,7 +158,7 @@ def test_default_light_crushes_no_skin_and_shades_smoothly(storm, tmp_path):
     steps inside the disc are far below the facet jumps."""
     stage = sphere_stage(tmp_path / "sphere.usda")
     size = dict(width=128, height=128)
-    (rig,) = storm(stage, tmp_path / "rig", **size)
+    (rig,) = storm(stage, tmp_path / "rig", frame="wrinkles", **size)   # the defaults
     (grazing,) = storm(stage, tmp_path / "grazing", light_dir="grazing", **size)
     (faceted,) = storm(stage, tmp_path / "faceted", smooth=False, **size)
     manifest = read_manifest(tmp_path / "rig", "sphere")
@@ -203,7 +203,14 @@ def test_camera_frames_the_crease_and_its_valley_is_the_darkest(storm, crease, t
     with frame="all" the whole patch is in view. Across the crease, under the default
     light, the darkest shading lies in the furrow (within FURROW_WIDTH * BAND of the
     curve), darker than its shoulders and than the flat skin around it."""
-    (framed,) = storm(crease, tmp_path / "framed", width=320, height=160)
+    import inspect
+
+    from usdskin_wrinkles.render import render_stage
+
+    defaults = inspect.signature(render_stage).parameters
+    assert defaults["frame"].default == "wrinkles" and defaults["light_dir"].default == "auto"
+    assert defaults["smooth"].default is True
+    (framed,) = storm(crease, tmp_path / "framed", width=320, height=160, frame="wrinkles")
     (whole,) = storm(crease, tmp_path / "whole", width=320, height=160, frame="all")
     manifest = read_manifest(tmp_path / "framed", "out")
     # MaterialX standard libraries found for Storm (from a MaterialX Python package)

@@ -107,9 +107,9 @@ def setup_render_venv(path: str | os.PathLike | None = None, base_python: str | 
     say = progress or (lambda line: None)
     venv.parent.mkdir(parents=True, exist_ok=True)
     for i, (what, cmd) in enumerate(steps, 1):
-        log.info("render venv: %s", " ".join(cmd))
+        log.debug("render venv: %s", " ".join(cmd))
         say(f"render venv {i}/{total}: {what}")
-        returncode, output = _run_reporting(cmd, venv, say)
+        returncode, output = _run_reporting(cmd, venv, say, f"render venv {i}/{total}")
         if returncode != 0:
             raise WrinkleError(f"render venv {venv}: {' '.join(cmd[1:3])} failed: "
                                f"{_tail(output, 2)}")
@@ -118,9 +118,11 @@ def setup_render_venv(path: str | os.PathLike | None = None, base_python: str | 
     return python
 
 
-def _run_reporting(cmd: list[str], venv: Path, say: Callable[[str], None]) -> tuple[int, str]:
-    """Run ``cmd``, relaying pip's progress lines to ``say`` and a heartbeat every
-    :data:`HEARTBEAT_S` s of silence; returns (exit status, all output)."""
+def _run_reporting(cmd: list[str], venv: Path, say: Callable[[str], None],
+                   step: str) -> tuple[int, str]:
+    """Run ``cmd``, relaying pip's progress lines to ``say`` and a heartbeat (``step:
+    still working (N s)``) every :data:`HEARTBEAT_S` s of silence; returns (exit
+    status, all output)."""
     import time
 
     try:
@@ -137,7 +139,7 @@ def _run_reporting(cmd: list[str], venv: Path, say: Callable[[str], None]) -> tu
         while not done.wait(1.0):
             now = time.monotonic()
             if now - mark[0] >= HEARTBEAT_S:
-                say(f"render venv: {' '.join(cmd[1:4])} still running ({now - start:.0f} s)")
+                say(f"{step}: still working ({now - start:.0f} s)")
                 mark[0] = now
 
     ticker = threading.Thread(target=beat, daemon=True)
