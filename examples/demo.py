@@ -41,14 +41,20 @@ def _example(name: str):
     return module
 
 
-def _render(stage: Path, out_dir: Path, times: list, prefix: str) -> list[Path]:
-    from usdskin_wrinkles.render.storm import render_available, render_stage
+def _render(stage: Path, out_dir: Path, times: list, prefix: str,
+            frame_all: bool = False) -> list[Path]:
+    """Previews as ``usdskin-wrinkles render`` makes them with its defaults: the
+    key/fill/rim/dome rig, smooth shading, the camera on the wrinkled skin (or on the
+    whole stage with ``frame_all``)."""
+    from usdskin_wrinkles.cli.render_cmd import render
+    from usdskin_wrinkles.render.storm import render_available
 
     ok, why = render_available()
     if not ok:
         print(f"  (previews skipped: {why})")
         return []
-    return render_stage(stage, out_dir, times=times, width=512, height=384, prefix=prefix)
+    return render(stage, out_dir, time=[t for t in times if t is not None] or None,
+                  size=(512, 384), prefix=prefix, frame_all=frame_all)
 
 
 def _report(title: str, summary, previews: list[Path], t0: float) -> None:
@@ -85,6 +91,8 @@ def ict_face(out: Path, resolution: int) -> list[Path]:
     _face, _curves, disc, summary = ex.run(out / "ict_face", resolution, quiet=False)
     n = sum(len(c) for c in disc.curves.values())
     previews = _render(summary.output, out / "ict_face" / "preview", [0.0, 2.0], "ict")
+    previews += _render(summary.output, out / "ict_face" / "preview", [2.0], "ict_whole",
+                        frame_all=True)
     _report(f"real face (ICT FaceKit, {n} discovered curves, defaults only)", summary,
             previews, t0)
     return previews

@@ -201,7 +201,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         help="image size in pixels (default 512x512)")
     parser.add_argument("--light-dir", default="auto", metavar="x,y,z",
                         help="world direction towards one distant light; 'auto' (default: "
-                        "a key from the upper left, a fill, a rim and a dim dome), "
+                        "a key from the upper left, a fill and a rim), "
                         "'grazing' (one harsh light from the upper left, shows every "
                         "bump), 'camera' (head light) or 'none' (the stage's own lights)")
     parser.add_argument("--faceted", action="store_true",

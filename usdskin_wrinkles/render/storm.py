@@ -289,7 +289,7 @@ def render_stage(
         camera; default +Z for a Y-up stage, -Y for a Z-up one.
     light_dir : (3,) world direction *towards* one ``UsdLux.DistantLight`` added
         in the session layer; ``"auto"``: a key (upper left), a fill (lower
-        right, a third of the key), a rim (behind, above) and a dim dome, placed from
+        right, a third of the key), a rim (behind, above), placed from
         the camera; ``"grazing"``: one light from the camera's upper left, about 30
         degrees above a surface facing the camera (harsh, shows every bump);
         ``"camera"``: only a head light at the camera; ``"none"``: the stage's own

@@ -395,21 +395,21 @@ def auto_light_dir(camera, t):
 #: The default rig, per light: (weights of the camera's right, up and back axes in
 #: the direction towards the light, illuminance). The key comes from the upper left,
 #: about 45 degrees off the view axis (it models the wrinkles); the fill from the
-#: lower right at a third of the key (1:3, a portrait ratio), so no side facing the
-#: camera is left unlit; the rim from behind and above outlines the silhouette. A
-#: dome adds a little even light everywhere.
+#: lower right at about a third of the key (a portrait ratio), so that every normal
+#: facing the camera sees the key or the fill; the rim from behind and above
+#: outlines the silhouette. (No DomeLight: Storm's needs a texture, and without one
+#: it warns on every frame.)
 RIG = {
     "Key": ((-0.55, 0.55, 0.63), 0.85),
-    "Fill": ((0.7, -0.2, 0.68), 0.3),
+    "Fill": ((0.7, -0.2, 0.68), 0.35),
     "Rim": ((0.35, 0.6, -0.72), 0.45),
 }
-DOME_INTENSITY = 0.12
 
 
 def define_light_rig(stage, camera, t, intensity):
-    """Key, fill and rim UsdLux.DistantLights placed from the camera's axes, and a
-    DomeLight, under ``LIGHTS_PATH`` in the session layer; returns the key's
-    direction (world, towards the light)."""
+    """Key, fill and rim UsdLux.DistantLights placed from the camera's axes, under
+    ``LIGHTS_PATH`` in the session layer; returns the key's direction (world, towards
+    the light)."""
     right, up, back = camera_axes(camera, t)
     P.UsdGeom.Scope.Define(stage, LIGHTS_PATH)
     key = None
@@ -418,8 +418,6 @@ def define_light_rig(stage, camera, t, intensity):
                               for r, u, b in zip(right, up, back, strict=True)])
         define_distant_light(stage, toward, level * intensity, f"{LIGHTS_PATH}/{name}")
         key = key or toward
-    dome = P.UsdLux.DomeLight.Define(stage, f"{LIGHTS_PATH}/Dome")
-    dome.CreateIntensityAttr(DOME_INTENSITY * float(intensity))
     return key
 
 
