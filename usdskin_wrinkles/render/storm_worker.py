@@ -22,9 +22,14 @@ The job (JSON object) holds::
                  framing camera made in the session layer
     view_dir     (3,) direction from the scene's centre towards the framing
                  camera (world space); null: +Z for Y-up stages, -Y for Z-up
-    light_dir    (3,) direction *towards* a UsdLux.DistantLight (world space);
-                 "auto" (default): a grazing light from the camera's upper left;
+    light_dir    (3,) direction *towards* one UsdLux.DistantLight (world space);
+                 "auto" (default): the key/fill/rim rig (:data:`RIG`);
+                 "grazing": one light from the camera's upper left;
                  "camera": only FrameRecorder's head light; "none": no light
+    frame_box    [lo, hi] world box for the framing camera (the wrinkled skin), or
+                 null for the stage's bounds
+    smooth       bool (default true): processed meshes to catmullClark (smooth normals)
+    mtlx_libraries   MaterialX libraries folder to use when this venv has none
     light_intensity   illuminance of that UsdLux.DistantLight (1: a white
                  Lambert surface facing it renders at about 1)
     camera_light bool, FrameRecorder's point light at the camera (default:
