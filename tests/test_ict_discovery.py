@@ -239,10 +239,10 @@ def single_targets(assets_dir, tmp_path_factory):
 
 def test_brow_lowerer_lines_lie_on_skin_compressed_in_stress(single_targets):
     from usdskin_wrinkles.core.discovery import discover
-    from usdskin_wrinkles.pipeline.discover import DEFAULT_SPACING_M
+    from usdskin_wrinkles.pipeline.discover import line_spacing
 
     rest, tris, pose, nu = single_targets["browDown_L"]
-    found = discover(rest, tris, [pose], DEFAULT_SPACING_M / 0.01, poisson=nu)
+    found = discover(rest, tris, [pose], line_spacing(0.05, 10.0), poisson=nu)
     assert len(found.lines) >= 3
     pr = np.asarray(StrainAnalyzer(rest, tris).analyze(pose).principal, np.float64)
     in_stress = pr[:, 1] + nu * pr[:, 0] < 0  # plane-stress minor stress < 0

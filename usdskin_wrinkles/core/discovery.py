@@ -47,16 +47,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from usdskin_wrinkles.core.mechanics.tension_field import wrinkle_drive
+
 __all__ = ["WrinkleLine", "Discovery", "DriveField", "drive_field", "discover",
            "discover_lines", "SurfaceLocator"]
-
-
-def _wrinkle_drive(eps1: np.ndarray, eps2: np.ndarray, poisson: float) -> np.ndarray:
-    """Tension-field wrinkle drive ``max(0, −(ε2 + ν·ε1))`` (engineering principal
-    strains ``ε1 ≥ ε2``, any shape; dimensionless). This private copy moves to
-    ``core/mechanics/tension_field.wrinkle_drive`` (same formula) when that lands."""
-    return np.maximum(0.0, -(np.asarray(eps2, np.float64)
-                             + float(poisson) * np.asarray(eps1, np.float64)))
 
 
 @dataclass
@@ -203,7 +197,7 @@ def drive_field(rest: np.ndarray, tris: np.ndarray, poses: Sequence[np.ndarray],
         r = an.analyze(np.asarray(pts, np.float64), direction=False, rest_direction=True,
                        state=False)
         pr = np.asarray(r.principal, np.float64)
-        drv = _wrinkle_drive(pr[:, 0], pr[:, 1], poisson)
+        drv = wrinkle_drive(pr[:, 0], pr[:, 1], poisson)
         per_pose.append(avg @ drv)
         take = drv > np.maximum(best, 1e-9)  # rounding noise has no direction
         best = np.where(take, drv, best)

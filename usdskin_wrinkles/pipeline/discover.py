@@ -24,15 +24,18 @@ from usdskin_wrinkles.core.errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.discover")
 
-__all__ = ["DiscoverSummary", "discover_stage", "DEFAULT_SPACING_M", "NOISE_DRIVE"]
+__all__ = ["DiscoverSummary", "discover_stage", "NOISE_DRIVE", "line_spacing"]
 
 #: a drive below this is rounding noise (a stretch with exact Poisson contraction)
 NOISE_DRIVE = 1e-6
 
-#: spacing of discovered lines, metres, when none is given: 6 mm, the fallback until
-#: the buckling wavelength comes from the skin attributes (thickness, stiffness
-#: ratio); facial wrinkles are a few millimetres apart (2–10 mm)
-DEFAULT_SPACING_M = 6e-3
+def line_spacing(thickness: float, stiffness_ratio: float) -> float:
+    """Spacing of parallel discovered lines: the skin's buckling wavelength
+    ``λ = 2·(λ/2)`` of :func:`usdskin_wrinkles.usd.params.half_wavelength` (Cerda &
+    Mahadevan 2003; ``docs/look.md``), in the unit of ``thickness`` (scene units)."""
+    from usdskin_wrinkles.usd.params import half_wavelength
+
+    return 2.0 * half_wavelength(thickness, stiffness_ratio)
 
 
 @dataclass
@@ -104,8 +107,10 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
         targets: groups of blend-shape names (``[["browInnerUp_L",
             "browInnerUp_R"]]``: one pose with both at full weight); default one group
             per target.
-        spacing: distance between parallel lines, scene units (default
-            :data:`DEFAULT_SPACING_M` through ``metersPerUnit``).
+        spacing: distance between parallel lines, scene units (default: the mesh's
+            buckling wavelength from ``skinWrinkles:skinThickness`` and
+            ``skinWrinkles:stiffnessRatio``, :func:`line_spacing`; the curves then
+            author no ``bandSize``, whose default is half that wavelength).
         static_depth: static furrow depth of the discovered curves, scene units
             (default None: 0, no furrow at rest).
     """
@@ -121,7 +126,7 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
     )
     from usdskin_wrinkles.usd.layer_stack import refuse_input_overlap
     from usdskin_wrinkles.usd.mesh_data import read_mesh
-    from usdskin_wrinkles.usd.params import stage_meters_per_unit
+    from usdskin_wrinkles.usd.params import skin_layer, stage_meters_per_unit
 
     in_path = os.fspath(pre.check_input_path(input_path))
     out_path = os.fspath(pre.check_output_path(output))
@@ -152,7 +157,11 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
             raise WrinkleError("discover needs texture coordinates", prim=path,
                                attr=f"primvars:{md.uv_primvar}")
         mpu = stage_meters_per_unit(prim)
-        gap = float(spacing) if spacing is not None else DEFAULT_SPACING_M / mpu
+        if spacing is not None:
+            gap = float(spacing)
+        else:
+            skin = skin_layer(prim, mpu)
+            gap = line_spacing(skin["skinThickness"], skin["stiffnessRatio"])
         poisson = skin_poisson_ratio(prim)
         tris = md.weld[md.tris]
         oprim = out_stage.GetPrimAtPath(path)
@@ -172,7 +181,8 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
             if not (prefix[0].isalpha() or prefix[0] == "_"):
                 prefix = "t" + prefix  # an instance name must be an identifier
             authored = author_lines(oprim, md, lines, prefix=prefix,
-                                    static_depth=float(static_depth or 0.0))
+                                    static_depth=float(static_depth or 0.0),
+                                    author_band=spacing is not None)
             summary.lines[path] += lines
             summary.curves[path] += [(a.name, a.band, label) for a in authored]
             summary.full_drive.update({(path, a.name): a.full_drive for a in authored})

@@ -136,12 +136,15 @@ class AuthoredCurve:
 
 
 def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered",
-                 min_samples: int = 3, static_depth: float = 0.0) -> list[AuthoredCurve]:
+                 min_samples: int = 3, static_depth: float = 0.0,
+                 author_band: bool = True) -> list[AuthoredCurve]:
     """Author every line of ``lines`` (``WrinkleLine``, faces indexing ``md.tris``) on
     ``prim`` (edit target: the output layer) as ``SkinWrinkleCurveAPI:<prefix><k>``
     (``<prefix><k>_<j>`` for the pieces of a line cut by UV seams), with ``depth =
     static_depth`` (scene units; 0: no static furrow) and the custom float
-    ``skinWrinkles:curve:<name>:fullDrive`` (the piece's mean full-weight drive)."""
+    ``skinWrinkles:curve:<name>:fullDrive`` (the piece's mean full-weight drive).
+    ``author_band`` False leaves ``bandSize`` unauthored (its default, half the
+    skin's buckling wavelength, is then the line spacing's half)."""
     from usdskin_wrinkles.core.texspace import face_tiles, uv_islands
 
     islands = uv_islands(md.uv, md.tris)
@@ -163,7 +166,8 @@ def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered"
             cps = control_points(line.points[r], uv[r], 2.0 * line.band)
             api = SkinWrinkleCurveAPI.Apply(prim, name)
             api.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(cps.astype(np.float32)))
-            api.CreateBandSizeAttr(float(line.band))
+            if author_band:
+                api.CreateBandSizeAttr(float(line.band))
             api.CreateTypeAttr("expressive")
             api.CreateDepthAttr(float(static_depth))
             full = float(np.mean(line.full_drive[r]))
