@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from usdskin_wrinkles.core.discovery import _wrinkle_drive, discover
+from usdskin_wrinkles.core.discovery import discover
+from usdskin_wrinkles.core.mechanics.tension_field import wrinkle_drive as _wrinkle_drive
 
 NU = 0.45
 

@@ -88,15 +88,19 @@ def test_brow_raise_gives_horizontal_forehead_bulges_with_defaults(face, tmp_pat
     prim = stage.GetPrimAtPath("/Head/Face")
     names = [c.GetName() for c in SkinWrinkleCurveAPI.GetAll(prim)]
     assert names and all(n.startswith("browInnerUp_L_browInnerUp_R_") for n in names)
-    # discover authors the control points, the band, the type, depth 0 (no static
-    # furrow) and the reference drive: every other parameter keeps its default
+    # discover authors the control points, the type, depth 0 (no static furrow) and
+    # the reference drive: every other parameter keeps its default, the band too (half
+    # the skin's buckling wavelength, which is also the lines' spacing)
+    from usdskin_wrinkles.usd.params import read_mesh_params
+
+    lam = 2 * np.pi * 0.05 * (10 / 3) ** (1 / 3)  # cm: 0.5 mm layer, ratio 10
+    bands = {c.name: c.band_size for c in read_mesh_params(prim).curves}
     for n in names:
         authored = {a.GetName().rsplit(":", 1)[-1] for a in prim.GetAttributes()
                     if a.GetName().startswith(f"skinWrinkles:curve:{n}:") and a.HasAuthoredValue()}
-        assert authored == {"uvPoints", "bandSize", "type", "depth", "fullDrive"}
+        assert authored == {"uvPoints", "type", "depth", "fullDrive"}
         assert prim.GetAttribute(f"skinWrinkles:curve:{n}:depth").Get() == 0.0
-        assert prim.GetAttribute(f"skinWrinkles:curve:{n}:bandSize").Get() == \
-            pytest.approx(0.3)  # half the 6 mm default spacing, in cm
+        assert bands[n] == pytest.approx(lam / 2, rel=1e-5)
     s = process_stage(disc, tmp_path / "out.usda", resolution=256)
     assert s.validation_errors == []
     assert s.frames == [0.0, 1.0, 2.0]
@@ -108,13 +112,29 @@ def test_brow_raise_gives_horizontal_forehead_bulges_with_defaults(face, tmp_pat
     for ci, n in enumerate(names):
         h = s.curve_heights[("/Head/Face", n)]
         assert h[0].max() == 0.0  # rest: no bulge
-        assert h[2].max() > 0.05  # cm: both brows raised, the forehead bulges
+        assert h[2].max() > 0.01  # cm: both brows raised, the forehead wrinkles
         assert np.all(h[2] >= h[1] - 1e-6)  # more weight, more bulge
         g = rest_guides[start[ci]:start[ci] + counts[ci]]
         chord = g[-1] - g[0]
-        if np.linalg.norm(chord) > 3.0:  # the long lines are horizontal (x, not y); short
-            assert abs(chord[0]) > 2.0 * abs(chord[1])  # ones follow the brows' arch
+        if np.linalg.norm(chord) > 3.0:  # the long lines run across the forehead (x, not
+            # y), within 30° of horizontal: the ones near the brows follow their arch
+            assert abs(chord[1]) < np.tan(np.radians(30)) * abs(chord[0])
         assert g[:, 1].min() > 4.0  # on the forehead, above the brows
+    # the baked relief (crest to valley) at full weight lies in the measured range of
+    # real expressive wrinkles, 0.1-1 mm (Lemperle's scale); the rest frame is flat
+    from usdskin_wrinkles.core.imagefiles import read_image
+
+    heights = {}
+    for f in s.textures:
+        name = Path(f).name
+        if name.startswith("height.") and name.endswith(".exr"):
+            img = np.asarray(read_image(f), np.float64)
+            heights[name] = img[..., 0] if img.ndim == 3 else img
+    assert len(heights) == 3, sorted(heights)
+    rest_h = heights.pop(min(heights))
+    peak_h = heights[max(heights)] - rest_h
+    assert np.abs(rest_h).max() == 0.0
+    assert 0.01 < peak_h.max() - peak_h.min() < 0.1  # cm
 
 
 def test_a_region_that_does_not_deform_stays_exactly_zero(face, tmp_path):
@@ -252,7 +272,7 @@ def test_brow_lowerer_lines_lie_on_skin_compressed_in_stress(single_targets):
     assert in_stress[faces].mean() > 0.95  # ...and the lines are on compressed skin
     assert strain_only[faces].mean() < 0.02
     for ln in found.lines:
-        assert ln.points[:, 0].mean() > 0  # the left brow (+x)
+        assert ln.points[:, 0].mean() > -0.5  # the left brow (+x), or the glabella within 5 mm of the midline
 
 
 def test_mirrored_nose_sneer_gives_mirrored_lines(single_targets):

@@ -32,13 +32,15 @@ def register(subparsers) -> None:
     p.add_argument("--targets", action="append", metavar="A[+B...]",
                    help="blend-shape target group (repeatable): the targets joined by + "
                    "at full weight form one pose; default one pose per target")
-    p.add_argument("--min-drive", "--min-compression", type=float, default=0.05,
+    p.add_argument("--min-drive", "--min-compression", type=float, default=None,
                    metavar="C", dest="min_drive",
                    help="least wrinkle drive (contraction beyond the Poisson contraction) "
-                   "of a line (default 0.05)")
+                   "of a line (default: the skin's buckling onset strain, 11 %% at the "
+                   "default stiffness ratio)")
     p.add_argument("--spacing", type=float, default=None, metavar="S",
-                   help="distance between parallel lines, scene units (default 6 mm "
-                   "through metersPerUnit)")
+                   help="distance between parallel lines, scene units (default: the skin's "
+                   "buckling wavelength from skinThickness and stiffnessRatio; an explicit "
+                   "value also authors bandSize = S/2)")
     p.add_argument("--max-curves", type=int, default=None, metavar="N",
                    help="most wrinkle lines per mesh and pose (default: no limit); what "
                    "it drops is reported")

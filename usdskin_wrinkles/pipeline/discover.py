@@ -89,7 +89,7 @@ def _poses(prim, deformer, rest, frames, targets):
 
 def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
                    prims: Sequence[str] | None = None, frames: str | None = None,
-                   min_drive: float = 0.05, max_curves: int | None = None,
+                   min_drive: float | None = None, max_curves: int | None = None,
                    targets: Sequence[Sequence[str]] | None = None,
                    spacing: float | None = None,
                    static_depth: float | None = None) -> DiscoverSummary:
@@ -101,7 +101,10 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
         prims: mesh paths (default: every mesh with SkinWrinklesAPI).
         frames: ``A:B[:STEP]`` of the animation to use (default: blend-shape targets
             when the mesh has them, else the animated range).
-        min_drive: least wrinkle drive (excess contraction beyond Poisson) of a line.
+        min_drive: least wrinkle drive (excess contraction beyond Poisson) of a line
+            (default: the mesh's buckling onset strain ``ε_c = ¼·(3/r)^⅔`` from
+            ``skinWrinkles:stiffnessRatio``, 11 % at the default: below it the skin does
+            not buckle and the bake gives no height, so no line is worth authoring).
         max_curves: most lines per mesh and pose group (default: no limit; what a
             limit drops is reported).
         targets: groups of blend-shape names (``[["browInnerUp_L",
@@ -126,11 +129,11 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
     )
     from usdskin_wrinkles.usd.layer_stack import refuse_input_overlap
     from usdskin_wrinkles.usd.mesh_data import read_mesh
-    from usdskin_wrinkles.usd.params import skin_layer, stage_meters_per_unit
+    from usdskin_wrinkles.usd.params import onset_strain, skin_layer, stage_meters_per_unit
 
     in_path = os.fspath(pre.check_input_path(input_path))
     out_path = os.fspath(pre.check_output_path(output))
-    if not 0 < float(min_drive) < 1:
+    if min_drive is not None and not 0 < float(min_drive) < 1:
         raise WrinkleError(f"--min-drive: {min_drive} is outside (0, 1)")
     if max_curves is not None and int(max_curves) < 1:
         raise WrinkleError(f"--max-curves: {max_curves} is outside [1, inf)")
@@ -157,11 +160,11 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
             raise WrinkleError("discover needs texture coordinates", prim=path,
                                attr=f"primvars:{md.uv_primvar}")
         mpu = stage_meters_per_unit(prim)
-        if spacing is not None:
-            gap = float(spacing)
-        else:
-            skin = skin_layer(prim, mpu)
-            gap = line_spacing(skin["skinThickness"], skin["stiffnessRatio"])
+        skin = skin_layer(prim, mpu)
+        gap = float(spacing) if spacing is not None else \
+            line_spacing(skin["skinThickness"], skin["stiffnessRatio"])
+        least = float(min_drive) if min_drive is not None else \
+            onset_strain(skin["stiffnessRatio"])
         poisson = skin_poisson_ratio(prim)
         tris = md.weld[md.tris]
         oprim = out_stage.GetPrimAtPath(path)
@@ -171,7 +174,7 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
         for label, poses in _poses(prim, deformer, rest, frames, targets):
             try:
                 found = discover(rest, tris, poses, gap, poisson=poisson,
-                                 min_drive=float(min_drive),
+                                 min_drive=least,
                                  max_curves=None if max_curves is None else int(max_curves))
             except ValueError as exc:
                 raise WrinkleError(str(exc), prim=path) from None
@@ -194,7 +197,7 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
             if not lines and found.peak_drive > NOISE_DRIVE:
                 x, y, z = (float(v) for v in found.peak_at)
                 msg = (f"compression but no wrinkle line: largest drive {found.peak_drive:.3g} "
-                       f"at ({x:.4g}, {y:.4g}, {z:.4g}) (--min-drive {float(min_drive):.3g})")
+                       f"at ({x:.4g}, {y:.4g}, {z:.4g}) (--min-drive {least:.3g})")
                 summary.no_line.append((path, label, msg))
                 log.warning("%s: %s: %s", path, label, msg)
     root = stage.GetRootLayer()
