@@ -12,10 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from fixtures_stages import muscle_patch_stage, patch_stage
 from jsonschema_lite import check, errors
 from pxr import Usd
-from test_process import patch_stage
-from test_simulate import build_stage
 
 from usdskin_wrinkles.cli import main, normalize_argv
 from usdskin_wrinkles.cli.output import BASE_SCHEMA, SCHEMAS
@@ -159,7 +158,7 @@ def test_validate_json_lists_the_errors(tmp_path, capsys):
 
 
 def test_simulate_json_document(tmp_path, capsys):
-    src = build_stage(tmp_path / "arm.usda", frames=3)[0]
+    src = muscle_patch_stage(tmp_path / "arm.usda", frames=3)[0]
     rc, doc, _ = _json_run(capsys, "simulate", src, "-o", tmp_path / "sim.usdc", "--json")
     assert rc == 0, doc.get("error")
     assert doc["frames"] == [0.0, 1.0, 2.0, 3.0]

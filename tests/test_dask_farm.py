@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+import forehead
 import pytest
 
 import usdskin_wrinkles.usd  # noqa: F401
@@ -26,9 +27,6 @@ from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.tools.compare_outputs import compare_dirs
 
 distributed = pytest.importorskip("distributed")
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-import forehead  # noqa: E402
 
 RES = 32
 BIN = Path(sys.executable).parent

@@ -9,6 +9,7 @@ import os
 import sys
 from pathlib import Path
 
+import forehead
 import pytest
 
 import usdskin_wrinkles.usd  # noqa: F401
@@ -16,9 +17,6 @@ from usdskin_wrinkles.pipeline import bake, strain_pass
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.pipeline.records import RECORD_GLOB
 from usdskin_wrinkles.tools.compare_outputs import compare_dirs
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-import forehead  # noqa: E402
 
 RES = 32
 IGNORE = ["*/.usdskin-wrinkles.*"]  # the chunks' records (and claims): not output
@@ -132,9 +130,9 @@ def test_dynamic_micro_chunks_merge_and_dask_equal_one_run(tmp_path, monkeypatch
     """Dynamic micro structure (texture-space strain tensors per frame, issue 16): the
     chunks record the tensors, the merge replays them (no strain measured, nothing
     baked), and Dask workers get them with each frame's task: the same bytes."""
-    from test_dynamic_micro import _e2e_stage
+    from fixtures_stages import dynamic_forehead_stage
 
-    src = _e2e_stage(tmp_path)
+    src = dynamic_forehead_stage(tmp_path)
     one = tmp_path / "one"
     process_stage(src, one / "out.usda", validate=False)
     farm = tmp_path / "farm"

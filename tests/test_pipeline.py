@@ -4,10 +4,11 @@ temporal smoothing while streaming, and per-mesh work done once."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
+import forehead
 import numpy as np
 import pytest
+from fixtures_stages import patch_stage
 from pxr import Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
@@ -19,11 +20,6 @@ from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd import output_layer
 from usdskin_wrinkles.usd.curves import CurveInfo
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import forehead  # noqa: E402
-from test_process import patch_stage  # noqa: E402
 
 RES = 32
 

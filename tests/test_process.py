@@ -11,11 +11,13 @@ import sys
 import time
 from pathlib import Path
 
+import forehead
 import numpy as np
-import OpenImageIO as oiio
 import pytest
-from fixtures_meshes import define_grid_mesh, one_joint_blend_shape_rig
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+from fixtures_meshes import one_joint_blend_shape_rig
+from fixtures_stages import PATCH_RES, patch_stage
+from fixtures_stages import read_pixels as read
+from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main as cli_main
@@ -24,69 +26,13 @@ from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.pipeline import bake, workers
 from usdskin_wrinkles.pipeline import plan as plan_mod
 from usdskin_wrinkles.pipeline.process import process_stage
-from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
 from usdskin_wrinkles.usd.validation import validate_stage
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "examples"))
-import forehead  # noqa: E402
-
-RES = 64
-
-
-def read(path) -> np.ndarray:
-    buf = oiio.ImageBuf(str(path))
-    return buf.get_pixels(oiio.FLOAT)
+RES = PATCH_RES
 
 
 def digest(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def patch_stage(path: Path, *, material=True, uv_span=1.0, curve_uv=None, band=0.4,
-                kind="static", animate=False, n=21, micro_levels=0, extra=None) -> Path:
-    """A flat 4x4 patch (cm) with UVs, SkinWrinklesAPI and one horizontal curve."""
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetMetadata("metersPerUnit", 0.01)
-    stage.SetMetadata("upAxis", "Y")
-    root = UsdGeom.Xform.Define(stage, "/World")
-    stage.SetDefaultPrim(root.GetPrim())
-    mesh, pts, xx, yy = define_grid_mesh(stage, "/World/Patch", n, 4.0)
-    uv = np.stack([xx.reshape(-1) / 4.0 * 0.98 * uv_span + 0.01,
-                   yy.reshape(-1) / 4.0 * 0.98 + 0.01], 1)
-    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
-        "st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex").Set(
-        Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
-    if animate:
-        for t in range(5):
-            s = 1.0 - 0.1 * t
-            mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(
-                (pts * [1, s, 1]).astype(np.float32)), t)
-    if material:
-        mat = UsdShade.Material.Define(stage, "/World/Looks/Mat")
-        sh = UsdShade.Shader.Define(stage, "/World/Looks/Mat/Surface")
-        sh.CreateIdAttr("UsdPreviewSurface")
-        sh.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.7, 0.5, 0.4))
-        sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.42)
-        sh.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
-        mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
-        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
-    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
-    api.CreateResolutionAttr(RES)
-    api.CreateMicroLevelsAttr(max(micro_levels, 1))
-    if micro_levels == 0:
-        api.CreateMicroRidgeHeightAttr(0.0)  # no micro structure: exact macro heights
-    curve = SkinWrinkleCurveAPI.Apply(mesh.GetPrim(), "line")
-    cu = curve_uv if curve_uv is not None else np.array([[0.15, 0.5], [0.5, 0.5], [0.85, 0.5]])
-    curve.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(np.asarray(cu, np.float32)))
-    curve.CreateTypeAttr(kind)
-    curve.CreateBandSizeAttr(band)
-    curve.CreateDepthAttr(0.02)
-    curve.CreateBulgeHeightAttr(0.05)
-    if extra:
-        extra(stage, mesh)
-    stage.GetRootLayer().Save()
-    return path
 
 
 def no_errors(summary):

@@ -3,9 +3,6 @@ texture space, the strain-dependent directional filter, and the processor option
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy import linalg, ndimage
@@ -201,37 +198,15 @@ def test_texel_field_interpolates_linearly_and_splits_seams():
     assert got == pytest.approx([(2 + 1 + 2) / 3, (2 + 2 + 3) / 3, 7.0])
 
 
-def _e2e_stage(tmp: Path) -> Path:
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-    import forehead
-    from pxr import Usd, UsdGeom
-
-    src = forehead.build(tmp / "in", frames=2, resolution=128)
-    stage = Usd.Stage.Open(str(src))
-    prim = stage.GetPrimAtPath("/Forehead/Skin")
-    prim.GetAttribute("skinWrinkles:micro:dynamic").Set(True)
-    pa = UsdGeom.Mesh(prim).GetPointsAttr()
-    rest = np.asarray(pa.Get(0), np.float64)
-    for t in (0, 1, 2):  # frame 1: only x > 1 cm moves (squeezed along x)
-        p = rest.copy()
-        if t == 1:
-            right = p[:, 0] > 1.0
-            p[right, 0] = 1.0 + 0.7 * (p[right, 0] - 1.0)
-        pa.Set(p.astype(np.float32), t)
-    stage.GetRootLayer().Save()
-    return src
-
-
 def test_process_dynamic_changes_textures_only_where_strained(tmp_path):
-    import OpenImageIO as oiio
-    from pxr import Usd
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
     import forehead
+    import OpenImageIO as oiio
+    from fixtures_stages import dynamic_forehead_stage
+    from pxr import Usd
 
     from usdskin_wrinkles.pipeline.process import process_stage
 
-    src = _e2e_stage(tmp_path)
+    src = dynamic_forehead_stage(tmp_path)
     process_stage(str(src), str(tmp_path / "dyn" / "out.usda"))
     # texture workers (which build the blur basis themselves) write the same bytes
     process_stage(str(src), str(tmp_path / "dyn2" / "out.usda"), jobs=2)
@@ -266,12 +241,11 @@ def test_process_dynamic_changes_textures_only_where_strained(tmp_path):
 
 
 def test_schema_attributes_are_checked(tmp_path):
-    from usdskin_wrinkles.core.errors import WrinkleError
-    from usdskin_wrinkles.usd.params import read_mesh_params
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
     import forehead
     from pxr import Usd
+
+    from usdskin_wrinkles.core.errors import WrinkleError
+    from usdskin_wrinkles.usd.params import read_mesh_params
 
     stage = Usd.Stage.Open(str(forehead.build(tmp_path, frames=2, resolution=64)))
     prim = stage.GetPrimAtPath("/Forehead/Skin")

@@ -21,7 +21,7 @@ from scipy.ndimage import map_coordinates
 
 import usdskin_wrinkles.usd  # noqa: F401  (schema plugin before pxr schemas)
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 EXAMPLES = REPO / "examples"
 
 

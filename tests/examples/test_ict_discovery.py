@@ -29,7 +29,7 @@ from usdskin_wrinkles.usd.mesh_data import read_mesh
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
 
 pytestmark = pytest.mark.assets
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "ict_face.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "ict_face.py"
 
 
 def _example():

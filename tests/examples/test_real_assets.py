@@ -11,21 +11,18 @@
 from __future__ import annotations
 
 import hashlib
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fixtures_meshes import one_joint_blend_shape_rig
+from ict_face import read_obj as parse_obj  # the example's OBJ reader
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.authoring import new_sublayer
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-from ict_face import read_obj as parse_obj  # noqa: E402  (the example's OBJ reader)
 
 pytestmark = pytest.mark.assets
 

@@ -7,9 +7,9 @@ chunk boundaries too); no layer holds the whole shot; the refusals."""
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
+import forehead
 import numpy as np
 import pytest
 from pxr import Sdf, Usd
@@ -18,9 +18,6 @@ import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main as cli_main
 from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.pipeline.process import process_stage
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-import forehead  # noqa: E402
 
 RES = 32
 FRAMES = 10  # 11 frames 0..10

@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from fixtures_stages import PATCH_RES as RES
+from fixtures_stages import patch_stage
+from fixtures_stages import read_pixels as read
 from pxr import Usd, UsdGeom, UsdShade
-from test_process import RES, patch_stage, read
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main as cli_main

@@ -9,86 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures_stages import MUSCLE_GRID, muscle_patch_stage
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main
 from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.pipeline.simulate import simulate_stage
 
-NX, NY, W, H = 13, 9, 4.0, 3.0
-
-
-def build_stage(path, frames=6, contraction=None, radius=0.8, path_points=None,
-                attachment="default", curves=True, time_range=True):
-    """A small curved patch (Y up) with one vertical muscle and two horizontal curves."""
-    from pxr import Sdf, Usd, UsdGeom, Vt
-
-    from usdskin_wrinkles.usd.schema import SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
-
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetMetadata("upAxis", "Y")
-    stage.SetMetadata("metersPerUnit", 0.01)
-    stage.SetTimeCodesPerSecond(24)
-    stage.SetFramesPerSecond(24)
-    if time_range:
-        stage.SetStartTimeCode(0)
-        stage.SetEndTimeCode(frames)
-    UsdGeom.Xform.Define(stage, "/Root")
-    stage.SetDefaultPrim(stage.GetPrimAtPath("/Root"))
-    x = np.linspace(0, W, NX)
-    y = np.linspace(0, H, NY)
-    xx, yy = np.meshgrid(x, y)
-    pts = np.stack([xx, yy, -0.02 * (xx - W / 2) ** 2], -1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(NY - 1), np.arange(NX - 1), indexing="ij")
-    v0 = (i * NX + j).ravel()
-    quads = np.stack([v0, v0 + 1, v0 + NX + 1, v0 + NX], 1)
-    mesh = UsdGeom.Mesh.Define(stage, "/Root/Skin")
-    prim = mesh.GetPrim()
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.ravel().astype(np.int32)))
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    mesh.CreateSubdivisionSchemeAttr("none")
-    pv = UsdGeom.PrimvarsAPI(mesh)
-    uv = np.stack([xx.ravel() / W, yy.ravel() / H], 1)
-    pv.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
-        Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
-    if isinstance(attachment, str):
-        att = np.where(pts[:, 1] >= H - 0.3, 1.0, 1e-3)
-    else:
-        att = attachment
-    if att is not None:
-        pv.CreatePrimvar("skinWrinkles:attachment", Sdf.ValueTypeNames.FloatArray,
-                         UsdGeom.Tokens.vertex).Set(
-            Vt.FloatArray.FromNumpy(np.asarray(att, np.float32)))
-    api = SkinWrinklesAPI.Apply(prim)
-    api.CreateResolutionAttr(64)
-    api.CreateMicroLevelsAttr(1)
-    if curves:
-        for name, t, horizontal in (("low", 0.4, True), ("high", 0.6, True),
-                                    ("along", 0.5, False)):
-            c = SkinWrinkleCurveAPI.Apply(prim, name)
-            if horizontal:
-                uvp = [(0.2, t), (0.5, t), (0.8, t)]
-            else:  # a vertical curve, parallel to the muscle fibres
-                uvp = [(t, 0.25), (t, 0.5), (t, 0.75)]
-            c.CreateUvPointsAttr(Vt.Vec2fArray(uvp))
-            c.CreateTypeAttr("expressive")
-            c.CreateBandSizeAttr(0.2)
-            c.CreateBulgeHeightAttr(0.1)
-    m = SkinMuscleAPI.Apply(prim, "frontalis")
-    fibre = path_points if path_points is not None else [(W / 2, H + 0.2, 0.0),
-                                                         (W / 2, 0.5, 0.0)]
-    m.CreatePathAttr(Vt.Vec3fArray(fibre))
-    m.CreateRadiusAttr(radius)
-    m.CreateFalloffAttr(0.4)
-    m.CreateMaxStrainAttr(0.3)
-    ca = m.CreateContractionAttr()
-    values = contraction if contraction is not None else [
-        float(np.sin(np.pi * f / frames) ** 2) for f in range(frames + 1)]
-    for f, v in enumerate(values):
-        ca.Set(v, f)
-    stage.GetRootLayer().Save()
-    return path, pts
+NX, NY, W, H = MUSCLE_GRID
 
 
 def digest(path):
@@ -98,7 +26,7 @@ def digest(path):
 def test_simulate_writes_a_new_layer_with_time_sampled_points(tmp_path):
     from pxr import Sdf, Usd, UsdGeom
 
-    src, rest = build_stage(tmp_path / "in.usda")
+    src, rest = muscle_patch_stage(tmp_path / "in.usda")
     before = digest(src)
     out = tmp_path / "sub" / "sim.usdc"
     out.parent.mkdir()
@@ -138,7 +66,7 @@ def test_simulate_writes_a_new_layer_with_time_sampled_points(tmp_path):
 def test_usda_output_gets_a_crate_data_layer_and_frames_option(tmp_path):
     from pxr import Sdf, Usd
 
-    src, _ = build_stage(tmp_path / "in.usda", time_range=False)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", time_range=False)
     out = tmp_path / "sim.usda"
     summary = simulate_stage(src, out, frames="1:3")
     assert summary.frames == [1, 2, 3]
@@ -156,7 +84,7 @@ def test_process_on_the_simulated_stage_gives_wrinkles_transverse_to_the_muscle(
     """Horizontal curves (across the vertical fibres) bulge; the vertical one barely."""
     from usdskin_wrinkles.pipeline.process import process_stage
 
-    src, _ = build_stage(tmp_path / "in.usda", frames=4)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", frames=4)
     sim = tmp_path / "sim.usdc"
     simulate_stage(src, sim)
     result = tmp_path / "wrinkles.usda"
@@ -182,7 +110,7 @@ def test_process_on_the_simulated_stage_gives_wrinkles_transverse_to_the_muscle(
 
 
 def test_cli_simulate(tmp_path, capsys):
-    src, _ = build_stage(tmp_path / "in.usda", frames=2)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", frames=2)
     assert main(["-q", "simulate", str(src), "-o", str(tmp_path / "o.usdc")]) == 0
     assert (tmp_path / "o.usdc").is_file()
     assert main(["-q", "simulate", str(src), "-o", str(src)]) == 1
@@ -227,7 +155,7 @@ def test_unwritable_output_fails_before_the_solve(tmp_path, capsys, monkeypatch,
         out = _unwritable_folders(tmp_path)[case]
         if case == "proc" and not Path("/proc").is_dir():
             pytest.skip("no /proc on this system")
-    src, _ = build_stage(tmp_path / "in.usda", frames=2)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", frames=2)
 
     def no_solve(self, *a, **kw):
         raise AssertionError("solved although OUTPUT cannot be written")
@@ -245,7 +173,7 @@ def test_unwritable_output_fails_before_the_solve(tmp_path, capsys, monkeypatch,
 
 
 def test_output_that_is_a_folder_fails_before_the_solve(tmp_path, capsys):
-    src, _ = build_stage(tmp_path / "in.usda", frames=2)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", frames=2)
     folder = tmp_path / "o.usdc"
     folder.mkdir()
     with pytest.raises(WrinkleError, match="is a folder"):
@@ -253,7 +181,7 @@ def test_output_that_is_a_folder_fails_before_the_solve(tmp_path, capsys):
 
 
 def _cli_error(tmp_path, capsys, **kw):
-    src, _ = build_stage(tmp_path / "in.usda", frames=3, **kw)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", frames=3, **kw)
     out = tmp_path / "o.usdc"
     code = main(["simulate", str(src), "-o", str(out)])
     lines = capsys.readouterr().err.strip().splitlines()
@@ -292,7 +220,7 @@ def test_no_attached_vertex(tmp_path, capsys, att):
 def test_solve_that_does_not_converge(tmp_path, monkeypatch):
     import usdskin_wrinkles.core.mechanics.biomech as biomech
 
-    src, _ = build_stage(tmp_path / "in.usda", frames=2)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", frames=2)
     original = biomech.SkinSimulator.__init__
 
     def capped(self, *a, **kw):

@@ -1,20 +1,14 @@
-"""The reliability suite (issue 11): its helpers and the shared tests/ helpers importable."""
+"""The reliability suite (issue 11): hypothesis profiles. Its helpers (checks.py,
+stages.py) import by name: pytest puts this folder on ``sys.path`` (rootdir-less
+``prepend`` import mode) and ``tests/`` through the ``pythonpath`` option."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-HERE = Path(__file__).resolve().parent
-for p in (HERE, HERE.parent):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
-
 # hypothesis profiles: small by default (the suite stays well under 3 minutes in
 # `make test`), SKIN_WRINKLES_FUZZ_PROFILE=long for the large on-demand run
-import os  # noqa: E402
+import os
 
-from hypothesis import HealthCheck, settings  # noqa: E402
+from hypothesis import HealthCheck, settings
 
 settings.register_profile("default", max_examples=int(os.environ.get(
     "SKIN_WRINKLES_FUZZ_EXAMPLES", "25")), deadline=None, derandomize=True,

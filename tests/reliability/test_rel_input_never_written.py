@@ -14,9 +14,9 @@ import os
 from pathlib import Path
 
 import pytest
+from fixtures_stages import muscle_patch_stage
 from pxr import Sdf, Usd
 from stages import digest_tree, patch
-from test_simulate import build_stage
 
 from usdskin_wrinkles.cli import main
 
@@ -27,7 +27,7 @@ COMMANDS = ("process", "simulate", "apply")
 def _content(cmd: str, path: Path) -> tuple[Path, str]:
     """The stage the command works on, and its root prim."""
     if cmd == "simulate":
-        src, _ = build_stage(path, frames=2)
+        src, _ = muscle_patch_stage(path, frames=2)
         return src, "/Root"
     return patch(path), "/World"
 

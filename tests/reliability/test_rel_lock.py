@@ -107,9 +107,9 @@ def test_failed_run_releases_the_lock(tmp_path, capsys):
 
 
 def test_simulate_refuses_a_locked_output(tmp_path, capsys):
-    from test_simulate import build_stage
+    from fixtures_stages import muscle_patch_stage
 
-    src, _ = build_stage(tmp_path / "in.usda", frames=2)
+    src, _ = muscle_patch_stage(tmp_path / "in.usda", frames=2)
     out = tmp_path / "o.usdc"
     rc, _ = _run_against_a_live_lock(out, ["-q", "simulate", str(src), "-o", str(out)])
     err = capsys.readouterr().err.strip().splitlines()

@@ -4,9 +4,9 @@ the static micro structure, inside the deformed disc only."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
+import micro_patch
 import numpy as np
 from pxr import Usd
 from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixture)
@@ -19,9 +19,6 @@ from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixt
 )
 
 from usdskin_wrinkles.pipeline.process import process_stage
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-import micro_patch  # noqa: E402
 
 IMG = 256
 

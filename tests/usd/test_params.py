@@ -24,7 +24,7 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 import usdskin_wrinkles.usd  # noqa: F401  (registers the schema plugin)
 from usdskin_wrinkles.cli import main as cli_main
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PRIM = "/World/Patch"
 CURVE, MUSCLE = "line", "jaw"
 SCHEMAS = ("SkinWrinklesAPI", "SkinWrinkleCurveAPI", "SkinMuscleAPI")
