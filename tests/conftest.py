@@ -1,5 +1,19 @@
 """Shared fixtures. ``usdskin_wrinkles`` is imported first so the schema plugin
-is registered before anything builds USD's schema registry."""
+is registered before anything builds USD's schema registry.
+
+The tests mirror the package's layers: ``core/``, ``usd/``, ``pipeline/``, ``cli/``,
+``farm/``, ``render/`` (real Storm), ``examples/`` (the examples and the real assets),
+``reliability/``, ``package/`` (the architecture guard) and ``tools/``. Helpers shared
+across folders live here in ``tests/`` (``fixtures_meshes``, ``fixtures_stages``,
+``render_utils``, ``dask_faults``, ``jsonschema_lite``) and import by name, like the
+examples: pyproject.toml's ``pythonpath`` option puts ``tests/`` and ``examples/`` on
+``sys.path``. Test file names stay unique across folders.
+
+Markers (registered in pyproject.toml, ``--strict-markers``): ``render``, ``assets``,
+``slow`` (> ~3 s), ``subprocess`` (spawns the CLI or another Python; every test that
+uses the ``storm`` fixture gets it here) and ``dask``. ``make test-fast`` runs
+``-m "not slow and not dask"``.
+"""
 
 from __future__ import annotations
 
@@ -46,3 +60,11 @@ def _reset_package_logger():
     saved = (list(logger.handlers), logger.level, logger.propagate)
     yield
     logger.handlers[:], logger.level, logger.propagate = saved
+
+
+def pytest_collection_modifyitems(items) -> None:
+    """A test that renders through the ``storm`` fixture spawns the render venv's Python:
+    it carries the ``subprocess`` marker too."""
+    for item in items:
+        if "storm" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.subprocess)

@@ -28,6 +28,8 @@ from usdskin_wrinkles.tools.compare_outputs import compare_dirs
 
 distributed = pytest.importorskip("distributed")
 
+pytestmark = pytest.mark.dask
+
 RES = 32
 BIN = Path(sys.executable).parent
 
@@ -72,6 +74,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.subprocess
 def test_real_scheduler_and_two_workers_byte_identical_to_jobs_1(shot, tmp_path):
     src, one = shot
     sched_file = tmp_path / "scheduler.json"

@@ -383,6 +383,7 @@ def test_interrupted_run_leaves_no_layer(tmp_path, monkeypatch):
     assert not list(tmp_path.glob(".out*"))  # no temporary layer left behind
 
 
+@pytest.mark.subprocess
 def test_sigterm_mid_frames_never_leaves_a_dangling_layer(tmp_path):
     src = forehead.build(tmp_path / "in", frames=24, resolution=384)
     out = tmp_path / "out.usda"
@@ -776,6 +777,7 @@ def _marked_pids(mark: str) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs Linux /proc")
+@pytest.mark.subprocess
 def test_sigterm_with_workers_stops_them_and_leaves_no_layer(tmp_path):
     """--jobs 2: SIGTERM mid-frames stops the workers (and their fork server) too."""
     src = forehead.build(tmp_path / "in", frames=24, resolution=384)

@@ -337,6 +337,7 @@ print("CORE-OK", len(names))
 """
 
 
+@pytest.mark.subprocess
 def test_every_core_module_imports_and_works_without_pxr():
     names = [m for m in package_modules() if layer(m) == "core" and m != f"{ROOT}.core"]
     proc = subprocess.run([sys.executable, "-c", _BLOCK_PXR + _USE_CORE],
@@ -346,6 +347,7 @@ def test_every_core_module_imports_and_works_without_pxr():
     assert f"CORE-OK {len(names)}" in proc.stdout
 
 
+@pytest.mark.subprocess
 def test_the_pxr_blocker_blocks():
     """The subprocess above would notice a blocker that lets pxr through."""
     proc = subprocess.run([sys.executable, "-c", _BLOCK_PXR + "import pxr.Usd"],

@@ -33,6 +33,7 @@ def _write_lock(out, pid, host=None, start=None):
                                           "start": start or time.time(), "argv": []}))
 
 
+@pytest.mark.subprocess
 def test_lock_is_exclusive_and_names_the_holder(tmp_path):
     out = tmp_path / "out.usda"
     with OutputLock(out):
@@ -51,6 +52,7 @@ def test_lock_is_exclusive_and_names_the_holder(tmp_path):
     assert pid_alive(os.getpid()) and not pid_alive(_dead_pid())
 
 
+@pytest.mark.subprocess
 def test_stale_lock_of_a_dead_pid_is_taken_over(tmp_path):
     out = tmp_path / "out.usda"
     _write_lock(out, _dead_pid())
@@ -62,6 +64,7 @@ def test_stale_lock_of_a_dead_pid_is_taken_over(tmp_path):
     assert not list(tmp_path.iterdir())  # no temporary or aside file left
 
 
+@pytest.mark.subprocess
 def test_another_hosts_lock_is_never_taken_over(tmp_path):
     out = tmp_path / "out.usda"
     _write_lock(out, _dead_pid(), host="some-other-host.invalid")
@@ -81,6 +84,7 @@ def _run_against_a_live_lock(out, argv: list[str]) -> tuple[int, int]:
         sleeper.wait()
 
 
+@pytest.mark.subprocess
 def test_process_refuses_a_locked_output_with_one_line(tmp_path, capsys):
     src = patch(tmp_path / "in.usda")
     out = tmp_path / "out.usda"
@@ -91,6 +95,7 @@ def test_process_refuses_a_locked_output_with_one_line(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.subprocess
 def test_process_takes_over_a_stale_lock_and_removes_its_own(tmp_path, capsys):
     src = patch(tmp_path / "in.usda")
     out = tmp_path / "out.usda"
@@ -106,6 +111,7 @@ def test_failed_run_releases_the_lock(tmp_path, capsys):
     assert not lock_path(out).exists()
 
 
+@pytest.mark.subprocess
 def test_simulate_refuses_a_locked_output(tmp_path, capsys):
     from fixtures_stages import muscle_patch_stage
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import micro_patch
 import numpy as np
+import pytest
 from pxr import Usd
 from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixture)
     changed_mask,
@@ -19,6 +20,8 @@ from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixt
 )
 
 from usdskin_wrinkles.pipeline.process import process_stage
+
+pytestmark = pytest.mark.render
 
 IMG = 256
 

@@ -21,6 +21,8 @@ import pytest
 
 import usdskin_wrinkles
 
+pytestmark = pytest.mark.subprocess
+
 SCHEMAS = ("SkinWrinklesAPI", "SkinWrinkleCurveAPI", "SkinMuscleAPI")
 
 _PROBE = """

@@ -94,6 +94,7 @@ def test_pluginfo_is_a_relocatable_codeless_resource_plugin():
         assert t["apiSchemaCanOnlyApplyTo"] == ["Mesh"]
 
 
+@pytest.mark.subprocess
 def test_plugin_path_alone_makes_schemas_visible_without_our_package(tmp_path):
     env = _clean_env()
     env["PXR_PLUGINPATH_NAME"] = usdskin_wrinkles.plugin_path()
@@ -104,12 +105,14 @@ def test_plugin_path_alone_makes_schemas_visible_without_our_package(tmp_path):
     assert result["band"] == pytest.approx(0.3)  # issue 13: 3 mm at metersPerUnit 0.01
 
 
+@pytest.mark.subprocess
 def test_without_plugin_path_the_schemas_are_unknown(tmp_path):
     """Control for the test above: the schemas do not come from anywhere else."""
     result = _probe(_clean_env(), tmp_path)
     assert result["found"] == {name: False for name in SCHEMAS}
 
 
+@pytest.mark.subprocess
 def test_import_registers_the_plugin(tmp_path):
     code = ("import usdskin_wrinkles.usd\nfrom pxr import Usd\n"
             "print(all(Usd.SchemaRegistry().FindAppliedAPIPrimDefinition(n) is not None "
@@ -215,6 +218,7 @@ def test_validator_plugin_declares_exactly_our_validators():
         "skinWrinklesValidators/plugInfo.json differs from validator_plugin_entry()")
 
 
+@pytest.mark.subprocess
 def test_usd_discovers_our_validators_through_plugin_metadata(tmp_path):
     """A host that never imports usdskin_wrinkles but has both plugin folders on
     PXR_PLUGINPATH_NAME: USD loads the Python validator plugin on
