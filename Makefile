@@ -9,7 +9,7 @@ OUT ?= out/demo
 # the render venv the package uses (it never assumes a repo: see docs/render.md)
 export USDSKIN_WRINKLES_RENDER_PYTHON ?= $(abspath $(RENDER_VENV))/bin/python
 
-.PHONY: install render-env demo test lint render bench schema clean
+.PHONY: install render-env demo test test-fast lint render bench schema clean
 
 $(PY):
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 1; }
@@ -37,6 +37,10 @@ demo: $(STAMP) $(RENDER_STAMP)
 
 test: $(STAMP) $(RENDER_STAMP)
 	$(PY) -m pytest -q
+
+# the inner loop: everything but the slow (> ~3 s) and the Dask tests
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow and not dask"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check usdskin_wrinkles tests examples benchmarks

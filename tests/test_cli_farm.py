@@ -358,6 +358,7 @@ def test_terminal_progress_is_one_redrawn_bar():
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_a_piped_process_run_logs_progress_lines(tmp_path):
     src = patch_stage(tmp_path / "in.usda", kind="expressive", animate=True)
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -374,6 +375,7 @@ def test_a_piped_process_run_logs_progress_lines(tmp_path):
 # --------------------------------------------------------------------------- resolver
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_input_found_through_the_resolver_search_path(tmp_path):
     assets = tmp_path / "assets"
     assets.mkdir()
@@ -432,6 +434,7 @@ def _imports(argv: list[str], cwd: Path) -> dict:
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_help_inspect_and_apply_do_not_import_the_numeric_stack(tmp_path):
     src = patch_stage(tmp_path / "in.usda")
     runs = {

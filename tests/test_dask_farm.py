@@ -75,6 +75,7 @@ def _free_port() -> int:
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_real_scheduler_and_two_workers_byte_identical_to_jobs_1(shot, tmp_path):
     src, one = shot
     sched_file = tmp_path / "scheduler.json"
@@ -111,6 +112,7 @@ def test_real_scheduler_and_two_workers_byte_identical_to_jobs_1(shot, tmp_path)
 
 
 @pytest.mark.parametrize("plugin", ["KillOnceMidBake", "KillOnceMidStrain"])
+@pytest.mark.slow
 def test_worker_killed_mid_task_is_retried_and_bytes_are_the_same(plugin, shot, tmp_path):
     """A worker SIGKILLed inside a bake (leaving a half-written temporary) or inside a
     strain chunk: the task is rerun elsewhere and the output is the bytes of --jobs 1
@@ -132,6 +134,7 @@ def test_worker_killed_mid_task_is_retried_and_bytes_are_the_same(plugin, shot, 
     _same_as_jobs1(src, one, out)
 
 
+@pytest.mark.slow
 def test_strain_chunks_run_on_the_workers_with_smoothing_carried_across_chunks(
         shot, tmp_path, monkeypatch):
     """Temporal smoothing spans chunks (one frame per chunk here: 5 frames, 2 workers):
@@ -167,6 +170,7 @@ def _stamps(folder: Path) -> dict[str, tuple[int, int]]:
             for p in sorted(folder.glob("*.exr"))}
 
 
+@pytest.mark.slow
 def test_a_failed_dask_run_resumes_without_measuring_or_baking_again(shot, tmp_path,
                                                                      monkeypatch,
                                                                      caplog):
@@ -225,6 +229,7 @@ def test_a_failed_dask_run_resumes_without_measuring_or_baking_again(shot, tmp_p
     _same_as_jobs1(src, one, out)
 
 
+@pytest.mark.slow
 def test_a_failed_rerun_resumes_in_its_own_folder_and_the_old_output_stays_whole(
         shot, tmp_path):
     """A complete OUTPUT exists (textures in Skin/); a Dask rerun writes beside it, in
@@ -290,6 +295,7 @@ def _keys(records: list[Path]) -> set[str]:
     return out
 
 
+@pytest.mark.slow
 def test_back_to_back_runs_on_one_cluster(shot):
     """A farm wrapper submits shot after shot to one long-lived scheduler and its
     workers (which keep the earlier runs' stages): the same shot twice in quick
@@ -307,6 +313,7 @@ def test_back_to_back_runs_on_one_cluster(shot):
         _same_as_jobs1(src, one, out)
 
 
+@pytest.mark.slow
 def test_local_cluster_scheduler_same_bytes(shot, tmp_path):
     src, one = shot
     out = _out(one, "local")
@@ -428,6 +435,7 @@ def _same_records(a, b) -> None:
                     assert x.dtype == y.dtype and np.array_equal(x, y), name
 
 
+@pytest.mark.slow
 def test_strain_records_are_the_same_whatever_the_chunking(mechanics):
     """Property: for any chunk size and any requested sub-range (the rest visited as
     smoothing margins), the Dask pass yields the local pass's records, bit for bit and
@@ -469,6 +477,7 @@ def test_strain_records_are_the_same_whatever_the_chunking(mechanics):
         check()
 
 
+@pytest.mark.slow
 def test_long_lived_workers_see_an_edited_input(shot, tmp_path):
     """Workers keep the stages of earlier runs, whose layers a plain reopen would serve
     stale; after INPUT is edited, the next run on the same cluster bakes the edit (the
@@ -504,6 +513,7 @@ def test_long_lived_workers_see_an_edited_input(shot, tmp_path):
     assert _files(tmp_path / "before") != ref  # the edit did change the output
 
 
+@pytest.mark.slow
 def test_workers_with_several_threads_give_the_same_bytes(shot):
     """dask-jobqueue starts workers with several threads: chunks and frames baked at the
     same time on one worker (per-thread mechanics, a copied normal image) give the

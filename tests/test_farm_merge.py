@@ -127,6 +127,7 @@ def test_records_of_other_inputs_are_not_reused(farm, monkeypatch):
 
 
 @pytest.mark.dask
+@pytest.mark.slow
 def test_dynamic_micro_chunks_merge_and_dask_equal_one_run(tmp_path, monkeypatch):
     """Dynamic micro structure (texture-space strain tensors per frame, issue 16): the
     chunks record the tensors, the merge replays them (no strain measured, nothing
@@ -222,6 +223,7 @@ def test_a_resume_ignores_records_of_other_inputs_when_choosing_its_folder(
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_a_run_killed_outright_resumes_from_its_last_batch_of_finished_frames(
         tmp_path, monkeypatch):
     """SIGKILL (a farm's hard preemption, the OOM killer) gives a run no chance to write
@@ -265,6 +267,7 @@ process_stage({str(src)!r}, {str(out / "out.usda")!r}, resolution={RES}, jobs=1,
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_chunks_run_as_separate_processes_are_reused_by_the_merge(tmp_path, monkeypatch):
     """The farm case: each chunk is its own process (here with different string-hash
     seeds, as on different machines). Their records must key the same as the merge's:

@@ -193,6 +193,7 @@ def test_jacobians_and_closest_points_are_computed_once_per_mesh(tmp_path, monke
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_what_texture_workers_receive_needs_no_usd(tmp_path):
     """The plans shipped to texture workers unpickle without the usd layer (so a
     worker never imports pxr), and bake the same bytes as the full plan."""

@@ -384,6 +384,7 @@ def test_interrupted_run_leaves_no_layer(tmp_path, monkeypatch):
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_sigterm_mid_frames_never_leaves_a_dangling_layer(tmp_path):
     src = forehead.build(tmp_path / "in", frames=24, resolution=384)
     out = tmp_path / "out.usda"
@@ -778,6 +779,7 @@ def _marked_pids(mark: str) -> list[int]:
 
 @pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs Linux /proc")
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_sigterm_with_workers_stops_them_and_leaves_no_layer(tmp_path):
     """--jobs 2: SIGTERM mid-frames stops the workers (and their fork server) too."""
     src = forehead.build(tmp_path / "in", frames=24, resolution=384)

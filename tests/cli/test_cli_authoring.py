@@ -134,6 +134,7 @@ def test_round_trip_apply_inspect_validate(scene, capsys):
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_console_script_round_trip(scene, tmp_path):
     folder, face = scene
     exe = Path(sys.executable).with_name("usdskin-wrinkles")
@@ -622,6 +623,7 @@ def test_instance_proxy_is_refused(scene, capsys):
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_closed_stdout_pipe_exits_quietly(tmp_path):
     """`usdskin-wrinkles inspect STAGE | head -1` must not print a BrokenPipe traceback."""
     import subprocess

@@ -76,6 +76,7 @@ def test_unwritable_output_folder(tmp_path, capsys):
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_bad_size_is_argparse_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "usdskin_wrinkles", "micro", "-o",
                         str(tmp_path / "h.exr"), "--size", "0"], capture_output=True, text=True)

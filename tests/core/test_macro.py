@@ -314,6 +314,7 @@ def test_crossing_curves_do_not_spike():
     assert both.any() and np.all(hab[both] < (ha + hb)[both])
 
 
+@pytest.mark.slow
 def test_sharp_bend_gives_finite_bounded_height():
     poly = M.sample_polyline(np.array([[30.0, 200.0], [128.0, 40.0], [226.0, 200.0]]))
     h = M.macro_height((256, 256), [M.MacroCurve(poly, 25.0, depth=0.02, heights=0.05)])
@@ -472,6 +473,7 @@ def test_constraint_polyline_lies_on_the_band_polyline():
     np.testing.assert_allclose(coarse[[0, -1]], dense[[0, -1]])
 
 
+@pytest.mark.slow
 def test_paper_figures_are_reproducible_and_small(tmp_path, repo_root):
     import importlib.util
 
@@ -505,6 +507,7 @@ def test_per_frame_update_touches_only_band_texels():
     assert np.all(frame[~bands.mask] == np.float32(0.25))
 
 
+@pytest.mark.slow
 def test_closest_point_on_triangles_matches_brute_force():
     """Ericson 5.1.5 closest point: barycentrics stay in the triangle, and the distance
     equals a brute-force minimum over a dense barycentric grid of the same triangle."""

@@ -487,6 +487,7 @@ def supersampled_reference(tri, p: MicroParams, size: int, ss: int = 8) -> np.nd
 
 
 @pytest.mark.parametrize("shape,n", [("min", 1.0), ("product", 1.0), ("product", 0.25)])
+@pytest.mark.slow
 def test_antialiasing_approaches_box_filtered_reference(shape, n):
     size = 96
     p = MicroParams(levels=1, cell_size=10, shape=shape, exponent=n, seed=8)
@@ -500,6 +501,7 @@ def test_antialiasing_approaches_box_filtered_reference(shape, n):
 
 
 @pytest.mark.parametrize("shape", ["product", "min"])
+@pytest.mark.slow
 def test_furrow_through_texel_centres_keeps_its_filtered_value(shape):
     """A furrow (here a constraint line) running exactly through a row of texel centres:
     the box filter gives those texels a finite value (≈ slope/4), which a point sample or

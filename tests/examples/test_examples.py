@@ -1,6 +1,6 @@
 """Smoke runs of the examples that no other test runs: finger.py, palm.py,
-paper_figures.py and demo.py (macro_figures.py is run by tests/test_macro.py and
-forehead_muscles.py by tests/test_simulate.py).
+paper_figures.py and demo.py (macro_figures.py is run by tests/core/test_macro.py and
+forehead_muscles.py by tests/pipeline/test_simulate.py).
 
 Every output is checked independently of the code that wrote it: the baked layers
 are reopened and validated with UsdValidation, and the palm lines are furrows in the
@@ -166,6 +166,7 @@ _PATH_LINE = re.compile(r"^\s*(output stage|data layer|preview|docs image)\s*:\s
 _TEXTURES_LINE = re.compile(r"^\s*textures\s*:\s*(\d+) files in (.+)$")
 
 
+@pytest.mark.slow
 def test_demo_runs_and_every_printed_path_exists(tmp_path, capsys):
     from pxr import Usd
 

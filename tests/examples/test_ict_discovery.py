@@ -28,7 +28,7 @@ from usdskin_wrinkles.usd.discovered import blend_shape_targets
 from usdskin_wrinkles.usd.mesh_data import read_mesh
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
 
-pytestmark = pytest.mark.assets
+pytestmark = [pytest.mark.assets, pytest.mark.slow]
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "ict_face.py"
 
 

@@ -91,6 +91,7 @@ def forehead_curves(v, used):
     return curves
 
 
+@pytest.mark.slow
 def test_ict_face_static_forehead_bake(assets_dir, tmp_path):
     obj = assets_dir / "ICT_FaceKit" / "generic_neutral_mesh.obj"
     before = digest(obj)
@@ -126,6 +127,7 @@ def test_ict_face_static_forehead_bake(assets_dir, tmp_path):
         assert np.all(far >= 0.0)  # only micro ridges there
 
 
+@pytest.mark.slow
 def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
     ict = assets_dir / "ICT_FaceKit"
     stage = Usd.Stage.CreateNew(str(tmp_path / "brow.usda"))
@@ -177,6 +179,7 @@ def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
 # ---------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_makehuman_palm_lines_static_bake(assets_dir, tmp_path):
     obj = assets_dir / "MakeHuman_base" / "base.obj"
     stage = Usd.Stage.CreateNew(str(tmp_path / "human.usda"))

@@ -338,6 +338,7 @@ print("CORE-OK", len(names))
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_every_core_module_imports_and_works_without_pxr():
     names = [m for m in package_modules() if layer(m) == "core" and m != f"{ROOT}.core"]
     proc = subprocess.run([sys.executable, "-c", _BLOCK_PXR + _USE_CORE],

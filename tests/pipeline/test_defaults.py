@@ -122,6 +122,7 @@ def patch(path: Path, mpu: float) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_m_cm_mm_give_the_same_textures(tmp_path):
     import OpenImageIO as oiio
 

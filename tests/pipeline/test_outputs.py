@@ -321,6 +321,7 @@ def test_masks_in_json(masked_run, tmp_path, capsys):
 
 @pytest.mark.parametrize("mode,fmt", [("both", "exr"), ("materialx", "png"),
                                       ("both", "png8")])
+@pytest.mark.slow
 def test_materialx_network_validates(tmp_path, mode, fmt):
     import MaterialX as mx
 
@@ -485,6 +486,7 @@ def test_wrinkle_map_blends_inside_the_band_by_activation(tmp_path):
         assert np.all(h[outside] == 0)
 
 
+@pytest.mark.slow
 def test_wrinkle_maps_apply_on_tiles_with_dynamic_micro_structure(tmp_path):
     """``micro:dynamic`` adds the strain response of the micro structure to the height
     and nothing else, so (dynamic − static) is the same texel for texel whether the

@@ -72,6 +72,7 @@ sys.exit(main(sys.argv[2:]))
 
 @pytest.mark.parametrize("limit", [0, 600])
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_file_size_limit_while_the_layer_is_written(tmp_path, limit):
     src = patch(tmp_path / "in.usda", frames=4)
     out = tmp_path / "out.usda"
@@ -93,6 +94,7 @@ def test_file_size_limit_while_the_layer_is_written(tmp_path, limit):
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_file_size_limit_on_a_first_run_leaves_no_layer(tmp_path):
     src = patch(tmp_path / "in.usda", frames=4)
     out = tmp_path / "out.usda"
@@ -134,6 +136,7 @@ N_SIGNALS = 12 if LONG else 3
 
 @pytest.mark.parametrize("jobs", [1, 2])
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_signals_at_random_moments_leave_nothing_partial(tmp_path, anim, jobs):
     rng = random.Random(1100 + jobs)
     for k in range(N_SIGNALS):
@@ -162,6 +165,7 @@ def test_signals_at_random_moments_leave_nothing_partial(tmp_path, anim, jobs):
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_signal_on_a_rerun_keeps_the_previous_output_complete(tmp_path, anim):
     out = tmp_path / "out.usda"
     first = subprocess.run(_cmd(anim, out), env=_env(), capture_output=True, text=True)
@@ -180,6 +184,7 @@ def test_signal_on_a_rerun_keeps_the_previous_output_complete(tmp_path, anim):
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_kill_9_leaves_a_stale_lock_that_the_next_run_takes_over(tmp_path, anim):
     out = tmp_path / "out.usda"
     p = subprocess.Popen(_cmd(anim, out), env=_env(), stderr=subprocess.PIPE, text=True)
@@ -198,6 +203,7 @@ def test_kill_9_leaves_a_stale_lock_that_the_next_run_takes_over(tmp_path, anim)
 
 
 @pytest.mark.subprocess
+@pytest.mark.slow
 def test_concurrent_runs_on_one_output(tmp_path, anim):
     out = tmp_path / "out.usda"
     ps = [subprocess.Popen(_cmd(anim, out), env=_env(), stderr=subprocess.PIPE, text=True)

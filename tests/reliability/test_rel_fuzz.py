@@ -23,6 +23,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from checks import assert_output_complete, temp_files
 from hypothesis import given
 from hypothesis import strategies as st
@@ -209,11 +210,13 @@ def _run_spec(capsys, spec) -> int:
         return rc
 
 
+@pytest.mark.slow
 @given(stage_specs())
 def test_fuzzed_stages_succeed_cleanly_or_fail_with_one_line(capsys, spec):
     _run_spec(capsys, spec)
 
 
+@pytest.mark.slow
 @given(valid_specs())
 def test_valid_fuzzed_stages_always_bake(capsys, spec):
     assert _run_spec(capsys, spec) == 0

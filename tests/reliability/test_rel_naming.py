@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from pxr import Usd
@@ -35,6 +36,7 @@ def _portable(f: str) -> bool:
             and f.split(".")[0].lower() not in RESERVED)
 
 
+@pytest.mark.slow
 @given(paths)
 def test_folders_are_unique_portable_and_stable(ps):
     out = mesh_folders(ps)

@@ -156,6 +156,7 @@ def test_python_api_accepts_a_frames_tuple(tmp_path):
 # ---- item 3: files this tool did not write -----------------------------------------
 
 
+@pytest.mark.slow
 def test_foreign_texture_is_not_overwritten_without_force(tmp_path, capsys):
     src = patch(tmp_path / "in.usda")
     tex = tmp_path / "out_textures" / "Patch"

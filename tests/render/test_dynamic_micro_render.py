@@ -21,7 +21,7 @@ from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixt
 
 from usdskin_wrinkles.pipeline.process import process_stage
 
-pytestmark = pytest.mark.render
+pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 IMG = 256
 

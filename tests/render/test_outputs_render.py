@@ -24,7 +24,7 @@ from test_process_render import band_points, patch, render
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.pipeline.process import process_stage
 
-pytestmark = pytest.mark.render
+pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 FRAMES = {0: 0.0, 1: 0.25, 2: 0.5}
 

@@ -30,7 +30,7 @@ import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
 
-pytestmark = pytest.mark.render
+pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 N = 41
 SIZE = 4.0  # cm

@@ -184,6 +184,7 @@ def test_pixel_masks():
 # --------------------------------------------------------------------------- Storm
 
 
+@pytest.mark.slow
 def test_quad_renders_where_the_camera_projects_it(storm, tmp_path):
     """A red UsdPreviewSurface quad: lit red pixels, exactly where the manifest's
     camera projects the quad; the input stage is not written."""
@@ -210,6 +211,7 @@ def test_quad_renders_where_the_camera_projects_it(storm, tmp_path):
     assert np.count_nonzero(footprint != covered) <= 0.02 * covered.sum()
 
 
+@pytest.mark.slow
 def test_user_camera_follows_the_pinhole_model(storm, tmp_path):
     """Through a stage camera at z = 10 (focal 50 mm, horizontal aperture 20 mm),
     the quad's edge at x = 1 lands at 1 * 50 / 10 = 5 mm on the film, half of the
@@ -240,6 +242,7 @@ def test_user_camera_follows_the_pinhole_model(storm, tmp_path):
                                atol=1.0)
 
 
+@pytest.mark.slow
 def test_normal_maps_follow_the_design_convention(storm, tmp_path):
     """DESIGN §6: tangent space, +X = +s, +Y = +t, image row 0 at t = 1; EXR holds
     [-1, 1], 8-bit PNG uses scale 2 / bias -1 / raw. Under a grazing distant
@@ -278,6 +281,7 @@ def test_normal_maps_follow_the_design_convention(storm, tmp_path):
                     f"Lambert {expect:.3f}")
 
 
+@pytest.mark.slow
 def test_time_sampled_texture_file_is_held(storm, tmp_path):
     """inputs:file time-sampled at 1 (flat) and 2 (tilted to +s): frame 2 is
     brighter by the Lambert ratio; frame 1.5 holds frame 1's texture."""
@@ -295,6 +299,7 @@ def test_time_sampled_texture_file_is_held(storm, tmp_path):
     assert np.array_equal(f15, f1), "time 1.5 holds the sample at 1 (Storm is deterministic)"
 
 
+@pytest.mark.slow
 def test_udim_textures_render_per_tile(storm, tmp_path):
     """A quad whose st spans tiles 1001 and 1002 with ``n.<UDIM>.exr``: the left
     half shows tile 1001 (flat), the right half tile 1002 (tilted to +s)."""
@@ -312,6 +317,7 @@ def test_udim_textures_render_per_tile(storm, tmp_path):
     assert ratio == pytest.approx(lambert_ratio(TILT_X, FLAT, LIGHT_X), rel=0.05)
 
 
+@pytest.mark.slow
 def test_missing_textures_are_reported(storm, tmp_path):
     """Storm silently shades a missing texture with the fallback; the render
     warns, naming the shader input and the path (a UDIM set with no tile too)."""
@@ -337,6 +343,7 @@ def test_missing_textures_are_reported(storm, tmp_path):
     assert "gone.<UDIM>.exr" in warned[1]
 
 
+@pytest.mark.slow
 def test_render_command_prints_image_paths(storm, tmp_path, capsys):
     stage = quad_stage(tmp_path / "cli.usda", start_end=(1, 3))
     out = tmp_path / "out"
@@ -351,6 +358,7 @@ def test_render_command_prints_image_paths(storm, tmp_path, capsys):
 
 
 @pytest.mark.assets
+@pytest.mark.slow
 def test_framing_camera_keeps_a_skinned_character_in_view(storm, assets_dir, tmp_path):
     """CesiumMan (UsdSkel walk): the framing camera bounds the skinned points
     (BBoxCache's joint-based SkelRoot bound is 0.3 m short and cut the head
@@ -365,6 +373,7 @@ def test_framing_camera_keeps_a_skinned_character_in_view(storm, assets_dir, tmp
         assert not border.any(), f"{png.name}: the figure touches the image border"
 
 
+@pytest.mark.slow
 def test_render_setup_makes_the_managed_venv_under_the_user_cache(tmp_path, monkeypatch,
                                                                     capsys):
     """``render --setup`` creates the venv at $XDG_CACHE_HOME/usdskin-wrinkles/render-venv

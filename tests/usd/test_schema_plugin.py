@@ -51,6 +51,7 @@ def test_checked_in_plugin_equals_fresh_regeneration(repo_root):
     assert "unchanged" in proc.stdout and "generatedSchema.usda" in proc.stdout
 
 
+@pytest.mark.slow
 def test_check_fails_on_a_stale_plugin_and_writes_nothing(repo_root, tmp_path):
     """The -v check can fail: change a fallback in a copy of the schema."""
     shutil.copytree(repo_root / "schema", tmp_path / "schema")
