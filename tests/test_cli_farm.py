@@ -12,10 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from fixtures_stages import muscle_patch_stage, patch_stage
 from jsonschema_lite import check, errors
 from pxr import Usd
-from test_process import patch_stage
-from test_simulate import build_stage
 
 from usdskin_wrinkles.cli import main, normalize_argv
 from usdskin_wrinkles.cli.output import BASE_SCHEMA, SCHEMAS
@@ -159,7 +158,7 @@ def test_validate_json_lists_the_errors(tmp_path, capsys):
 
 
 def test_simulate_json_document(tmp_path, capsys):
-    src = build_stage(tmp_path / "arm.usda", frames=3)[0]
+    src = muscle_patch_stage(tmp_path / "arm.usda", frames=3)[0]
     rc, doc, _ = _json_run(capsys, "simulate", src, "-o", tmp_path / "sim.usdc", "--json")
     assert rc == 0, doc.get("error")
     assert doc["frames"] == [0.0, 1.0, 2.0, 3.0]
@@ -358,6 +357,8 @@ def test_terminal_progress_is_one_redrawn_bar():
     assert quiet.getvalue() == ""
 
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 def test_a_piped_process_run_logs_progress_lines(tmp_path):
     src = patch_stage(tmp_path / "in.usda", kind="expressive", animate=True)
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -373,6 +374,8 @@ def test_a_piped_process_run_logs_progress_lines(tmp_path):
 
 # --------------------------------------------------------------------------- resolver
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 def test_input_found_through_the_resolver_search_path(tmp_path):
     assets = tmp_path / "assets"
     assets.mkdir()
@@ -430,6 +433,8 @@ def _imports(argv: list[str], cwd: Path) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 def test_help_inspect_and_apply_do_not_import_the_numeric_stack(tmp_path):
     src = patch_stage(tmp_path / "in.usda")
     runs = {

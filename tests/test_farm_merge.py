@@ -9,6 +9,7 @@ import os
 import sys
 from pathlib import Path
 
+import forehead
 import pytest
 
 import usdskin_wrinkles.usd  # noqa: F401
@@ -16,9 +17,6 @@ from usdskin_wrinkles.pipeline import bake, strain_pass
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.pipeline.records import RECORD_GLOB
 from usdskin_wrinkles.tools.compare_outputs import compare_dirs
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-import forehead  # noqa: E402
 
 RES = 32
 IGNORE = ["*/.usdskin-wrinkles.*"]  # the chunks' records (and claims): not output
@@ -128,13 +126,15 @@ def test_records_of_other_inputs_are_not_reused(farm, monkeypatch):
     assert compare_dirs(one, out, ignore=IGNORE).ok
 
 
+@pytest.mark.dask
+@pytest.mark.slow
 def test_dynamic_micro_chunks_merge_and_dask_equal_one_run(tmp_path, monkeypatch):
     """Dynamic micro structure (texture-space strain tensors per frame, issue 16): the
     chunks record the tensors, the merge replays them (no strain measured, nothing
     baked), and Dask workers get them with each frame's task: the same bytes."""
-    from test_dynamic_micro import _e2e_stage
+    from fixtures_stages import dynamic_forehead_stage
 
-    src = _e2e_stage(tmp_path)
+    src = dynamic_forehead_stage(tmp_path)
     one = tmp_path / "one"
     process_stage(src, one / "out.usda", validate=False)
     farm = tmp_path / "farm"
@@ -222,6 +222,8 @@ def test_a_resume_ignores_records_of_other_inputs_when_choosing_its_folder(
         assert p.read_bytes() == (one / "out_textures" / "Skin" / p.name).read_bytes()
 
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 def test_a_run_killed_outright_resumes_from_its_last_batch_of_finished_frames(
         tmp_path, monkeypatch):
     """SIGKILL (a farm's hard preemption, the OOM killer) gives a run no chance to write
@@ -264,6 +266,8 @@ process_stage({str(src)!r}, {str(out / "out.usda")!r}, resolution={RES}, jobs=1,
     assert cmp.ok, cmp.differences[:5]
 
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 def test_chunks_run_as_separate_processes_are_reused_by_the_merge(tmp_path, monkeypatch):
     """The farm case: each chunk is its own process (here with different string-hash
     seeds, as on different machines). Their records must key the same as the merge's:

@@ -4,10 +4,11 @@ temporal smoothing while streaming, and per-mesh work done once."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
+import forehead
 import numpy as np
 import pytest
+from fixtures_stages import patch_stage
 from pxr import Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
@@ -19,11 +20,6 @@ from usdskin_wrinkles.pipeline import strain_pass as sp
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd import output_layer
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import forehead  # noqa: E402
-from test_process import patch_stage  # noqa: E402
 
 RES = 32
 
@@ -196,6 +192,8 @@ def test_jacobians_and_closest_points_are_computed_once_per_mesh(tmp_path, monke
     assert len(calls["runs"]) == 1 and calls["runs"][0] is not None
 
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 def test_what_texture_workers_receive_needs_no_usd(tmp_path):
     """The plans shipped to texture workers, curves included (``CurveInfo`` is a core
     type), unpickle without the usd layer (so a worker never imports pxr), and bake the

@@ -11,21 +11,18 @@
 from __future__ import annotations
 
 import hashlib
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fixtures_meshes import one_joint_blend_shape_rig
+from ict_face import read_obj as parse_obj  # the example's OBJ reader
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.authoring import new_sublayer
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI, SkinWrinklesAPI
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-from ict_face import read_obj as parse_obj  # noqa: E402  (the example's OBJ reader)
 
 pytestmark = pytest.mark.assets
 
@@ -94,6 +91,7 @@ def forehead_curves(v, used):
     return curves
 
 
+@pytest.mark.slow
 def test_ict_face_static_forehead_bake(assets_dir, tmp_path):
     obj = assets_dir / "ICT_FaceKit" / "generic_neutral_mesh.obj"
     before = digest(obj)
@@ -129,6 +127,7 @@ def test_ict_face_static_forehead_bake(assets_dir, tmp_path):
         assert np.all(far >= 0.0)  # only micro ridges there
 
 
+@pytest.mark.slow
 def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
     ict = assets_dir / "ICT_FaceKit"
     stage = Usd.Stage.CreateNew(str(tmp_path / "brow.usda"))
@@ -192,6 +191,7 @@ def test_ict_blend_shapes_drive_forehead_wrinkles(assets_dir, tmp_path):
 # ---------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_makehuman_palm_lines_static_bake(assets_dir, tmp_path):
     obj = assets_dir / "MakeHuman_base" / "base.obj"
     stage = Usd.Stage.CreateNew(str(tmp_path / "human.usda"))

@@ -4,10 +4,11 @@ the static micro structure, inside the deformed disc only."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
+import micro_patch
 import numpy as np
+import pytest
 from pxr import Usd
 from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixture)
     changed_mask,
@@ -20,8 +21,7 @@ from render_utils import (  # noqa: F401  (storm_fixture provides the storm fixt
 
 from usdskin_wrinkles.pipeline.process import process_stage
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-import micro_patch  # noqa: E402
+pytestmark = [pytest.mark.render, pytest.mark.slow]
 
 IMG = 256
 

@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from fixtures_stages import PATCH_RES as RES
+from fixtures_stages import patch_stage
+from fixtures_stages import read_pixels as read
 from pxr import Sdf, Usd, UsdGeom, UsdShade
-from test_process import RES, patch_stage, read
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main as cli_main
@@ -321,6 +323,7 @@ def test_masks_in_json(masked_run, tmp_path, capsys):
 
 @pytest.mark.parametrize("mode,fmt", [("both", "exr"), ("materialx", "png"),
                                       ("both", "png8")])
+@pytest.mark.slow
 def test_materialx_network_validates(tmp_path, mode, fmt):
     import MaterialX as mx
 
@@ -486,6 +489,7 @@ def test_wrinkle_map_blends_inside_the_band_by_activation(tmp_path):
         assert np.all(h[outside] == 0)
 
 
+@pytest.mark.slow
 def test_wrinkle_maps_apply_on_tiles_with_dynamic_micro_structure(tmp_path):
     """``micro:dynamic`` adds the strain response of the micro structure to the height
     and nothing else, so (dynamic − static) is the same texel for texel whether the

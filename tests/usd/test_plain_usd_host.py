@@ -22,6 +22,8 @@ import pytest
 
 import usdskin_wrinkles
 
+pytestmark = pytest.mark.subprocess
+
 SCHEMAS = ("SkinWrinklesAPI", "SkinWrinkleCurveAPI", "SkinMuscleAPI")
 
 _PROBE = """
