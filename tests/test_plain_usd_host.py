@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from usd_markers import needs_usd_validation
 
 import usdskin_wrinkles
 
@@ -32,7 +33,12 @@ for mod in ("usdskin_wrinkles", "numpy", "scipy", "OpenImageIO"):
         out[mod] = True
     except ImportError:
         out[mod] = False
-from pxr import Usd, UsdGeom, UsdValidation
+from pxr import Usd, UsdGeom
+try:
+    from pxr import UsdValidation
+except ImportError:  # usd-core 24.8
+    UsdValidation = None
+out["version"] = list(Usd.GetVersion()[1:])
 reg = Usd.SchemaRegistry()
 out["found"] = {n: reg.FindAppliedAPIPrimDefinition(n) is not None for n in SCHEMAS}
 stage = Usd.Stage.CreateInMemory()
@@ -40,10 +46,11 @@ prim = UsdGeom.Mesh.Define(stage, "/Face").GetPrim()
 if out["found"]["SkinWrinkleCurveAPI"]:
     out["applied"] = bool(prim.ApplyAPI("SkinWrinkleCurveAPI", "brow"))
     out["band"] = prim.GetAttribute("skinWrinkles:curve:brow:bandSize").Get()
-validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
-out["validators"] = sorted(v.GetMetadata().name for v in validators)
-errors = UsdValidation.ValidationContext(validators).Validate(stage)
-out["errors"] = sorted({e.GetName() for e in errors if not e.HasNoError()})
+if UsdValidation is not None:
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    out["validators"] = sorted(v.GetMetadata().name for v in validators)
+    errors = UsdValidation.ValidationContext(validators).Validate(stage)
+    out["errors"] = sorted({e.GetName() for e in errors if not e.HasNoError()})
 print(json.dumps(out))
 """.replace("SCHEMAS", repr(SCHEMAS))
 
@@ -90,6 +97,9 @@ def test_schema_plugin_alone_in_a_plain_usd_core_host(usd_core_only_python, tmp_
     assert out["found"] == {name: True for name in SCHEMAS}
     # the bandSize fallback: 3 mm at metersPerUnit 0.01 (issue 13)
     assert out["applied"] is True and abs(out["band"] - 0.3) < 1e-6
+    if "validators" not in out:  # 24.8: no UsdValidation at all, nothing more to break
+        assert out["version"] < [24, 11], out["version"]
+        return
     # stock validators load and run: the in-memory stage has no defaultPrim, upAxis
     # or metersPerUnit, which USD's own StageMetadataChecker reports
     assert len(out["validators"]) >= 10
@@ -97,6 +107,7 @@ def test_schema_plugin_alone_in_a_plain_usd_core_host(usd_core_only_python, tmp_
     assert {"MissingDefaultPrim", "MissingUpAxisMetadata"} <= set(out["errors"])
 
 
+@needs_usd_validation
 def test_control_a_python_entry_beside_the_schema_breaks_such_a_host(usd_core_only_python,
                                                                      tmp_path):
     """Why the plugins are two: the old single plugInfo.json (schema + Python validator

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from usd_markers import needs_usdgenschema, needs_validator_registration
 
 import usdskin_wrinkles.usd
 from usdskin_wrinkles.tools import genschema, schemadoc
@@ -45,12 +46,14 @@ def _probe(env: dict, cwd: Path) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@needs_usdgenschema
 def test_checked_in_plugin_equals_fresh_regeneration(repo_root):
     proc = genschema.run_usdgenschema(check=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "unchanged" in proc.stdout and "generatedSchema.usda" in proc.stdout
 
 
+@needs_usdgenschema
 def test_check_fails_on_a_stale_plugin_and_writes_nothing(repo_root, tmp_path):
     """The -v check can fail: change a fallback in a copy of the schema."""
     shutil.copytree(repo_root / "schema", tmp_path / "schema")
@@ -215,6 +218,7 @@ def test_validator_plugin_declares_exactly_our_validators():
         "skinWrinklesValidators/plugInfo.json differs from validator_plugin_entry()")
 
 
+@needs_validator_registration
 def test_usd_discovers_our_validators_through_plugin_metadata(tmp_path):
     """A host that never imports usdskin_wrinkles but has both plugin folders on
     PXR_PLUGINPATH_NAME: USD loads the Python validator plugin on

@@ -28,7 +28,17 @@ from usdskin_wrinkles.core.errors import UsageError, WrinkleError
 
 __version__ = "0.1.0"
 
-__all__ = ["plugin_path", "validator_plugin_path", "WrinkleError", "UsageError", "__version__"]
+__all__ = ["plugin_path", "validator_plugin_path", "WrinkleError", "UsageError", "PxrUnavailable",
+           "MIN_USD_VERSION", "__version__"]
+
+#: The oldest OpenUSD (``pxr``) the package supports, as ``(major, minor)``.
+MIN_USD_VERSION = (24, 8)
+
+
+class PxrUnavailable(ImportError):  # noqa: N818 - an ImportError, named for what is missing
+    """No usable OpenUSD Python module (``pxr``): none at all, or one older than
+    :data:`MIN_USD_VERSION`. Raised by ``import usdskin_wrinkles.usd`` (and so by
+    every subcommand that reads USD) with one line that says what is missing."""
 
 _PLUGINS = Path(__file__).resolve().parent / "plugins"
 

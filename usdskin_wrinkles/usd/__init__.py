@@ -1,6 +1,9 @@
 """The USD layer: every ``pxr`` import of the package lives below this folder.
 
-Importing it registers our two plugins with USD's plugin registry:
+Importing it first checks the host's ``pxr`` (any OpenUSD from 24.8 on: usd-core, or
+the pxr that a DCC such as Blender, Houdini or Maya bundles). Without one, or with an
+older one, it raises :class:`usdskin_wrinkles.PxrUnavailable` with one line that says
+what is missing. Then it registers our plugins with USD's plugin registry:
 
 - the codeless schema plugin (``plugins/skinWrinkles``: ``plugInfo.json`` +
   ``generatedSchema.usda``, no Python), which any host may also find through
@@ -8,7 +11,9 @@ Importing it registers our two plugins with USD's plugin registry:
 - the Python validator plugin (``plugins/skinWrinklesValidators``), which declares
   the validators of :mod:`usdskin_wrinkles.usd.validation`. Only our package adds it,
   so a host that has the schema plugin but not this package never tries to import
-  us and keeps every stock validator.
+  us and keeps every stock validator. A USD that cannot register Python validators
+  (before 26.5, :data:`usdskin_wrinkles.usd.compat.CAN_REGISTER_VALIDATORS`) does not
+  get it: there our validators run through our own ``validate`` path.
 
 Registration only: querying the schema registry here would lock it before other
 plugins are registered.
@@ -18,18 +23,43 @@ from __future__ import annotations
 
 import os
 
+from usdskin_wrinkles import MIN_USD_VERSION, PxrUnavailable
+
+_INSTALL_HINT = ("pip install 'usdskin-wrinkles[usd]' (usd-core), or run it inside a host "
+                 "that provides pxr (Blender, Houdini, Maya, an OpenUSD build)")
+
+
+def _check_pxr() -> None:
+    """Raise :class:`PxrUnavailable` (one line) unless ``pxr`` >= MIN_USD_VERSION imports."""
+    minimum = ".".join(map(str, MIN_USD_VERSION))
+    try:
+        from pxr import Usd
+    except ImportError as exc:
+        raise PxrUnavailable(f"usdskin-wrinkles needs OpenUSD's Python module pxr ({minimum} "
+                             f"or newer) and cannot import it ({exc}): {_INSTALL_HINT}"
+                             ) from None
+    version = tuple(Usd.GetVersion()[1:])
+    if version < MIN_USD_VERSION:
+        import pxr
+
+        where = os.path.dirname(getattr(pxr, "__file__", "") or "") or "?"
+        raise PxrUnavailable(f"usdskin-wrinkles needs OpenUSD {minimum} or newer; the pxr at "
+                             f"{where} is {'.'.join(map(str, version))}: {_INSTALL_HINT}")
+
 
 def _register_plugins() -> None:
     from pxr import Plug
 
     from usdskin_wrinkles import plugin_path, validator_plugin_path
+    from usdskin_wrinkles.usd.compat import CAN_REGISTER_VALIDATORS
 
     already = {os.path.realpath(p)
                for p in os.environ.get("PXR_PLUGINPATH_NAME", "").split(os.pathsep) if p}
-    paths = [p for p in (plugin_path(), validator_plugin_path())
-             if os.path.realpath(p) not in already]
+    wanted = [plugin_path()] + ([validator_plugin_path()] if CAN_REGISTER_VALIDATORS else [])
+    paths = [p for p in wanted if os.path.realpath(p) not in already]
     if paths:
         Plug.Registry().RegisterPlugins(paths)
 
 
+_check_pxr()
 _register_plugins()

@@ -219,6 +219,23 @@ class _SchemaBase:
         raise NotImplementedError
 
 
+def _hard_limit(schema: str, definition: Any, template: str, scalar_type: str) -> Limit | None:
+    """The ``hard`` entry of a property's ``limits`` metadata as a :class:`Limit`.
+
+    USD before 25.11 has no ``limits`` metadata field (the registry hands back an
+    ``Sdf.UnregisteredValue``) and no ``Usd.LimitsKeys``: there the table that
+    ``genschema`` wrote from the same schema (:data:`core.schema_limits.LIMITS`, which a
+    test keeps equal to the registry's on a current USD) gives the limit."""
+    keys = getattr(Usd, "LimitsKeys", None)
+    limits = definition.GetPropertyMetadata(template, "limits")
+    if keys is not None and hasattr(limits, "get"):
+        hard = limits.get(str(keys.Hard))
+        return None if hard is None else Limit.from_dict(dict(hard), scalar_type)
+    from usdskin_wrinkles.core.schema_limits import LIMITS
+
+    return LIMITS.get(schema, {}).get(template)
+
+
 @cache
 def _property_infos(cls: type[_SchemaBase]) -> tuple[PropertyInfo, ...]:
     definition = cls._definition()
@@ -229,12 +246,8 @@ def _property_infos(cls: type[_SchemaBase]) -> tuple[PropertyInfo, ...]:
         tokens: tuple[str, ...] = ()
         if not is_rel and spec.allowedTokens:
             tokens = tuple(str(t) for t in spec.allowedTokens)
-        limit = None
-        if not is_rel:
-            limits = definition.GetPropertyMetadata(template, "limits") or {}
-            hard = limits.get(str(Usd.LimitsKeys.Hard))
-            if hard is not None:
-                limit = Limit.from_dict(dict(hard), str(spec.typeName.scalarType))
+        limit = None if is_rel else _hard_limit(cls._schema_name, definition, template,
+                                                str(spec.typeName.scalarType))
         out.append(
             PropertyInfo(
                 schema=cls._schema_name,

@@ -54,10 +54,11 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from pxr import Gf, Sdf, Sdr, Usd, UsdGeom, UsdValidation
+from pxr import Gf, Sdf, Sdr, Usd, UsdGeom
 
 from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.core.limits import limit_error_name
+from usdskin_wrinkles.usd.compat import CAN_REGISTER_VALIDATORS, UsdValidation, version_text
 from usdskin_wrinkles.usd.params import instance_name_problem, limit_problem, token_problem
 from usdskin_wrinkles.usd.schema import (
     SkinMuscleAPI,
@@ -91,9 +92,9 @@ MUSCLE_CHECKER = f"{_PREFIX}:MuscleChecker"
 APPLIED_CHECKER = f"{_PREFIX}:AppliedSchemaChecker"
 VALIDATOR_NAMES = (API_CHECKER, CURVE_CHECKER, MUSCLE_CHECKER, APPLIED_CHECKER)
 
-_ERROR = UsdValidation.ValidationErrorType.Error
-_WARN = UsdValidation.ValidationErrorType.Warn
-_SEVERITY = {
+_ERROR = "error"
+_WARN = "warning"
+_SEVERITY = {} if UsdValidation is None else {
     UsdValidation.ValidationErrorType.Error: "error",
     UsdValidation.ValidationErrorType.Warn: "warning",
     UsdValidation.ValidationErrorType.Info: "info",
@@ -138,20 +139,50 @@ class Issue:
 # --------------------------------------------------------------------------- #
 
 
+@dataclass(frozen=True)
+class _Found:
+    """One problem a check found on a prim: the error name (``"LevelsOutOfRange"``), the
+    property name (or ``""``), the message (without the property) and the severity."""
+
+    name: str
+    prop: str
+    message: str
+    severity: str
+
+
 class _Collector:
-    """Builds ``UsdValidation.ValidationError`` objects for one prim."""
+    """Collects the problems of one prim (:class:`_Found`); :func:`_as_usd_errors` makes
+    ``UsdValidation.ValidationError`` objects of them, :func:`_as_issues` our Issues."""
 
     def __init__(self, prim: Usd.Prim) -> None:
         self.prim = prim
-        self.stage = prim.GetStage()
-        self.errors: list[UsdValidation.ValidationError] = []
+        self.errors: list[_Found] = []
 
-    def add(self, name: str, prop: str | None, message: str, kind: Any = _ERROR) -> None:
-        path = self.prim.GetPath()
-        site_path = path.AppendProperty(prop) if prop else path
-        site = UsdValidation.ValidationErrorSite(self.stage, site_path)
-        text = f"{prop}: {message}" if prop else message
-        self.errors.append(UsdValidation.ValidationError(name, kind, [site], text))
+    def add(self, name: str, prop: str | None, message: str, kind: str = _ERROR) -> None:
+        self.errors.append(_Found(name, prop or "", message, kind))
+
+
+def _as_usd_errors(prim: Usd.Prim, found: list[_Found]) -> list:
+    """``UsdValidation.ValidationError`` objects, each sited on its property (or the prim),
+    its message starting with the property name (stripped again by :func:`_to_issue`)."""
+    kinds = {"error": UsdValidation.ValidationErrorType.Error,
+             "warning": UsdValidation.ValidationErrorType.Warn}
+    stage, path = prim.GetStage(), prim.GetPath()
+    out = []
+    for f in found:
+        site = UsdValidation.ValidationErrorSite(
+            stage, path.AppendProperty(f.prop) if f.prop else path)
+        text = f"{f.prop}: {f.message}" if f.prop else f.message
+        out.append(UsdValidation.ValidationError(f.name, kinds[f.severity], [site], text))
+    return out
+
+
+def _as_issues(validator: str, prim: Usd.Prim, found: list[_Found]) -> list[Issue]:
+    """Our own path (a USD without Python validator registration): the same prim,
+    property, severity, message and name that :func:`_to_issue` gives on USD 26.5+."""
+    path = str(prim.GetPath())
+    return [Issue(prim=path, property=f.prop, severity=f.severity, message=f.message,
+                  name=f"{validator}.{f.name}") for f in found]
 
 
 def _samples(attr: Usd.Attribute, time_range: UsdValidation.ValidationTimeRange | None
@@ -388,17 +419,23 @@ def _applied_task(prim: Usd.Prim, time_range: Any) -> list:
 # --------------------------------------------------------------------------- #
 
 
-def _guarded(name: str, task: Callable[[Usd.Prim, Any], list]) -> Callable[[Usd.Prim, Any], list]:
+def _safe(name: str, task: Callable[[Usd.Prim, Any], list[_Found]], prim: Usd.Prim,
+          time_range: Any) -> list[_Found]:
     """Turn a crash inside a validator into one error instead of a lost traceback."""
+    try:
+        return task(prim, time_range)
+    except Exception as exc:  # noqa: BLE001
+        log.debug("validator %s failed on %s", name, prim.GetPath(), exc_info=True)
+        return [_Found("ValidatorFailed", "", f"{name} failed: {type(exc).__name__}: {exc}",
+                       _ERROR)]
+
+
+def _guarded(name: str, task: Callable[[Usd.Prim, Any], list[_Found]]
+             ) -> Callable[[Usd.Prim, Any], list]:
+    """The UsdValidation prim task of ``task``: ValidationError objects, never a raise."""
 
     def run(prim: Usd.Prim, time_range: Any) -> list:
-        try:
-            return task(prim, time_range)
-        except Exception as exc:  # noqa: BLE001
-            log.debug("validator %s failed on %s", name, prim.GetPath(), exc_info=True)
-            out = _Collector(prim)
-            out.add("ValidatorFailed", None, f"{name} failed: {type(exc).__name__}: {exc}")
-            return out.errors
+        return _as_usd_errors(prim, _safe(name, task, prim, time_range))
 
     return run
 
@@ -436,12 +473,36 @@ def validator_plugin_entry() -> dict:
     return {"Type": "python", "Name": PLUGIN_NAME, "Info": {"Validators": validators}}
 
 
-def register_validators() -> None:
+_told: list[bool] = []
+
+
+def _tell_once() -> None:
+    """Say once per process that this USD's UsdValidation framework won't list ours."""
+    if _told:
+        return
+    _told.append(True)
+    if UsdValidation is None:
+        log.warning("this OpenUSD (%s) has no UsdValidation: usdskin-wrinkles runs its own "
+                    "validators, and no standard USD validator runs", version_text())
+    else:
+        log.warning("this OpenUSD (%s) cannot register Python validators "
+                    "(UsdValidation.ValidationRegistry.RegisterPrimValidator is missing; "
+                    "usd-core 26.5 has it): usdskin-wrinkles runs its validators itself, "
+                    "and the host's UsdValidation framework won't list them",
+                    version_text())
+
+
+def register_validators() -> bool:
     """Register our validators with ``UsdValidation.ValidationRegistry`` (idempotent).
 
     Validators declared by a plugInfo.json are registered against that metadata;
-    otherwise the same metadata is given explicitly.
+    otherwise the same metadata is given explicitly. Returns False (and registers
+    nothing) on a USD that cannot register Python validators
+    (:data:`usdskin_wrinkles.usd.compat.CAN_REGISTER_VALIDATORS`): there
+    :func:`validate_stage` and :func:`validate_prim` run them on their own.
     """
+    if not CAN_REGISTER_VALIDATORS:
+        return False
     registry = UsdValidation.ValidationRegistry()
     for name, schema_types, task, doc in _SPECS:
         if registry.HasValidator(name):
@@ -458,11 +519,19 @@ def register_validators() -> None:
             isTimeDependent=name == MUSCLE_CHECKER,
         )
         registry.RegisterPrimValidator(metadata, _guarded(name, task))
+    return True
 
 
 def our_validators() -> list:
-    """The four skin-wrinkle validators (``UsdValidation.Validator`` objects)."""
-    register_validators()
+    """The four skin-wrinkle validators (``UsdValidation.Validator`` objects).
+
+    Raises:
+        RuntimeError: this USD cannot register Python validators (before 26.5).
+    """
+    if not register_validators():
+        raise RuntimeError(f"OpenUSD {version_text()} cannot register Python validators "
+                           "(UsdValidation.ValidationRegistry.RegisterPrimValidator is "
+                           "missing): use validate_stage / validate_prim")
     registry = UsdValidation.ValidationRegistry()
     return [registry.GetOrLoadValidatorByName(name) for name in VALIDATOR_NAMES]
 
@@ -554,6 +623,38 @@ def _run(validators: Iterable[Any], target: Any, time_range: Any = None) -> list
     issues = {_to_issue(e) for e in errors
               if not e.HasNoError() and not _udim_false_positive(e)
               and not _mtlx_false_positive(e)}
+    return _sorted(issues)
+
+
+def _applies(schema_types: list[str], prim: Usd.Prim) -> bool:
+    """UsdValidation's rule for a prim validator with ``schemaTypes``: the prim's type
+    is (derived from) one of them, or one of them is an applied API schema of it."""
+    if not schema_types:
+        return True
+    applied = set(prim.GetAppliedSchemas())
+    for type_name in schema_types:
+        if type_name == "UsdGeomMesh":
+            if prim.IsA(UsdGeom.Mesh):
+                return True
+        elif type_name == "SkinWrinklesSkinWrinklesAPI":
+            if "SkinWrinklesAPI" in applied:
+                return True
+    return False
+
+
+def _run_own(prims: Iterable[Usd.Prim], time_range: Any = None) -> list[Issue]:
+    """Our four validators without UsdValidation (a USD before 26.5): each task runs on
+    every prim its schema types select, with the messages and names of :func:`_run`."""
+    _tell_once()
+    issues: set[Issue] = set()
+    for prim in prims:
+        for name, schema_types, task, _doc in _SPECS:
+            if _applies(schema_types, prim):
+                issues.update(_as_issues(name, prim, _safe(name, task, prim, time_range)))
+    return _sorted(issues)
+
+
+def _sorted(issues: Iterable[Issue]) -> list[Issue]:
     order = {"error": 0, "warning": 1, "info": 2}
     return sorted(issues, key=lambda i: (i.prim, i.property, order.get(i.severity, 3), i.message))
 
@@ -608,13 +709,22 @@ def validate_stage(stage: Usd.Stage, *, standard: bool = True,
 
     Returns the problems sorted by prim path and property (an empty list when
     clean). ``time_range`` limits which time samples are checked (default: all).
+
+    On a USD that cannot register Python validators (before 26.5) our validators run
+    through :func:`_run_own`, with the same messages, next to UsdValidation's standard
+    validators where the host has UsdValidation (25.x); a warning says so once.
     """
-    register_validators()
-    if standard:
-        validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    if register_validators():
+        if standard:
+            validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+        else:
+            validators = our_validators()
+        issues = _run(validators, stage, time_range)
     else:
-        validators = our_validators()
-    issues = _run(validators, stage, time_range)
+        issues = _run_own(stage.Traverse(), time_range)
+        if standard and UsdValidation is not None:
+            stock = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+            issues = _sorted(set(issues) | set(_run(stock, stage, time_range)))
     if geometry:
         issues = sorted(issues + geometry_issues(stage))
     return issues
@@ -635,6 +745,8 @@ def validate_file(path: str | os.PathLike, *, standard: bool = True) -> list[Iss
 
 def validate_prim(prim: Usd.Prim) -> list[Issue]:
     """Run only our validators on one prim (used by ``apply`` before writing)."""
+    if not register_validators():
+        return _run_own([prim])
     return _run(our_validators(), [prim])
 
 
