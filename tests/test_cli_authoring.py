@@ -153,9 +153,34 @@ def test_console_script_round_trip(scene, tmp_path):
     assert not (folder / "x.usda").exists()
 
 
+def test_apply_without_output_or_in_place_refuses_and_leaves_the_stage(scene, capsys):
+    folder, face = scene
+    before = face.read_bytes()
+    rc, out, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=5")
+    assert rc == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "-o OUT" in lines[0] and "--in-place" in lines[0], err
+    assert str(face) in lines[0]
+    assert face.read_bytes() == before
+    assert sorted(p.name for p in folder.iterdir()) == ["face.usda"]
+    # the Python function refuses the same way
+    with pytest.raises(WrinkleError, match="--in-place"):
+        apply(face, "/Face", sets=["micro:levels=5"])
+    assert face.read_bytes() == before
+
+
+def test_apply_refuses_output_and_in_place_together(scene, capsys):
+    folder, face = scene
+    before = face.read_bytes()
+    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=5", "--in-place",
+                      "-o", folder / "o.usda")
+    assert rc == 2 and "not allowed with" in err
+    assert face.read_bytes() == before and not (folder / "o.usda").exists()
+
+
 def test_in_place_apply(scene, capsys):
     folder, face = scene
-    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=5")
+    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=5", "--in-place")
     assert rc == 0, err
     stage = Usd.Stage.Open(str(face))
     assert SkinWrinklesAPI(stage.GetPrimAtPath("/Face")).GetMicroLevelsAttr().Get() == 5
@@ -318,7 +343,7 @@ def test_bad_input_in_place_leaves_the_file_and_memory_untouched(scene, capsys):
     folder, face = scene
     before = face.read_bytes()
     rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3",
-                      "--set", "micro:exponent=0")
+                      "--set", "micro:exponent=0", "--in-place")
     assert rc == 1 and "micro:exponent" in err
     assert face.read_bytes() == before
     # the failed edit does not linger in USD's layer registry either
@@ -414,7 +439,8 @@ def test_read_only_input_in_place(scene, capsys):
     if os.geteuid() == 0:
         pytest.skip("root ignores file permissions; the next test covers root")
     face.chmod(0o444)
-    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3")
+    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3",
+                      "--in-place")
     assert rc == 1 and "read-only" in err
 
 
@@ -433,7 +459,8 @@ def test_read_only_input_in_place_any_user(scene, capsys, monkeypatch):
 
     with monkeypatch.context() as m:
         m.setattr(os, "access", access)
-        rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3")
+        rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3",
+                          "--in-place")
     assert rc == 1 and len(err.strip().splitlines()) == 1 and "read-only" in err
     assert face.read_bytes() == before
 
@@ -441,7 +468,8 @@ def test_read_only_input_in_place_any_user(scene, capsys, monkeypatch):
         raise PermissionError(13, "Permission denied")
 
     monkeypatch.setattr(tempfile, "mkstemp", no_temp)
-    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3")
+    rc, _, err = _run(capsys, "apply", face, "/Face", "--set", "micro:levels=3",
+                      "--in-place")
     assert rc == 1 and len(err.strip().splitlines()) == 1
     assert "cannot write" in err and "Permission denied" in err
     assert face.read_bytes() == before

@@ -47,6 +47,9 @@ def good_stage() -> Usd.Stage:
     contraction = jaw.CreateContractionAttr()
     for t, c in ((1, 0.0), (5, 1.0), (9, 0.25)):
         contraction.Set(c, t)
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(  # the bone attachment simulate needs
+        "skinWrinkles:attachment", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.constant
+    ).Set([0.5])
     return stage
 
 

@@ -24,7 +24,7 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from usdskin_wrinkles import __version__
+from usdskin_wrinkles import PxrUnavailable, __version__
 from usdskin_wrinkles.core.errors import Interrupted, UsageError, WrinkleError
 from usdskin_wrinkles.core.signals import signals_deferred
 
@@ -151,9 +151,10 @@ def _heavy_imports(command: str) -> None:
         import numpy  # noqa: F401
         import OpenImageIO  # noqa: F401
     if "usd" in kinds:
+        # first: it checks the host's pxr (PxrUnavailable: one line) and registers the
+        # schema plugin
+        import usdskin_wrinkles.usd  # noqa: F401, I001
         from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, UsdUtils, Vt  # noqa: F401
-
-        import usdskin_wrinkles.usd  # noqa: F401  (registers the schema plugin)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -224,6 +225,11 @@ def _main(argv: Sequence[str] | None) -> int:
         if args.json:
             output.emit_failure(args.command, str(exc), exc.exit_code)
         return exc.exit_code
+    except PxrUnavailable as exc:  # no pxr, or one older than 24.8: the one line
+        print(f"usdskin-wrinkles: error: {exc}", file=sys.stderr)
+        if args.json:
+            output.emit_failure(args.command, str(exc), 1)
+        return 1
     except Interrupted as exc:
         print("usdskin-wrinkles: interrupted", file=sys.stderr)
         if args.json:

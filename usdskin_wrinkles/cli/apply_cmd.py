@@ -16,12 +16,16 @@ DESCRIPTION = """\
 Apply SkinWrinklesAPI to the Mesh PRIM of STAGE, optionally with
 SkinWrinkleCurveAPI instances (one per --curve group, or from --curves-file) and
 one SkinMuscleAPI (--muscle) instance, and set properties. The opinions go
-into a new layer OUT that sublayers STAGE (relative path; defaultPrim,
+into a new layer OUT that sublayers STAGE (-o OUT; relative path; defaultPrim,
 timeCodesPerSecond, framesPerSecond, start/end, upAxis and metersPerUnit
-copied), or into STAGE itself when -o is absent. An
-existing OUT that already sublayers STAGE is updated. The result is validated
-before anything is written; on any problem one error line is printed, the exit
-status is non-zero and no file is touched."""
+copied), or into STAGE itself with --in-place; without either, apply refuses
+and writes nothing. An existing OUT that already sublayers STAGE is updated.
+A muscle on a mesh without primvars:skinWrinkles:attachment (the bone
+attachment simulate needs) gets one: --attachment border (the default: 1 on
+the mesh's border vertices, 0.001 elsewhere) or a weight in (0, 1] on every
+vertex. The result is validated before anything is written; on any problem
+one error line is printed, the exit status is non-zero and no file is
+touched."""
 
 EPILOG = """\
 property names (--set NAME=VALUE), with or without the 'skinWrinkles:' prefix:
@@ -124,8 +128,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--muscle", metavar="NAME", help="apply SkinMuscleAPI:NAME")
     parser.add_argument("--path", metavar="X,Y,Z;...",
                         help="muscle fibre path, origin to insertion (mesh space)")
-    parser.add_argument("-o", "--output", metavar="OUT",
-                        help="new layer to write (sublayers STAGE); in place when absent")
+    parser.add_argument("--attachment", metavar="border|WEIGHT",
+                        help="author primvars:skinWrinkles:attachment, the bone attachment "
+                        "simulate needs: 'border' (1 on the border vertices, 0.001 "
+                        "elsewhere; the default for a new --muscle on a mesh without one) or "
+                        "a weight in (0, 1] on every vertex")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("-o", "--output", metavar="OUT",
+                       help="new layer to write (sublayers STAGE; STAGE is never written)")
+    where.add_argument("--in-place", action="store_true",
+                       help="edit STAGE's root layer itself (one of -o and --in-place is "
+                       "required)")
     parser.set_defaults(func=run)
 
 
@@ -221,6 +234,9 @@ def run(args: argparse.Namespace) -> int:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise UsageError(f"curve {dup[0]!r} is given twice")
+    if args.output is None and not args.in_place:
+        raise UsageError(f"{args.stage}: give -o OUT (a new layer that sublayers it) or "
+                         "--in-place to edit it; nothing written")
     if args.output is not None:
         from usdskin_wrinkles.usd.inputs import check_local_output, has_scheme
 
@@ -228,7 +244,8 @@ def run(args: argparse.Namespace) -> int:
             check_local_output(args.output)
     result = apply(args.stage, args.prim, sets=args.sets, curve=first["name"],
                    uv_points=first["uv_points"], points=first["points"], muscle=args.muscle,
-                   path=args.path, output=args.output, curves=extra)
+                   path=args.path, output=args.output, curves=extra,
+                   in_place=args.in_place, attachment=args.attachment)
     if args.json:
         from usdskin_wrinkles.cli.output import emit
 

@@ -9,7 +9,10 @@ validates the composed result with our validators, and only then writes, atomica
   path and copies its ``defaultPrim``, ``timeCodesPerSecond``,
   ``framesPerSecond``, start/end time codes, ``upAxis`` and ``metersPerUnit``
   (an existing ``output`` that already sublayers the input is updated);
-* without ``output``: the input's root layer, in place.
+* with ``in_place=True`` (``--in-place``) instead: the input's root layer, in place.
+
+Without either it refuses in one line and writes nothing: the tool never writes its
+input unless asked to.
 
 Any problem raises :class:`~usdskin_wrinkles.core.errors.WrinkleError` with one line
 naming the prim, the property and the problem, and nothing is written.
@@ -101,6 +104,7 @@ class ApplyResult:
     blocked: list[str] = field(default_factory=list)
     warnings: list[Issue] = field(default_factory=list)
     in_place: bool = False
+    notes: list[str] = field(default_factory=list)  # e.g. the attachment it derived
 
     def summary(self) -> str:
         lines = [f"wrote {self.layer}" + (" (in place)" if self.in_place else "")]
@@ -110,6 +114,8 @@ class ApplyResult:
             lines.append(f"  set {self.prim}.{name}")
         for name in self.blocked:
             lines.append(f"  blocked {self.prim}.{name}")
+        for note in self.notes:
+            lines.append(f"  {note}")
         for issue in self.warnings:
             lines.append(f"  {issue}")
         return "\n".join(lines)
@@ -333,10 +339,13 @@ def _exclusive(prim: Usd.Prim, curve: SkinWrinkleCurveAPI, keep: str,
 def author(prim: Usd.Prim, sets: Sequence[str] = (), curve: str | None = None,
            uv_points: str | None = None, points: str | None = None,
            muscle: str | None = None, path: str | None = None,
-           result: ApplyResult | None = None) -> ApplyResult:
+           result: ApplyResult | None = None, attachment: str | None = None) -> ApplyResult:
     """Author on ``prim`` at the stage's current edit target (no validation, no saving).
 
-    Parameters are those of :func:`apply`. Raises :class:`WrinkleError`.
+    Parameters are those of :func:`apply`. A muscle on a mesh without
+    ``primvars:skinWrinkles:attachment`` gets the ``"border"`` attachment unless
+    ``attachment`` names another (:mod:`usdskin_wrinkles.usd.attachment`).
+    Raises :class:`WrinkleError`.
     """
     where = str(prim.GetPath())
     result = result or ApplyResult(layer="", prim=where)
@@ -415,6 +424,13 @@ def author(prim: Usd.Prim, sets: Sequence[str] = (), curve: str | None = None,
         _set(prim, info, instance, value, time, result)
         if cls is SkinWrinkleCurveAPI and info.base in ("points", "uvPoints"):
             _exclusive(prim, SkinWrinkleCurveAPI(prim, instance), info.base, result)
+    from usdskin_wrinkles.usd.attachment import ATTACHMENT, author_attachment, has_attachment
+
+    if attachment is not None or (muscle and not has_attachment(prim)):
+        what = author_attachment(prim, "border" if attachment is None else attachment)
+        if ATTACHMENT not in result.authored:
+            result.authored.append(ATTACHMENT)
+        result.notes.append(what)
     return result
 
 
@@ -509,7 +525,8 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
           curve: str | None = None, uv_points: str | None = None, points: str | None = None,
           muscle: str | None = None, path: str | None = None,
           output: str | os.PathLike | None = None,
-          curves: Sequence[CurveSpec] = ()) -> ApplyResult:
+          curves: Sequence[CurveSpec] = (), *, in_place: bool = False,
+          attachment: str | None = None) -> ApplyResult:
     """Author the skin-wrinkle schemas on ``prim`` of ``stage`` (see the module doc).
 
     Parameters
@@ -520,7 +537,12 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
     curve, uv_points, points : wrinkle instance name and its control points
         (``"u,v;u,v"`` texture space or ``"x,y,z;..."`` rest surface).
     muscle, path : muscle instance name and its fibre path ``"x,y,z;..."``.
-    output : the layer to write; in place when ``None``.
+    output : the layer to write (a new layer that sublayers ``stage``).
+    in_place : edit ``stage``'s root layer itself instead (exclusive with ``output``;
+        one of the two is required).
+    attachment : ``"border"`` or a weight in (0, 1] for
+        ``primvars:skinWrinkles:attachment`` (:mod:`usdskin_wrinkles.usd.attachment`);
+        a muscle on a mesh without one gets ``"border"``.
     curves : more curves authored in the same call, each a :class:`CurveSpec`
         (its ``sets`` name their properties bare: ``bandSize=0.4``). All of them,
         with ``curve``, are validated together and written in one save.
@@ -528,6 +550,11 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
     Returns an :class:`ApplyResult`; raises :class:`WrinkleError` with nothing written.
     """
     in_path = os.path.abspath(os.fspath(stage))
+    if output is None and not in_place:
+        raise WrinkleError(f"{os.fspath(stage)}: give -o OUT (a new layer that sublayers it) "
+                           "or --in-place to edit it; nothing written")
+    if output is not None and in_place:
+        raise WrinkleError(f"{os.fspath(stage)}: give -o OUT or --in-place, not both")
     if not os.path.isfile(in_path):
         raise WrinkleError(f"{os.fspath(stage)}: stage file does not exist")
     out_path = os.path.abspath(os.fspath(output)) if output is not None else None
@@ -538,7 +565,7 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
             raise WrinkleError(f"{os.fspath(output)}: output must end in .usda, .usdc or .usd")
         if _same_file(out_path, in_path):
             raise WrinkleError(f"{os.fspath(output)}: -o is the input stage itself; "
-                               "drop -o to edit in place or choose another file")
+                               "use --in-place to edit it, or choose another file")
         folder = os.path.dirname(out_path)
         if os.path.exists(folder) and not os.path.isdir(folder):
             raise WrinkleError(f"{os.fspath(output)}: output folder {folder} is not a folder")
@@ -592,7 +619,7 @@ def apply(stage: str | os.PathLike, prim: str, sets: Sequence[str] = (),
         work_stage.SetEditTarget(Usd.EditTarget(layer))
         try:
             author(target, sets, curve=curve, uv_points=uv_points, points=points,
-                   muscle=muscle, path=path, result=result)
+                   muscle=muscle, path=path, result=result, attachment=attachment)
             for spec in curves:
                 author(target, spec.sets, curve=spec.name, uv_points=spec.uv_points,
                        points=spec.points, result=result)

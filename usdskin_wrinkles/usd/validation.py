@@ -170,8 +170,9 @@ def _as_usd_errors(prim: Usd.Prim, found: list[_Found]) -> list:
     stage, path = prim.GetStage(), prim.GetPath()
     out = []
     for f in found:
+        on_prop = bool(f.prop) and prim.HasProperty(f.prop)  # a missing one: on the prim
         site = UsdValidation.ValidationErrorSite(
-            stage, path.AppendProperty(f.prop) if f.prop else path)
+            stage, path.AppendProperty(f.prop) if on_prop else path)
         text = f"{f.prop}: {f.message}" if f.prop else f.message
         out.append(UsdValidation.ValidationError(f.name, kinds[f.severity], [site], text))
     return out
@@ -181,8 +182,14 @@ def _as_issues(validator: str, prim: Usd.Prim, found: list[_Found]) -> list[Issu
     """Our own path (a USD without Python validator registration): the same prim,
     property, severity, message and name that :func:`_to_issue` gives on USD 26.5+."""
     path = str(prim.GetPath())
-    return [Issue(prim=path, property=f.prop, severity=f.severity, message=f.message,
-                  name=f"{validator}.{f.name}") for f in found]
+    out = []
+    for f in found:
+        prop, message = f.prop, f.message
+        if prop and not prim.HasProperty(prop):  # UsdValidation sites it on the prim
+            prop, message = "", f"{prop}: {message}"
+        out.append(Issue(prim=path, property=prop, severity=f.severity, message=message,
+                         name=f"{validator}.{f.name}"))
+    return out
 
 
 def _samples(attr: Usd.Attribute, time_range: UsdValidation.ValidationTimeRange | None
@@ -395,7 +402,19 @@ def _instances_task(schema_name: str, cls: type, check: Callable[..., None]
 
 
 _curve_task = _instances_task("SkinWrinkleCurveAPI", SkinWrinkleCurveAPI, _check_curve)
-_muscle_task = _instances_task("SkinMuscleAPI", SkinMuscleAPI, _check_muscle)
+_muscles_task = _instances_task("SkinMuscleAPI", SkinMuscleAPI, _check_muscle)
+
+
+def _muscle_task(prim: Usd.Prim, time_range: Any) -> list[_Found]:
+    """Every muscle instance, then the mesh's bone attachment, which ``simulate`` needs
+    (:func:`usdskin_wrinkles.usd.attachment.attachment_problems`)."""
+    found = _muscles_task(prim, time_range)
+    if applied_instance_names(prim, "SkinMuscleAPI") and prim.IsA(UsdGeom.Mesh):
+        from usdskin_wrinkles.usd.attachment import ATTACHMENT, attachment_problems
+
+        found += [_Found(name, ATTACHMENT, message, severity)
+                  for severity, name, message in attachment_problems(prim)]
+    return found
 
 
 def _applied_task(prim: Usd.Prim, time_range: Any) -> list:
