@@ -17,17 +17,20 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 $(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install --quiet -e ".[test,dask]"
+	$(PY) -m pip install --quiet -e ".[usd,test,dask]"
 	@touch $@
 
 install: $(STAMP)
 
 # Headless Storm (real Hydra) lives in its own venv: the bpy wheel bundles a pxr
-# build with UsdImagingGL that must never share a process with usd-core.
+# build with UsdImagingGL that must never share a process with usd-core. scipy makes
+# it a DCC host too: tests/test_dcc_host.py runs inspect, validate and process there,
+# inside bpy's own pxr (and bpy's OpenImageIO).
 $(RENDER_STAMP):
 	$(PYTHON) -m venv $(RENDER_VENV)
 	$(RENDER_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(RENDER_VENV)/bin/python -m pip install --quiet "bpy==5.0.1" "numpy<2" "PyOpenGL>=3.1.7,<4"
+	$(RENDER_VENV)/bin/python -m pip install --quiet "bpy==5.0.1" "numpy<2" "PyOpenGL>=3.1.7,<4" \
+	    "scipy>=1.11,<2"
 	@touch $@
 
 render-env: $(RENDER_STAMP)

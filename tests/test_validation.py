@@ -7,8 +7,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from pxr import Sdf, Usd, UsdGeom, UsdValidation, Vt
+from pxr import Sdf, Usd, UsdGeom, Vt
+from usd_markers import needs_usd_validation, needs_validator_registration
 
+from usdskin_wrinkles.usd.compat import UsdValidation
 from usdskin_wrinkles.usd.schema import SkinMuscleAPI, SkinWrinkleCurveAPI, SkinWrinklesAPI
 from usdskin_wrinkles.usd.validation import (
     VALIDATOR_NAMES,
@@ -339,6 +341,7 @@ def test_float2_primvar_is_a_warning_not_an_error():
         ("UvPrimvarRole", "warning", "primvars:st")]
 
 
+@needs_validator_registration
 def test_validators_are_registered_with_usd():
     registry = UsdValidation.ValidationRegistry()
     names = {v.GetMetadata().name for v in registry.GetOrLoadAllValidators()}
@@ -349,6 +352,7 @@ def test_validators_are_registered_with_usd():
     assert {m.name for m in keyword} == set(VALIDATOR_NAMES)
 
 
+@needs_validator_registration
 def test_usd_tooling_path_reports_our_errors():
     """What a USD tool does: a ValidationContext over every registered validator."""
     stage = good_stage()
@@ -365,6 +369,7 @@ def test_usd_tooling_path_reports_our_errors():
     assert "[1, 6]" in ours[0].GetMessage()
 
 
+@needs_usd_validation
 def test_usd_standard_validators_run_too():
     stage = good_stage()
     stage.GetRootLayer().ClearDefaultPrim()
@@ -380,6 +385,7 @@ def test_validate_prim_only_looks_at_that_prim():
     assert [i.error_name for i in validate_prim(stage.GetPrimAtPath("/Rig"))] == ["NotAMesh"]
 
 
+@needs_validator_registration
 def test_our_validators_are_usd_validator_objects():
     validators = our_validators()
     assert [v.GetMetadata().name for v in validators] == list(VALIDATOR_NAMES)
@@ -420,6 +426,7 @@ def test_udim_normal_map_with_tiles_on_disk_is_not_an_error(tmp_path):
     assert validate_stage(stage) == []
 
 
+@needs_usd_validation
 def test_udim_normal_map_without_tiles_is_still_an_error(tmp_path):
     (tmp_path / "tex").mkdir()
     stage = _normal_mapped_stage(tmp_path, "./tex/normal.<UDIM>.exr")
@@ -427,11 +434,13 @@ def test_udim_normal_map_without_tiles_is_still_an_error(tmp_path):
     assert "InvalidFile" in names
 
 
+@needs_usd_validation
 def test_missing_plain_normal_map_is_still_an_error(tmp_path):
     stage = _normal_mapped_stage(tmp_path, "./tex/normal.1001.exr")
     assert "InvalidFile" in [i.error_name for i in validate_stage(stage)]
 
 
+@needs_usd_validation
 def test_time_range_limits_the_samples_checked():
     from pxr import Gf
 
