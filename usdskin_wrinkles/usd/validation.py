@@ -690,11 +690,23 @@ def geometry_issues(stage: Usd.Stage) -> list[Issue]:
     from usdskin_wrinkles.usd.params import read_value
     from usdskin_wrinkles.usd.uv_checks import subset_faces, uv_overlaps
 
+    try:  # a DCC's Python may lack the numeric stack: say what was not checked
+        import numpy  # noqa: F401
+        import scipy.sparse  # noqa: F401
+        missing = None
+    except ImportError as exc:
+        missing = exc.name or "numpy/scipy"
     out = []
     for prim in stage.Traverse():
         if not (prim.IsA(UsdGeom.Mesh) and prim.HasAPI("SkinWrinklesAPI")):
             continue
         path = str(prim.GetPath())
+        if missing:
+            out.append(Issue(path, "", "warning",
+                             f"UV overlap not checked: {missing} is not installed in this "
+                             "Python (pip install it, or validate --no-geometry)",
+                             f"{GEOMETRY_CHECKER}.UvOverlapSkipped"))
+            continue
         try:
             subset = str(read_value(prim, SkinWrinklesAPI, "faceSubset") or "")
             md = read_mesh(prim)
