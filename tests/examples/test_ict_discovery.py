@@ -272,7 +272,8 @@ def test_brow_lowerer_lines_lie_on_skin_compressed_in_stress(single_targets):
     assert in_stress[faces].mean() > 0.95  # ...and the lines are on compressed skin
     assert strain_only[faces].mean() < 0.02
     for ln in found.lines:
-        assert ln.points[:, 0].mean() > -0.5  # the left brow (+x), or the glabella within 5 mm of the midline
+        # the left brow (+x), or the glabella within 5 mm of the midline
+        assert ln.points[:, 0].mean() > -0.5
 
 
 def test_mirrored_nose_sneer_gives_mirrored_lines(single_targets):
