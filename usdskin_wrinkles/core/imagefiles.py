@@ -2,7 +2,8 @@
 height maps, normal maps and previews, written atomically without a timestamp.
 
 Encodings (docs/architecture.md, DESIGN §6): EXR heights are float32 scene units,
-EXR normal maps half float in [-1, 1]; PNG/TIFF heights are 16-bit ``h / A`` (or
+EXR normal maps half float in [-1, 1] or (``unsigned``, the processor's default)
+``n·0.5 + 0.5``; PNG/TIFF heights are 16-bit ``h / A`` (or
 ``(h + A) / 2A`` when signed), PNG/TIFF normal maps hold ``n·0.5 + 0.5``. Every write
 goes to a temporary file in the destination folder and is moved into place with
 ``os.replace`` (:mod:`usdskin_wrinkles.core.atomic`).
@@ -168,10 +169,11 @@ def write_height(path: str | os.PathLike, height: np.ndarray,
 
 def write_normal(path: str | os.PathLike, normal: np.ndarray, bits: int = 8,
                  compression: str | None = None, green: float = 1.0,
-                 mipmap: bool = False) -> None:
-    """Write a normal map ``(H, W, 3)`` in [-1, 1]: half-float EXR holding [-1, 1], or
-    ``bits``-bit (8 or 16) PNG/TIFF holding ``n·0.5 + 0.5``. ``green`` −1 stores the
-    DirectX convention (the Y component negated). Tagged raw."""
+                 mipmap: bool = False, unsigned: bool = False) -> None:
+    """Write a normal map ``(H, W, 3)`` in [-1, 1]: half-float EXR holding the normal
+    itself in [-1, 1] (``unsigned``: ``n·0.5 + 0.5`` in [0, 1], decoded by scale 2 and
+    bias −1), or ``bits``-bit (8 or 16) PNG/TIFF holding ``n·0.5 + 0.5``. ``green`` −1
+    stores the DirectX convention (the Y component negated). Tagged raw."""
     n = np.asarray(normal, dtype=np.float32)
     if n.ndim != 3 or n.shape[2] != 3:
         raise ValueError(f"normal must be (H, W, 3), got shape {n.shape}")
@@ -181,6 +183,9 @@ def write_normal(path: str | os.PathLike, normal: np.ndarray, bits: int = 8,
         n = n * np.array([1.0, -1.0, 1.0], np.float32)
     ext = Path(path).suffix.lower()
     if ext in _FLOAT_EXT:
+        if unsigned:
+            n = n * np.float32(0.5)
+            n += np.float32(0.5)
         _write(path, n, "half", compression, mipmap=mipmap)
         return
     if bits not in (8, 16):

@@ -3,8 +3,9 @@
 Conventions (docs/architecture.md, DESIGN §6): images are ``[row, col]`` with row 0 at
 ``t = 1``; normal maps are tangent space with +X = +s and +Y = +t (OpenGL, green up):
 ``n = normalize(-∂h/∂s, -∂h/∂t, 1)`` with ``∂/∂t = -∂/∂y`` and slopes in scene units
-(height units per world unit, from the per-texel world size). EXR normal maps are half
-float in [-1, 1]; 8-bit PNG normal maps hold ``n·0.5 + 0.5`` (written by
+(height units per world unit, from the per-texel world size). The processor's EXR normal maps
+are half float ``n·0.5 + 0.5`` in [0, 1] by default (``--normal-encoding signed``: [-1, 1],
+``core.texformat``); PNG normal maps hold ``n·0.5 + 0.5`` (written by
 :mod:`usdskin_wrinkles.core.imagefiles`; padding in :mod:`usdskin_wrinkles.core.raster`).
 """
 

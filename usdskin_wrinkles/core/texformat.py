@@ -4,7 +4,7 @@ mipmaps and the normal-map convention. Pure Python (no numpy, no OIIO, no pxr).
 =========  ===========================  ==============================================
 format     height map                   normal map
 =========  ===========================  ==============================================
-``exr``    float32 EXR, scene units     half EXR in [-1, 1]
+``exr``    float32 EXR, scene units     half EXR ``n·0.5 + 0.5`` (``signed``: [-1, 1])
 ``png``    16-bit PNG ``(h + A) / 2A``  16-bit PNG ``n·0.5 + 0.5``
 ``png8``   16-bit PNG ``(h + A) / 2A``  8-bit PNG ``n·0.5 + 0.5`` (BC5-ready)
 =========  ===========================  ==============================================
@@ -19,16 +19,25 @@ raw`` text chunk) and the material's ``inputs:file`` has ``colorSpace = "raw"``.
 DESIGN §6) or ``directx`` (green flipped, +Y = −t, as Unreal and DirectX engines
 expect). The material undoes the flip with a negative green scale, so Storm
 shades both the same.
+
+``normal_encoding`` (EXR only; issue 23): ``unsigned`` (the default) stores
+``n·0.5 + 0.5`` in [0, 1], decoded by the texture's ``scale`` 2 and ``bias`` −1 (the
+PNG convention); ``signed`` stores the normal itself in [-1, 1] (no scale/bias).
+Unsigned is the default because every importer decodes it: Storm and MaterialX honour
+scale/bias either way, but Blender's USD importer ignores scale/bias on float files and
+feeds the texture to a normal-map node that expects [0, 1] data, so it misreads
+``signed`` files (docs/processor.md, "Normal-map encoding").
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["TextureFormat", "FORMATS", "NORMAL_CONVENTIONS"]
+__all__ = ["TextureFormat", "FORMATS", "NORMAL_CONVENTIONS", "NORMAL_ENCODINGS"]
 
 FORMATS = ("exr", "png", "png8")
 NORMAL_CONVENTIONS = ("opengl", "directx")
+NORMAL_ENCODINGS = ("unsigned", "signed")
 
 
 @dataclass(frozen=True)
@@ -40,12 +49,15 @@ class TextureFormat:
         mipmap: tiled, mipmapped EXR through ``make_texture`` (EXR only).
         tx: name mipmapped files ``.tx`` instead of ``.exr``.
         normal_convention: ``"opengl"`` or ``"directx"`` (green flipped).
+        normal_encoding: ``"unsigned"`` (``n·0.5 + 0.5``) or ``"signed"`` ([-1, 1],
+            EXR only).
     """
 
     kind: str = "exr"
     mipmap: bool = False
     tx: bool = False
     normal_convention: str = "opengl"
+    normal_encoding: str = "unsigned"
 
     def __post_init__(self) -> None:
         if self.kind not in FORMATS:
@@ -53,6 +65,11 @@ class TextureFormat:
         if self.normal_convention not in NORMAL_CONVENTIONS:
             raise ValueError("--normal-convention must be opengl or directx, got "
                              f"{self.normal_convention!r}")
+        if self.normal_encoding not in NORMAL_ENCODINGS:
+            raise ValueError("--normal-encoding must be unsigned or signed, got "
+                             f"{self.normal_encoding!r}")
+        if self.normal_encoding == "signed" and self.kind != "exr":
+            raise ValueError(f"--normal-encoding signed needs --format exr, got {self.kind!r}")
         if (self.mipmap or self.tx) and self.kind != "exr":
             raise ValueError(f"--mipmap needs --format exr, got {self.kind!r}")
 
@@ -67,6 +84,11 @@ class TextureFormat:
     def integer(self) -> bool:
         """Integer (PNG) files, decoded by the material's scale and bias."""
         return self.kind != "exr"
+
+    @property
+    def unsigned_normals(self) -> bool:
+        """Normal maps hold ``n·0.5 + 0.5`` in [0, 1] (decoded by scale 2, bias −1)."""
+        return self.integer or self.normal_encoding == "unsigned"
 
     @property
     def normal_bits(self) -> int:

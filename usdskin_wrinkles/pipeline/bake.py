@@ -35,8 +35,9 @@ def write_texture(path: Path, img: np.ndarray, kind: str, fmt, png_range: float)
     """Atomic write of a height ``(H, W)`` or normal ``(H, W, 3)`` image.
 
     ``fmt``: a :class:`~usdskin_wrinkles.core.texformat.TextureFormat` or its name.
-    EXR (zip): height float32, normal half in [-1, 1] (``mipmap``: tiled and
-    mipmapped). PNG: height 16-bit ``(h + A) / 2A`` (A = ``png_range``), normal
+    EXR (zip): height float32, normal half ``n * 0.5 + 0.5`` (``normal_encoding``
+    signed: [-1, 1]; ``mipmap``: tiled and mipmapped). PNG: height 16-bit
+    ``(h + A) / 2A`` (A = ``png_range``), normal
     ``n * 0.5 + 0.5`` in 16 bits (``png8``: 8). DirectX flips the normal's green.
     No timestamp is written, so equal pixels give equal bytes (``--jobs`` and farm
     merges rely on it).
@@ -48,7 +49,7 @@ def write_texture(path: Path, img: np.ndarray, kind: str, fmt, png_range: float)
                      mipmap=tf.mipmap)
     else:
         write_normal(path, img, bits=tf.normal_bits, compression=comp, green=tf.green_sign,
-                     mipmap=tf.mipmap)
+                     mipmap=tf.mipmap, unsigned=tf.unsigned_normals)
 
 
 def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],

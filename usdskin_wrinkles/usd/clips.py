@@ -180,6 +180,11 @@ class ClipWriter:
                 if isinstance(v, Sdf.AssetPath) and v.path.startswith("."):
                     clip.SetTimeSample(p, t, Sdf.AssetPath(
                         relpath(out_dir / v.path, self.final)))
+            # the rest frame's default (OutputLayer._put) reaches the topology layer
+            spec = clip.GetAttributeAtPath(p)
+            v = spec.default if spec is not None and spec.HasDefaultValue() else None
+            if isinstance(v, Sdf.AssetPath) and v.path.startswith("."):
+                spec.default = Sdf.AssetPath(relpath(out_dir / v.path, self.final))
 
     def save(self) -> list[Path]:
         """Write the last clip, swap the clips in, then the data and root layers."""

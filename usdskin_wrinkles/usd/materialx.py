@@ -8,8 +8,8 @@ hdMtlx/Storm, Karma, RenderMan and Arnold read from USD), connected to the Mater
 
     skinWrinkles_mtlx_st       ND_geompropvalue_vector2   geomprop = uvPrimvar
     skinWrinkles_mtlx_normalTex ND_image_vector3          file (time-sampled, raw)
-    skinWrinkles_mtlx_encode   ND_multiply_vector3 / ND_add_vector3FA  EXR [-1, 1] →
-                               [0, 1] (and DirectX green back to +Y)
+    skinWrinkles_mtlx_encode   ND_multiply_vector3 / ND_add_vector3FA  signed EXR
+                               [-1, 1] → [0, 1] (and DirectX green back to +Y)
     skinWrinkles_mtlx_normalMap ND_normalmap_float        tangent-space normal
     skinWrinkles_mtlx_surface  ND_UsdPreviewSurface_surfaceshader  (the PreviewSurface's
                                constant inputs copied)
@@ -113,7 +113,7 @@ def author_materialx(stage, material, preview_surface, uv_primvar: str, texfmt,
     ntex = image("normalTex", "ND_image_vector3", tn.Float3)
     g = texfmt.green_sign
     # ND_normalmap_float decodes in*2-1: bring the file's values to [0, 1] with +Y up
-    if texfmt.integer:
+    if texfmt.unsigned_normals:
         scale, offset = (1.0, g, 1.0), (0.0, 0.5 * (1 - g), 0.0)
     else:
         scale, offset = (0.5, 0.5 * g, 0.5), (0.5, 0.5, 0.5)

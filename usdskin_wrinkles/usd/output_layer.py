@@ -9,7 +9,10 @@ stage metadata. Every opinion the processor authors lives in it:
   (and ``inputs:displacement``) connected to the wrinkle textures; otherwise a new
   PreviewSurface material is created and bound;
 - time-sampled ``inputs:file`` on the two ``UsdUVTexture`` shaders and the
-  ``skinWrinkles:heightMap`` / ``normalMap`` asset attributes;
+  ``skinWrinkles:heightMap`` / ``normalMap`` asset attributes, each with the rest
+  frame's (the run's first frame's) texture as its default value too, as are the
+  time-sampled primvars and shader inputs a material reads (importers that read
+  only defaults, Blender's among them, still get a texture);
 - ``skinWrinkles:curve:<name>:polyline`` (once) and time-sampled ``heights`` and
   ``strains``; the ``primvars:skinWrinkles:*`` strain primvars; guide
   BasisCurves of the wrinkle lines.
@@ -189,6 +192,15 @@ _SAMPLE_SPECS = {
 }
 
 
+#: kinds whose time samples also get a default value, the rest frame's (the run's first
+#: frame): the asset paths and the primvars and shader inputs a material reads; many
+#: importers and engines (Blender's USD importer among them) read only the default
+_DEFAULTED = frozenset({
+    SampleKind.HEIGHT_FILE, SampleKind.NORMAL_FILE, SampleKind.EXTRA_HEIGHT_FILE,
+    SampleKind.EXTRA_NORMAL_FILE, SampleKind.HEIGHT_MAP, SampleKind.NORMAL_MAP,
+    SampleKind.COMPRESSION_COLOR, SampleKind.ACTIVATION_VIEW})
+
+
 @dataclass(frozen=True)
 class FrameValues:
     """Every opinion of one mesh at one frame (:meth:`OutputLayer.write_frame`).
@@ -293,6 +305,8 @@ class OutputLayer:
         self.stage.SetEditTarget(Usd.EditTarget(self.root))
         #: ``(mesh path, SampleKey)`` → the attribute path of its samples
         self._sample_specs: dict[tuple[str, SampleKey], str] = {}
+        #: attribute path → the time of its default value (the earliest sample written)
+        self._default_times: dict[str, float] = {}
 
     # -- helpers -------------------------------------------------------------------
     def _prim_spec(self, layer, path):
@@ -454,7 +468,7 @@ class OutputLayer:
             texs[kind] = tex
         ntex = texs["normal"]
         g = tf.green_sign  # DirectX files store -Y: a negative green scale undoes it
-        if tf.integer:
+        if tf.unsigned_normals:  # n·0.5 + 0.5 (PNG, and EXR unless signed): scale 2, bias -1
             ntex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set((2.0, 2.0 * g, 2.0, 1.0))
             ntex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set((-1.0, -g, -1.0, 0.0))
         elif g < 0:
@@ -558,15 +572,23 @@ class OutputLayer:
     def _put(self, mo: MeshOutput, frames) -> None:
         """The one writer of time samples: ``frames`` ``[(time, {SampleKey: value})]``
         into the specs registered for ``mo`` (keys never registered are skipped), with
-        Sdf calls inside one ``Sdf.ChangeBlock``."""
+        Sdf calls inside one ``Sdf.ChangeBlock``. Keys of :data:`_DEFAULTED` kinds also
+        get the earliest time's value as the spec's default (in the same layer, so the
+        time samples still win wherever a time is asked for)."""
         from pxr import Sdf
 
         with Sdf.ChangeBlock():
             for time, samples in frames:
                 for key, val in samples.items():
                     attr_path = self._sample_specs.get((mo.mesh_path, key))
-                    if attr_path is not None:
-                        self.data.SetTimeSample(Sdf.Path(attr_path), float(time), val)
+                    if attr_path is None:
+                        continue
+                    path = Sdf.Path(attr_path)
+                    self.data.SetTimeSample(path, float(time), val)
+                    if key.kind in _DEFAULTED and float(time) < self._default_times.get(
+                            attr_path, float("inf")):
+                        self._default_times[attr_path] = float(time)
+                        self.data.GetAttributeAtPath(path).default = val
 
     def prepare_samples(self, mo: MeshOutput, with_primvars: bool, with_guides: bool) -> None:
         """Create every spec of the samples :meth:`write_frame` writes for a mesh."""
