@@ -46,6 +46,15 @@ def register(subparsers) -> None:
     p.add_argument("--normal-convention", choices=("opengl", "directx"), default="opengl",
                    help="normal-map green: opengl (+Y = +t, default) or directx (flipped); "
                    "the material undoes it, so Storm shades both the same")
+    # issue 23 (hostsout): checked by pipeline.outputs.output_options (one-line errors)
+    p.add_argument("--normal-encoding", default="unsigned", metavar="{unsigned,signed}",
+                   help="EXR normal maps: unsigned (default) n*0.5+0.5 in [0, 1] with the "
+                   "material's scale 2 and bias -1, as PNG (Storm, Blender and MaterialX "
+                   "all decode it); signed: [-1, 1] half floats (Blender misreads them)")
+    p.add_argument("--guides", default="output", metavar="{output,layer,none}",
+                   help="the guide BasisCurves: in the output (default), in a layer of "
+                   "their own that the output sublayers (<stem>.guides.usdc), or none "
+                   "(what usdchecker --arkit accepts)")
     p.add_argument("--displacement", choices=("none", "height"), default=None,
                    help="none (default): the normal map alone shows the wrinkles; height: "
                    "connect the height map to the material's displacement and author the "
@@ -133,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
         normal_convention=args.normal_convention, masks=args.masks,
         material=args.material,
         scheduler=args.scheduler, clips=args.clips,
+        normal_encoding=args.normal_encoding, guides=args.guides,
     )
     for (mesh, curve), h in sorted(summary.max_heights.items()):
         log.info("%s curve %s: max bulge height %.4g", mesh, curve, h)
@@ -157,7 +167,9 @@ def run(args: argparse.Namespace) -> int:
             "material": {"displacement": displacement, "format": args.fmt,
                          "network": args.material,
                          "mipmap": bool(args.mipmap),
-                         "normal_convention": args.normal_convention},
+                         "normal_convention": args.normal_convention,
+                         "normal_encoding": args.normal_encoding,
+                         "guides": args.guides},
             "timings": {k: float(v) for k, v in summary.timings.items()},
             "validation": {"ran": not args.no_validate and not args.no_layer,
                            "errors": list(summary.validation_errors),

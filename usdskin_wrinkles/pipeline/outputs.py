@@ -21,7 +21,7 @@ import numpy as np
 
 from usdskin_wrinkles.core.errors import WrinkleError
 
-__all__ = ["DEFAULT_DISPLACEMENT", "OutputOptions", "output_options", "activations_step",
+__all__ = ["DEFAULT_DISPLACEMENT", "GUIDES", "OutputOptions", "output_options", "activations_step",
            "mask_entries", "views_step"]
 
 #: ``--displacement`` default: Storm applies displacement per vertex of the coarse
@@ -45,20 +45,34 @@ class OutputOptions:
     displacement: str = DEFAULT_DISPLACEMENT
     masks: bool = False
     material: str = "preview"
+    # -- issue 23 (hostsout): the guide curves' place --------------------------------
+    #: ``"output"`` (in the output layer), ``"layer"`` (a layer of their own that the
+    #: output sublayers) or ``"none"`` (omitted)
+    guides: str = "output"
+
+
+#: issue 23: ``--guides`` values (``OutputOptions.guides``)
+GUIDES = ("output", "layer", "none")
 
 
 def output_options(fmt="exr", mipmap: bool = False, normal_convention: str = "opengl",
                    displacement: str = DEFAULT_DISPLACEMENT, masks: bool = False,
-                   material: str = "preview") -> OutputOptions:
+                   material: str = "preview", normal_encoding: str = "unsigned",
+                   guides: str = "output") -> OutputOptions:
     """Check the output options (one-line errors) into an :class:`OutputOptions`.
-    ``mipmap``: False, True (``.exr``) or ``"tx"`` (``.tx``)."""
+    ``mipmap``: False, True (``.exr``) or ``"tx"`` (``.tx``). Issue 23:
+    ``normal_encoding`` (``core.texformat``) and ``guides`` (:data:`GUIDES`)."""
     from usdskin_wrinkles.core.texformat import TextureFormat
 
     if displacement not in ("none", "height"):
         raise WrinkleError(f"--displacement must be none or height, got {displacement!r}")
+    if guides not in GUIDES:
+        raise WrinkleError(f"--guides must be {', '.join(GUIDES)}, got {guides!r}",
+                           attr="--guides")
     try:
         tf = TextureFormat(kind=str(fmt), mipmap=bool(mipmap), tx=mipmap == "tx",
-                           normal_convention=normal_convention)
+                           normal_convention=normal_convention,
+                           normal_encoding=normal_encoding)
     except ValueError as exc:
         raise WrinkleError(str(exc)) from None
     if material not in ("preview", "materialx", "both"):
@@ -68,7 +82,7 @@ def output_options(fmt="exr", mipmap: bool = False, normal_convention: str = "op
 
         require_materialx()
     return OutputOptions(texfmt=tf, displacement=displacement, masks=bool(masks),
-                         material=material)
+                         material=material, guides=guides)
 
 
 def activations_step(meshes: list, heights, kept, layer, times: list, static: bool,

@@ -406,7 +406,7 @@ def _open_layer(paths: _Paths, stage, meshes: list[MeshJob], opts: OutputOptions
     curves) and the specs of the time samples."""
     from usdskin_wrinkles.usd.output_layer import OutputLayer
 
-    layer = OutputLayer(paths.input, paths.output, stage)
+    layer = OutputLayer(paths.input, paths.output, stage, guides=opts.guides)
     taken: set[str] = set()
     for m in meshes:
         md, plan = m.md, m.plan
@@ -417,7 +417,7 @@ def _open_layer(paths: _Paths, stage, meshes: list[MeshJob], opts: OutputOptions
         for c in plan.curves:
             layer.set_polyline(md.path, c.name, c.uv)
         mo.curve_names = [c.name for c in plan.curves]
-        if plan.curves:
+        if plan.curves and opts.guides != "none":
             mo.guides_path = layer.define_guides(m.prim, mo.curve_names,
                                                  [len(c.uv) for c in plan.curves])
         if not static:
@@ -628,7 +628,8 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
                   displacement: str = DEFAULT_DISPLACEMENT, mipmap: bool | str = False,
                   normal_convention: str = "opengl", masks: bool = False,
                   material: str = "preview", scheduler: str | None = None,
-                  clips: int | None = None) -> ProcessSummary:
+                  clips: int | None = None, normal_encoding: str = "unsigned",
+                  guides: str = "output") -> ProcessSummary:
     """Bake wrinkles of ``input`` into ``output`` (see the module docstring).
 
     Args:
@@ -663,6 +664,10 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
             ``"tcp://HOST:PORT"`` or ``"local:N"``; ``jobs`` is then unused.
         clips: write the time samples as value clips of ``clips`` frames each
             (:mod:`usdskin_wrinkles.usd.clips`; OUTPUT ``.usda``).
+        normal_encoding: EXR normal maps ``"unsigned"`` (``n·0.5 + 0.5``, scale 2 and
+            bias −1: every importer decodes it) or ``"signed"`` ([-1, 1]).
+        guides: the guide BasisCurves ``"output"`` (in the output layer), ``"layer"``
+            (``<stem>.guides.usdc``, sublayered) or ``"none"`` (omitted).
 
     Returns:
         :class:`ProcessSummary`.
@@ -678,11 +683,15 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     if not (isinstance(smooth_radius, int | float) and not isinstance(smooth_radius, bool)
             and math.isfinite(smooth_radius) and smooth_radius >= 0):
         raise WrinkleError(f"--smooth-radius must be >= 0 scene units, got {smooth_radius}")
-    opts = output_options(fmt, mipmap, normal_convention, displacement, masks, material)
+    opts = output_options(fmt, mipmap, normal_convention, displacement, masks, material,
+                          normal_encoding, guides)
     if paths.output is not None and write_layer:
         from usdskin_wrinkles.usd.clips import check_clips_output
 
         check_clips_output(paths.output, clips)
+        if clips is not None and opts.guides == "layer":  # issue 23 (hostsout)
+            raise WrinkleError("--guides layer cannot be combined with --clips (the clips "
+                               "hold every time sample)", attr="--guides")
     farm = contextlib.ExitStack()  # the Dask client (connected before any work)
     if scheduler is not None:
         from usdskin_wrinkles.pipeline.dask_backend import connect

@@ -15,7 +15,8 @@ stage metadata. Every opinion the processor authors lives in it:
   only defaults, Blender's among them, still get a texture);
 - ``skinWrinkles:curve:<name>:polyline`` (once) and time-sampled ``heights`` and
   ``strains``; the ``primvars:skinWrinkles:*`` strain primvars; guide
-  BasisCurves of the wrinkle lines.
+  BasisCurves of the wrinkle lines (``--guides layer``: in ``<stem>.guides.usdc``, a
+  layer of their own that the root sublayers; ``--guides none``: none).
 
 When OUTPUT ends in ``.usda`` the time samples go into ``<stem>.data.usdc``
 beside it (sublayered by the small ``.usda`` root), because crate files are much
@@ -48,8 +49,8 @@ from usdskin_wrinkles.core.errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.usd.output_layer")
 
-__all__ = ["OutputLayer", "MeshOutput", "FrameValues", "SampleKind", "SampleKey", "relpath",
-           "atomic_export", "export_together"]
+__all__ = ["OutputLayer", "MeshOutput", "anchor_path", "FrameValues", "SampleKind",
+           "SampleKey", "relpath", "atomic_export", "export_together"]
 
 _COPIED_METADATA = ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode",
                     "upAxis", "metersPerUnit")
@@ -252,6 +253,16 @@ class MeshOutput:
         return getattr(self, role)
 
 
+def anchor_path(mesh_prim):
+    """The prim under which the output's new prims for ``mesh_prim`` go (its wrinkle
+    materials scope and views; issue 23): the mesh's parent, or, for a root
+    mesh (typically the defaultPrim itself), the mesh: a scope inside it, so that a
+    reference through the defaultPrim keeps every prim and binding (binding targets
+    outside a referenced prim's namespace are dropped)."""
+    parent = mesh_prim.GetParent()
+    return mesh_prim.GetPath() if parent.IsPseudoRoot() else parent.GetPath()
+
+
 class OutputLayer:
     """Build the output layer(s) of a run in memory and save them atomically.
 
@@ -262,10 +273,14 @@ class OutputLayer:
         tool: the subcommand named in the root layer's comment
             (``"Written by usdskin-wrinkles <tool>; sublayers the input."``).
         comment: the whole comment instead (overrides ``tool``).
+        guides: ``"output"`` (the guide curves in the output's layers) or ``"layer"``
+            (in ``<stem>.guides.usdc`` beside OUTPUT, sublayered by the root after the
+            data layer; issue 23); ``"none"`` is the caller's (it defines none).
     """
 
     def __init__(self, input_path: str | os.PathLike, output_path: str | os.PathLike,
-                 input_stage, tool: str = "process", comment: str | None = None) -> None:
+                 input_stage, tool: str = "process", comment: str | None = None,
+                 guides: str = "output") -> None:
         from pxr import Sdf, Usd
 
         self.input_path = Path(input_path).resolve()
@@ -298,8 +313,20 @@ class OutputLayer:
                                  f"{self.output_path.name}.")
         self.root.comment = (comment if comment is not None
                              else f"Written by usdskin-wrinkles {tool}; sublayers the input.")
+        #: the guide curves' own layer (``guides="layer"``) and its file, else None
+        self.guides_layer = self.guides_file = None
+        if guides == "layer":
+            self.guides_file = self.output_path.with_name(self.output_path.stem
+                                                          + ".guides.usdc")
+            self.guides_layer = Sdf.Layer.CreateAnonymous(".usdc")
+            self.guides_layer.timeCodesPerSecond = self.root.timeCodesPerSecond
+            self.guides_layer.framesPerSecond = self.root.framesPerSecond
+            self.guides_layer.comment = (f"Written by usdskin-wrinkles {tool}: the guide "
+                                         f"curves of {self.output_path.name}.")
         # While authoring, sublayer by absolute paths; rewritten relative on save.
-        subs = ([self.data.identifier] if self.split else []) + [str(self.input_path)]
+        subs = (([self.data.identifier] if self.split else [])
+                + ([self.guides_layer.identifier] if self.guides_layer else [])
+                + [str(self.input_path)])
         self.root.subLayerPaths = subs
         self.stage = Usd.Stage.Open(self.root)
         self.stage.SetEditTarget(Usd.EditTarget(self.root))
@@ -367,9 +394,7 @@ class OutputLayer:
             # follows later edits of it) and gets the wrinkle network
             mat, surface = self._derive_material(prim, mat, surface, taken)
         else:
-            parent = prim.GetParent()
-            scope = parent.GetPath().AppendChild("SkinWrinklesMaterials") \
-                if not parent.IsPseudoRoot() else Sdf.Path("/SkinWrinklesMaterials")
+            scope = anchor_path(prim).AppendChild("SkinWrinklesMaterials")
             if not stage.GetPrimAtPath(scope):
                 stage.DefinePrim(scope, "Scope")
             mat = UsdShade.Material.Define(stage, scope.AppendChild(prim.GetName()))
@@ -424,6 +449,12 @@ class OutputLayer:
         stage = self.stage
         bpath = base.GetPath()
         parent = bpath.GetParentPath()
+        if bpath.GetPrefixes()[0] != prim.GetPath().GetPrefixes()[0]:
+            # the base lies under another root prim: keep the derived material where a
+            # reference through the mesh's root keeps it (issue 23)
+            parent = anchor_path(prim).AppendChild("SkinWrinklesMaterials")
+            if not stage.GetPrimAtPath(parent):
+                stage.DefinePrim(parent, "Scope")
         new_path = parent.AppendChild(f"{bpath.name}_{prim.GetName()}_skinWrinkles")
         if str(new_path) in taken:
             joined = "_".join(str(prim.GetPath()).strip("/").split("/"))
@@ -510,13 +541,28 @@ class OutputLayer:
                                  Sdf.ValueTypeNames.TexCoord2fArray, custom=False)
         a.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uv_polyline, np.float32)))
 
+    def _guides_target(self):
+        """An edit context on the guides' layer (the root when they have none)."""
+        from pxr import Usd
+
+        return Usd.EditContext(self.stage, self.guides_layer or self.root)
+
     def define_guides(self, mesh_prim, names: list[str], counts: list[int]) -> str:
         """Define guide BasisCurves (linear, purpose guide) beside the mesh; returns path."""
-        from pxr import Sdf, UsdGeom, Vt
+        from pxr import Sdf
 
+        # a gprim may not nest under a gprim (usdGeom EncapsulationChecker): a root
+        # mesh's guides stay a root prim beside it (a reference through the mesh drops
+        # them; --guides none leaves them out)
         parent = mesh_prim.GetParent()
-        path = (parent.GetPath() if not parent.IsPseudoRoot() else Sdf.Path.absoluteRootPath
-                ).AppendChild(f"{mesh_prim.GetName()}_skinWrinkleGuides")
+        base = Sdf.Path.absoluteRootPath if parent.IsPseudoRoot() else parent.GetPath()
+        path = base.AppendChild(f"{mesh_prim.GetName()}_skinWrinkleGuides")
+        with self._guides_target():
+            return self._define_guides(path, names, counts)
+
+    def _define_guides(self, path, names: list[str], counts: list[int]) -> str:
+        from pxr import UsdGeom, Vt
+
         curves = UsdGeom.BasisCurves.Define(self.stage, path)
         curves.CreateTypeAttr(UsdGeom.Tokens.linear)
         curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
@@ -532,8 +578,9 @@ class OutputLayer:
         from pxr import UsdGeom, Vt
 
         curves = UsdGeom.BasisCurves(self.stage.GetPrimAtPath(mo.guides_path))
-        curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(
-            np.ascontiguousarray(points, np.float32)))
+        with self._guides_target():
+            curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(
+                np.ascontiguousarray(points, np.float32)))
 
     def set_static_assets(self, mo: MeshOutput, height: str, normal: str) -> None:
         """Non-animated bake: one default ``inputs:file`` per texture and asset attr."""
@@ -562,12 +609,19 @@ class OutputLayer:
         if full not in self._sample_specs:
             spec_of = _SAMPLE_SPECS[key.kind]
             ppath, name = mo.sample_prim(key), spec_of.attr.format(part=key.part)
-            spec = self.attr_spec(self.data, ppath, name,
+            spec = self.attr_spec(self._sample_layer(key), ppath, name,
                                   getattr(Sdf.ValueTypeNames, spec_of.type_name))
             if spec_of.interpolation is not None:
                 spec.SetInfo("interpolation", spec_of.interpolation)
             self._sample_specs[full] = f"{ppath}.{name}"
         return self._sample_specs[full]
+
+    def _sample_layer(self, key: SampleKey):
+        """The layer that holds ``key``'s samples: the guides' own layer for the guide
+        points (``guides="layer"``), else the data layer."""
+        if key.kind is SampleKind.GUIDES and self.guides_layer is not None:
+            return self.guides_layer
+        return self.data
 
     def _put(self, mo: MeshOutput, frames) -> None:
         """The one writer of time samples: ``frames`` ``[(time, {SampleKey: value})]``
@@ -583,12 +637,12 @@ class OutputLayer:
                     attr_path = self._sample_specs.get((mo.mesh_path, key))
                     if attr_path is None:
                         continue
-                    path = Sdf.Path(attr_path)
-                    self.data.SetTimeSample(path, float(time), val)
+                    path, layer = Sdf.Path(attr_path), self._sample_layer(key)
+                    layer.SetTimeSample(path, float(time), val)
                     if key.kind in _DEFAULTED and float(time) < self._default_times.get(
                             attr_path, float("inf")):
                         self._default_times[attr_path] = float(time)
-                        self.data.GetAttributeAtPath(path).default = val
+                        layer.GetAttributeAtPath(path).default = val
 
     def prepare_samples(self, mo: MeshOutput, with_primvars: bool, with_guides: bool) -> None:
         """Create every spec of the samples :meth:`write_frame` writes for a mesh."""
@@ -698,6 +752,9 @@ class OutputLayer:
 
         pairs = []
         subs = [relpath(self.input_path, self.out_dir)]
+        if self.guides_layer is not None:
+            subs = ["./" + self.guides_file.name] + subs
+            pairs.append((self.guides_layer, self.guides_file))
         if self.split:
             subs = ["./" + self.data_path.name] + subs
             pairs.append((self.data, self.data_path))

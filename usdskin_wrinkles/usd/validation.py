@@ -658,12 +658,70 @@ def material_issues(stage: Usd.Stage) -> list[Issue]:
     return out
 
 
+# -- what a reference through the defaultPrim would drop (issue 23, item 3) --------- #
+REFERENCE_CHECKER = f"{_PREFIX}:ReferenceScopeChecker"
+
+
+def reference_issues(stage: Usd.Stage) -> list[Issue]:
+    """A warning per thing that referencing the stage through its defaultPrim would
+    drop: a processed mesh (SkinWrinklesAPI) outside the defaultPrim, and under it, a
+    relationship target (``material:binding``, ``skinWrinkles:material``), an
+    attribute connection or a base material (specializes) outside the defaultPrim
+    (Pcp drops arcs and targets "outside the scope of the reference"). Nothing
+    without a defaultPrim."""
+    from pxr import UsdShade
+
+    dp = stage.GetDefaultPrim()
+    if not dp:
+        return []
+    root = dp.GetPath()
+    out = []
+
+    def outside(path: Sdf.Path) -> bool:
+        return not path.HasPrefix(root)
+
+    for prim in stage.Traverse():
+        path = prim.GetPath()
+        if outside(path):
+            if "SkinWrinklesAPI" in prim.GetAppliedSchemas():
+                out.append(Issue(str(path), "", "warning",
+                                 f"processed mesh outside the defaultPrim {root}: a reference "
+                                 f"through the defaultPrim drops it",
+                                 f"{REFERENCE_CHECKER}.PrimOutsideDefaultPrim"))
+            continue
+        for rel in prim.GetRelationships():
+            for target in rel.GetTargets():
+                if outside(target):
+                    out.append(Issue(str(path), rel.GetName(), "warning",
+                                     f"{rel.GetName()}: target {target} is outside the "
+                                     f"defaultPrim {root}: a reference through the "
+                                     f"defaultPrim drops it",
+                                     f"{REFERENCE_CHECKER}.TargetOutsideDefaultPrim"))
+        for attr in prim.GetAttributes():
+            for src in attr.GetConnections():
+                if outside(src):
+                    out.append(Issue(str(path), attr.GetName(), "warning",
+                                     f"{attr.GetName()}: connection {src} is outside the "
+                                     f"defaultPrim {root}: a reference through the "
+                                     f"defaultPrim drops it",
+                                     f"{REFERENCE_CHECKER}.TargetOutsideDefaultPrim"))
+        if prim.IsA(UsdShade.Material):
+            base = UsdShade.Material(prim).GetBaseMaterialPath()
+            if not base.isEmpty and outside(base):
+                out.append(Issue(str(path), "", "warning",
+                                 f"base material {base} (specializes) is outside the "
+                                 f"defaultPrim {root}: a reference through the defaultPrim "
+                                 f"drops it", f"{REFERENCE_CHECKER}.ArcOutsideDefaultPrim"))
+    return out
+
+
 def validate_stage(stage: Usd.Stage, *, standard: bool = True,
                    time_range: UsdValidation.ValidationTimeRange | None = None,
                    geometry: bool = True) -> list[Issue]:
     """Run our validators, plus USD's standard ones when ``standard``, on ``stage``;
     with ``geometry`` also :func:`geometry_issues` (UV overlap; needs numpy); and
-    :func:`material_issues` (a wrinkle material bound to an unprocessed prim).
+    :func:`material_issues` (a wrinkle material bound to an unprocessed prim) and
+    :func:`reference_issues` (what a reference through the defaultPrim drops).
 
     Returns the problems sorted by prim path and property (an empty list when
     clean). ``time_range`` limits which time samples are checked (default: all).
@@ -679,6 +737,9 @@ def validate_stage(stage: Usd.Stage, *, standard: bool = True,
     shared = material_issues(stage)  # wrinkle materials on unprocessed prims
     if shared:
         issues = sorted(issues + shared)
+    dropped = reference_issues(stage)  # issue 23: what a reference would drop
+    if dropped:
+        issues = sorted(issues + dropped)
     return issues
 
 

@@ -99,9 +99,9 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
     tn = Sdf.ValueTypeNames
     stage = layer_stage
     prim = stage.GetPrimAtPath(mesh_prim.GetPath())
-    parent = prim.GetParent()
-    scope = (parent.GetPath() if not parent.IsPseudoRoot() else Sdf.Path.absoluteRootPath
-             ).AppendChild("SkinWrinklesViews")
+    from usdskin_wrinkles.usd.output_layer import anchor_path
+
+    scope = anchor_path(prim).AppendChild("SkinWrinklesViews")  # under a root mesh too
     if not stage.GetPrimAtPath(scope):
         stage.DefinePrim(scope, "Scope")
     name = prim.GetName()
