@@ -162,7 +162,7 @@ def test_png8_normal_maps_are_8_bit_and_decode_like_exr(tmp_path):
     sc, bi = np.array(ntex.GetInput("scale").Get()), np.array(ntex.GetInput("bias").Get())
     n8 = read(tdir / "normal.png") * sc[:3] + bi[:3]
     process_stage(src, tmp_path / "exr.usda", resolution=RES, validate=False)
-    ne = read(tmp_path / "exr_textures" / "Patch" / "normal.exr")
+    ne = read(tmp_path / "exr_textures" / "Patch" / "normal.exr") * 2 - 1  # unsigned EXR
     assert np.abs(n8 - ne).max() <= 1.0 / 255 + 1e-3  # 8-bit rounding (half of 2/255)
 
 
@@ -180,20 +180,17 @@ def test_directx_flips_green(tmp_path, fmt):
     ntex = UsdShade.Shader(stage.GetPrimAtPath(f"{MAT}/skinWrinkles_normalTex"))
     sc, bi = np.array(ntex.GetInput("scale").Get()), np.array(ntex.GetInput("bias").Get() or
                                                                   (0, 0, 0, 0))
-    if fmt == "exr":
-        ggl, gdx = gl[..., 1], dx[..., 1]
-    else:
-        ggl, gdx = gl[..., 1] * 2 - 1, dx[..., 1] * 2 - 1
+    ggl, gdx = gl[..., 1] * 2 - 1, dx[..., 1] * 2 - 1  # both store n·0.5 + 0.5
     # 8 bits: 0 is stored as 128 in both files (n·127.5 + 128, floored), so the
-    # decoded pair differs from exact negatives by at most 2/255
-    tol = 0 if fmt == "exr" else 2.0 / 255 + 1e-6
+    # decoded pair differs from exact negatives by at most 2/255; half floats in
+    # [0.25, 1) round each stored value by at most 2⁻¹², i.e. 2⁻¹¹ once decoded
+    tol = 2.0 ** -10 + 1e-6 if fmt == "exr" else 2.0 / 255 + 1e-6
     assert np.abs(ggl).max() > 0.1  # the bulge/furrow tilts the normals along t
     assert np.abs(gdx + ggl).max() <= tol  # the same bulge, opposite G
     assert np.array_equal(gl[..., [0, 2]], dx[..., [0, 2]])
     # the material's scale/bias decode the DirectX file to the OpenGL normal
     dec = dx * sc[:3] + bi[:3]
-    ref = gl if fmt == "exr" else gl * 2 - 1
-    assert np.abs(dec - ref).max() <= tol
+    assert np.abs(dec - (gl * 2 - 1)).max() <= tol
 
 
 # ---------------------------------------------------------------------------------
@@ -762,3 +759,69 @@ def test_validate_warns_about_a_wrinkle_material_on_an_unprocessed_prim(shared_r
     (i,) = issues
     assert (i.prim, i.property, i.severity) == ("/World/Eye", "material:binding", "warning")
     assert MAT in i.message and "/World/Patch" in i.message and INPUT_MAT in i.message
+
+
+# ---------------------------------------------------------------------------------
+# issue 23: defaults beside the time samples, the normal-map encodings
+# ---------------------------------------------------------------------------------
+
+
+def test_time_sampled_material_inputs_default_to_the_rest_frame(tmp_path):
+    src = patch_stage(tmp_path / "in.usda", animate=True, kind="expressive")
+    out = tmp_path / "out.usda"
+    assert process_stage(src, out, resolution=RES, frames="1:4").validation_errors == []
+    stage = Usd.Stage.Open(str(out))
+    mesh = stage.GetPrimAtPath("/World/Patch")
+    attrs = [stage.GetAttributeAtPath(f"{MAT}/skinWrinkles_{k}Tex.inputs:file")
+             for k in ("normal", "height")]
+    attrs += [mesh.GetAttribute(f"skinWrinkles:{k}Map") for k in ("normal", "height")]
+    attrs += [mesh.GetAttribute("primvars:skinWrinkles:compressionColor"),
+              stage.GetAttributeAtPath("/World/SkinWrinklesViews/Patch_activation/bands"
+                                       ".inputs:scale")]
+    for a in attrs:
+        times = a.GetTimeSamples()
+        assert times[0] == 1.0 and len(times) == 4, a.GetPath()
+        # the default is the first frame's value, and the samples still win at a time
+        assert a.Get() == a.Get(times[0]), a.GetPath()
+        if a.GetTypeName() == Sdf.ValueTypeNames.Asset:  # one texture per frame
+            assert a.Get(times[-1]) != a.Get(), a.GetPath()
+        assert a.GetResolveInfo(times[-1]).GetSource() == Usd.ResolveInfoSourceTimeSamples
+    d = attrs[0].Get()
+    assert d.path.endswith("normal.0001.exr") and Path(d.resolvedPath).is_file()
+    # what the strain pass reports but no material reads keeps no default
+    assert mesh.GetAttribute("primvars:skinWrinkles:strain").Get() is None
+
+
+@pytest.mark.parametrize("encoding", ["unsigned", "signed"])
+def test_exr_normal_encodings_decode_to_the_same_normal(tmp_path, encoding):
+    """unsigned stores n·0.5 + 0.5 with scale 2, bias -1; signed stores n itself: the
+    material's decode of each file is the same unit normal (within half precision)."""
+    src = patch_stage(tmp_path / "in.usda")
+    png = tmp_path / "png.usda"
+    process_stage(src, png, resolution=RES, fmt="png", validate=False)
+    out = tmp_path / "out.usda"
+    assert process_stage(src, out, resolution=RES,
+                         normal_encoding=encoding).validation_errors == []
+    n = read(tmp_path / "out_textures" / "Patch" / "normal.exr")
+    stage = Usd.Stage.Open(str(out))
+    ntex = UsdShade.Shader(stage.GetPrimAtPath(f"{MAT}/skinWrinkles_normalTex"))
+    if encoding == "unsigned":
+        assert n.min() >= 0.0 and tuple(ntex.GetInput("scale").Get()) == (2, 2, 2, 1)
+        assert tuple(ntex.GetInput("bias").Get()) == (-1, -1, -1, 0)
+        dec = n * 2 - 1
+    else:
+        assert n.min() < 0.0 and not ntex.GetInput("scale") and not ntex.GetInput("bias")
+        dec = n
+    assert np.abs(np.linalg.norm(dec, axis=2) - 1).max() < 2e-3  # unit normals
+    ref = read(tmp_path / "png_textures" / "Patch" / "normal.png") * 2 - 1  # 16 bits
+    assert np.abs(dec - ref).max() < 2.0 ** -10 + 2.0 / 65535
+    assert np.abs(dec[..., :2]).max() > 0.1  # the wrinkle tilts the normals
+
+
+def test_normal_encoding_signed_needs_exr(tmp_path, capsys):
+    src = patch_stage(tmp_path / "in.usda")
+    rc = cli_main(["process", str(src), "-o", str(tmp_path / "out.usda"), "--format", "png",
+                   "--normal-encoding", "signed"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0 and len(err) == 1 and "--normal-encoding signed" in err[0]
+    assert not (tmp_path / "out.usda").exists()

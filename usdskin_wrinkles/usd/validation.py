@@ -683,7 +683,7 @@ def reference_issues(stage: Usd.Stage) -> list[Issue]:
     for prim in stage.Traverse():
         path = prim.GetPath()
         if outside(path):
-            if "SkinWrinklesAPI" in prim.GetAppliedSchemas():
+            if prim.IsA(UsdGeom.Mesh) and "SkinWrinklesAPI" in prim.GetAppliedSchemas():
                 out.append(Issue(str(path), "", "warning",
                                  f"processed mesh outside the defaultPrim {root}: a reference "
                                  f"through the defaultPrim drops it",
