@@ -819,7 +819,7 @@ def test_windowed_normals_equal_a_full_recompute(tmp_path):
     before = tp.base_normal.copy()
     bake.bake_frame(plan, 2.0, heights)
     assert np.array_equal(tp.base_normal, before)
-    written = read(tmp_path / "normal.0002.exr")
+    written = read(tmp_path / "normal.0002.exr") * 2 - 1  # n·0.5 + 0.5 (unsigned EXR)
     assert np.allclose(written, normal, atol=1e-3)  # half float
 
 

@@ -147,7 +147,7 @@ def test_face_subset_bake_leaves_other_faces_at_base_height(tmp_path, capsys):
     s = process_stage(src, tmp_path / "out.usda", resolution=res)
     assert s.validation_errors == []
     h = {p.name: np.asarray(oiio.ImageBuf(str(p)).get_pixels(oiio.FLOAT)) for p in s.textures}
-    height, normal = h["height.exr"][..., 0], h["normal.exr"]
+    height, normal = h["height.exr"][..., 0], h["normal.exr"] * 2 - 1  # unsigned EXR
     # texel centres (s, t) of the two charts
     c = (np.arange(res) + 0.5) / res
     ss, tt = np.meshgrid(c, 1.0 - c)
