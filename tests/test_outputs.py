@@ -825,3 +825,28 @@ def test_normal_encoding_signed_needs_exr(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0 and len(err) == 1 and "--normal-encoding signed" in err[0]
     assert not (tmp_path / "out.usda").exists()
+
+
+@pytest.mark.render
+def test_storm_decodes_both_exr_normal_encodings_alike(tmp_path):
+    """Storm honours scale/bias: the unsigned (default) and signed EXR normal maps
+    render the same wrinkle, within half-float rounding, and differ from the flat
+    (relaxed) frame inside the band."""
+    from render_utils import changed_mask, load_image, luminance, points_mask, require_storm
+    from test_process_render import band_points, patch, render
+
+    from usdskin_wrinkles.render import render_stage
+
+    require_storm()
+    src = patch(tmp_path / "dyn.usda", True, {0: 0.0, 1: 0.25, 2: 0.5}, "expressive")
+    images = {}
+    for enc in ("unsigned", "signed"):
+        out = tmp_path / f"{enc}.usda"
+        assert process_stage(src, out, normal_encoding=enc).validation_errors == []
+        images[enc] = [load_image(p) for p in render(render_stage, out, tmp_path / enc,
+                                                      [0, 2])]
+    (relaxed, uns), (_, sig) = images["unsigned"], images["signed"]
+    band = points_mask(band_points(0.5), tmp_path / "unsigned" / "unsigned.0002.png",
+                       uns.shape[:2], radius_px=2.5)
+    assert changed_mask(relaxed, uns)[band].mean() > 0.1  # the wrinkle shows
+    assert np.abs(luminance(uns) - luminance(sig)).max() < 2.0 / 255

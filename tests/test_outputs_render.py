@@ -62,7 +62,8 @@ def test_directx_and_png8_render_like_opengl_exr(storm, tmp_path):
     gl = luminance(images["gl"])
     band = points_mask(band_points(0.5), tmp_path / "r_gl" / "gl.0002.png", gl.shape,
                        radius_px=2.5)
-    assert np.array_equal(images["dx"], images["gl"])  # half floats: exact negation
+    # unsigned half floats: 0.5 ± 0.5·n round apart by at most 2⁻¹¹ in normal units
+    assert np.abs(luminance(images["dx"]) - gl).max() < 2.0 / 255
     # 8 bits: within a few 1/255 steps of the float map
     assert np.abs(luminance(images["png8dx"]) - gl)[band].max() < 0.03
     # the material undoes the flip with a negative green scale
@@ -71,7 +72,8 @@ def test_directx_and_png8_render_like_opengl_exr(storm, tmp_path):
                                          ).ComputeBoundMaterial()
     tex = UsdShade.Shader(stage.GetPrimAtPath(mat.GetPath().AppendChild(
         "skinWrinkles_normalTex")))
-    assert tuple(tex.GetInput("scale").Get()) == (1.0, -1.0, 1.0, 1.0)
+    assert tuple(tex.GetInput("scale").Get()) == (2.0, -2.0, 2.0, 1.0)
+    assert tuple(tex.GetInput("bias").Get()) == (-1.0, 1.0, -1.0, 0.0)
 
 
 def test_compression_view_changes_only_the_compressed_region(storm, tmp_path):
