@@ -123,7 +123,8 @@ SCHEMAS: dict[str, dict] = {
                                                       "items": {"type": ["string", "null"]}},
             "encoding": _STR})},
         "material": _obj({"displacement": _STR, "format": _STR, "mipmap": _BOOL,
-                          "normal_convention": _STR, "network": _STR}),
+                          "normal_convention": _STR, "network": _STR},
+                         {"normal_encoding": _STR, "guides": _STR}),  # issue 23
     }),
     "simulate": _obj({
         "input": _STR, "output": _STR, "written": _STRS, "frames": _NUMS, "meshes": _STRS,

@@ -67,8 +67,7 @@ def output_options(fmt="exr", mipmap: bool = False, normal_convention: str = "op
     if displacement not in ("none", "height"):
         raise WrinkleError(f"--displacement must be none or height, got {displacement!r}")
     if guides not in GUIDES:
-        raise WrinkleError(f"--guides must be {', '.join(GUIDES)}, got {guides!r}",
-                           attr="--guides")
+        raise WrinkleError(f"--guides must be {', '.join(GUIDES)}, got {guides!r}")
     try:
         tf = TextureFormat(kind=str(fmt), mipmap=bool(mipmap), tx=mipmap == "tx",
                            normal_convention=normal_convention,

@@ -691,7 +691,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         check_clips_output(paths.output, clips)
         if clips is not None and opts.guides == "layer":  # issue 23 (hostsout)
             raise WrinkleError("--guides layer cannot be combined with --clips (the clips "
-                               "hold every time sample)", attr="--guides")
+                               "hold every time sample)")
     farm = contextlib.ExitStack()  # the Dask client (connected before any work)
     if scheduler is not None:
         from usdskin_wrinkles.pipeline.dask_backend import connect

@@ -46,10 +46,11 @@ import numpy as np
 
 from usdskin_wrinkles.core.atomic import atomic_path
 from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.usd.scopes import anchor_path
 
 log = logging.getLogger("usdskin_wrinkles.usd.output_layer")
 
-__all__ = ["OutputLayer", "MeshOutput", "anchor_path", "FrameValues", "SampleKind",
+__all__ = ["OutputLayer", "MeshOutput", "FrameValues", "SampleKind",
            "SampleKey", "relpath", "atomic_export", "export_together"]
 
 _COPIED_METADATA = ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode",
@@ -251,16 +252,6 @@ class MeshOutput:
         if role.startswith("extra_"):
             return self.extra_tex[role[len("extra_"):]][int(key.part)]
         return getattr(self, role)
-
-
-def anchor_path(mesh_prim):
-    """The prim under which the output's new prims for ``mesh_prim`` go (its wrinkle
-    materials scope and views; issue 23): the mesh's parent, or, for a root
-    mesh (typically the defaultPrim itself), the mesh: a scope inside it, so that a
-    reference through the defaultPrim keeps every prim and binding (binding targets
-    outside a referenced prim's namespace are dropped)."""
-    parent = mesh_prim.GetParent()
-    return mesh_prim.GetPath() if parent.IsPseudoRoot() else parent.GetPath()
 
 
 class OutputLayer:

@@ -99,7 +99,7 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
     tn = Sdf.ValueTypeNames
     stage = layer_stage
     prim = stage.GetPrimAtPath(mesh_prim.GetPath())
-    from usdskin_wrinkles.usd.output_layer import anchor_path
+    from usdskin_wrinkles.usd.scopes import anchor_path
 
     scope = anchor_path(prim).AppendChild("SkinWrinklesViews")  # under a root mesh too
     if not stage.GetPrimAtPath(scope):
