@@ -76,7 +76,13 @@ def test_root_mesh_output_referenced_keeps_binding_and_textures(tmp_path, looks)
     # may not nest under the mesh): they stay a root prim beside it
     assert [str(p.GetPath()) for p in stage.GetPseudoRoot().GetChildren()] == [
         "/Patch", "/Patch_skinWrinkleGuides"]
-    assert reference_issues(stage) == []
+    assert [(i.prim, i.error_name) for i in reference_issues(stage)] == [
+        ("/Patch_skinWrinkleGuides", "PrimOutsideDefaultPrim")]
+    # without the guides nothing is outside
+    process_stage(src, tmp_path / "none" / "out.usda", resolution=RES, guides="none")
+    none = Usd.Stage.Open(str(tmp_path / "none" / "out.usda"))
+    assert [str(p.GetPath()) for p in none.GetPseudoRoot().GetChildren()] == ["/Patch"]
+    assert reference_issues(none) == []
 
     shot = _referenced(out, tmp_path)
     mesh = shot.GetPrimAtPath("/Asset")
@@ -115,8 +121,10 @@ def test_validate_reports_what_a_reference_drops(tmp_path):
     process_stage(src, out, resolution=RES)
     found = {(i.prim, i.error_name) for i in reference_issues(Usd.Stage.Open(str(out)))}
     # the output binds its own material under the mesh; only its base points out of it
+    # (and the guide curves, which may not nest under the mesh, lie beside it)
     assert found == {("/Patch/SkinWrinklesMaterials/Skin_Patch_skinWrinkles",
-                      "ArcOutsideDefaultPrim")}
+                      "ArcOutsideDefaultPrim"),
+                     ("/Patch_skinWrinkleGuides", "PrimOutsideDefaultPrim")}
     # a processed mesh outside the defaultPrim is reported too
     stage = Usd.Stage.Open(str(src))
     stage.DefinePrim("/Other", "Xform")

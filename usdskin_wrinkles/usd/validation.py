@@ -664,7 +664,8 @@ REFERENCE_CHECKER = f"{_PREFIX}:ReferenceScopeChecker"
 
 def reference_issues(stage: Usd.Stage) -> list[Issue]:
     """A warning per thing that referencing the stage through its defaultPrim would
-    drop: a processed mesh (SkinWrinklesAPI) outside the defaultPrim, and under it, a
+    drop: a processed mesh (SkinWrinklesAPI) or the processor's guide curves outside
+    the defaultPrim, and under it, a
     relationship target (``material:binding``, ``skinWrinkles:material``), an
     attribute connection or a base material (specializes) outside the defaultPrim
     (Pcp drops arcs and targets "outside the scope of the reference"). Nothing
@@ -684,10 +685,16 @@ def reference_issues(stage: Usd.Stage) -> list[Issue]:
         path = prim.GetPath()
         if outside(path):
             if prim.IsA(UsdGeom.Mesh) and "SkinWrinklesAPI" in prim.GetAppliedSchemas():
-                out.append(Issue(str(path), "", "warning",
-                                 f"processed mesh outside the defaultPrim {root}: a reference "
-                                 f"through the defaultPrim drops it",
-                                 f"{REFERENCE_CHECKER}.PrimOutsideDefaultPrim"))
+                what = "processed mesh"
+            elif prim.IsA(UsdGeom.BasisCurves) and prim.GetCustomDataByKey(
+                    "skinWrinkles:curves") is not None:
+                what = "wrinkle guide curves (process --guides none leaves them out)"
+            else:
+                continue
+            out.append(Issue(str(path), "", "warning",
+                             f"{what} outside the defaultPrim {root}: a reference through "
+                             f"the defaultPrim drops it",
+                             f"{REFERENCE_CHECKER}.PrimOutsideDefaultPrim"))
             continue
         for rel in prim.GetRelationships():
             for target in rel.GetTargets():
