@@ -97,10 +97,13 @@ def test_guides_in_the_output_fail_the_arkit_rules_and_layer_keeps_them_apart(tm
         assert other.GetPrimAtPath(gpath) is None
 
 
-def test_guides_unknown_value_is_one_line(tmp_path, capsys):
-    src = patch_stage(tmp_path / "in.usda")
-    rc = cli_main(["process", str(src), "-o", str(tmp_path / "out.usda"),
-                   "--guides", "sidecar"])
+@pytest.mark.parametrize(("args", "words"), [
+    (["--guides", "sidecar"], ("--guides", "sidecar")),
+    (["--guides", "layer", "--clips", "2"], ("--guides layer", "--clips")),
+    (["--normal-encoding", "snorm"], ("--normal-encoding", "snorm"))])
+def test_bad_guides_or_encoding_is_one_line(tmp_path, capsys, args, words):
+    src = patch_stage(tmp_path / "in.usda", animate=True)
+    rc = cli_main(["process", str(src), "-o", str(tmp_path / "out.usda"), *args])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc != 0 and len(err) == 1 and "--guides" in err[0] and "sidecar" in err[0]
-    assert not (tmp_path / "out.usda").exists()
+    assert rc != 0 and len(err) == 1 and all(w in err[0] for w in words), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda"]  # nothing written
