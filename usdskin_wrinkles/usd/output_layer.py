@@ -9,10 +9,14 @@ stage metadata. Every opinion the processor authors lives in it:
   (and ``inputs:displacement``) connected to the wrinkle textures; otherwise a new
   PreviewSurface material is created and bound;
 - time-sampled ``inputs:file`` on the two ``UsdUVTexture`` shaders and the
-  ``skinWrinkles:heightMap`` / ``normalMap`` asset attributes;
+  ``skinWrinkles:heightMap`` / ``normalMap`` asset attributes, each with the rest
+  frame's (the run's first frame's) texture as its default value too, as are the
+  time-sampled primvars and shader inputs a material reads (importers that read
+  only defaults, Blender's among them, still get a texture);
 - ``skinWrinkles:curve:<name>:polyline`` (once) and time-sampled ``heights`` and
   ``strains``; the ``primvars:skinWrinkles:*`` strain primvars; guide
-  BasisCurves of the wrinkle lines.
+  BasisCurves of the wrinkle lines (``--guides layer``: in ``<stem>.guides.usdc``, a
+  layer of their own that the root sublayers; ``--guides none``: none).
 
 When OUTPUT ends in ``.usda`` the time samples go into ``<stem>.data.usdc``
 beside it (sublayered by the small ``.usda`` root), because crate files are much
@@ -42,11 +46,12 @@ import numpy as np
 
 from usdskin_wrinkles.core.atomic import atomic_path
 from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.usd.scopes import anchor_path
 
 log = logging.getLogger("usdskin_wrinkles.usd.output_layer")
 
-__all__ = ["OutputLayer", "MeshOutput", "FrameValues", "SampleKind", "SampleKey", "relpath",
-           "atomic_export", "export_together"]
+__all__ = ["OutputLayer", "MeshOutput", "FrameValues", "SampleKind",
+           "SampleKey", "relpath", "atomic_export", "export_together"]
 
 _COPIED_METADATA = ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode",
                     "upAxis", "metersPerUnit")
@@ -189,6 +194,15 @@ _SAMPLE_SPECS = {
 }
 
 
+#: kinds whose time samples also get a default value, the rest frame's (the run's first
+#: frame): the asset paths and the primvars and shader inputs a material reads; many
+#: importers and engines (Blender's USD importer among them) read only the default
+_DEFAULTED = frozenset({
+    SampleKind.HEIGHT_FILE, SampleKind.NORMAL_FILE, SampleKind.EXTRA_HEIGHT_FILE,
+    SampleKind.EXTRA_NORMAL_FILE, SampleKind.HEIGHT_MAP, SampleKind.NORMAL_MAP,
+    SampleKind.COMPRESSION_COLOR, SampleKind.ACTIVATION_VIEW})
+
+
 @dataclass(frozen=True)
 class FrameValues:
     """Every opinion of one mesh at one frame (:meth:`OutputLayer.write_frame`).
@@ -250,10 +264,14 @@ class OutputLayer:
         tool: the subcommand named in the root layer's comment
             (``"Written by usdskin-wrinkles <tool>; sublayers the input."``).
         comment: the whole comment instead (overrides ``tool``).
+        guides: ``"output"`` (the guide curves in the output's layers) or ``"layer"``
+            (in ``<stem>.guides.usdc`` beside OUTPUT, sublayered by the root after the
+            data layer; issue 23); ``"none"`` is the caller's (it defines none).
     """
 
     def __init__(self, input_path: str | os.PathLike, output_path: str | os.PathLike,
-                 input_stage, tool: str = "process", comment: str | None = None) -> None:
+                 input_stage, tool: str = "process", comment: str | None = None,
+                 guides: str = "output") -> None:
         from pxr import Sdf, Usd
 
         self.input_path = Path(input_path).resolve()
@@ -286,13 +304,27 @@ class OutputLayer:
                                  f"{self.output_path.name}.")
         self.root.comment = (comment if comment is not None
                              else f"Written by usdskin-wrinkles {tool}; sublayers the input.")
+        #: the guide curves' own layer (``guides="layer"``) and its file, else None
+        self.guides_layer = self.guides_file = None
+        if guides == "layer":
+            self.guides_file = self.output_path.with_name(self.output_path.stem
+                                                          + ".guides.usdc")
+            self.guides_layer = Sdf.Layer.CreateAnonymous(".usdc")
+            self.guides_layer.timeCodesPerSecond = self.root.timeCodesPerSecond
+            self.guides_layer.framesPerSecond = self.root.framesPerSecond
+            self.guides_layer.comment = (f"Written by usdskin-wrinkles {tool}: the guide "
+                                         f"curves of {self.output_path.name}.")
         # While authoring, sublayer by absolute paths; rewritten relative on save.
-        subs = ([self.data.identifier] if self.split else []) + [str(self.input_path)]
+        subs = (([self.data.identifier] if self.split else [])
+                + ([self.guides_layer.identifier] if self.guides_layer else [])
+                + [str(self.input_path)])
         self.root.subLayerPaths = subs
         self.stage = Usd.Stage.Open(self.root)
         self.stage.SetEditTarget(Usd.EditTarget(self.root))
         #: ``(mesh path, SampleKey)`` → the attribute path of its samples
         self._sample_specs: dict[tuple[str, SampleKey], str] = {}
+        #: attribute path → the time of its default value (the earliest sample written)
+        self._default_times: dict[str, float] = {}
 
     # -- helpers -------------------------------------------------------------------
     def _prim_spec(self, layer, path):
@@ -353,9 +385,7 @@ class OutputLayer:
             # follows later edits of it) and gets the wrinkle network
             mat, surface = self._derive_material(prim, mat, surface, taken)
         else:
-            parent = prim.GetParent()
-            scope = parent.GetPath().AppendChild("SkinWrinklesMaterials") \
-                if not parent.IsPseudoRoot() else Sdf.Path("/SkinWrinklesMaterials")
+            scope = anchor_path(prim).AppendChild("SkinWrinklesMaterials")
             if not stage.GetPrimAtPath(scope):
                 stage.DefinePrim(scope, "Scope")
             mat = UsdShade.Material.Define(stage, scope.AppendChild(prim.GetName()))
@@ -410,6 +440,12 @@ class OutputLayer:
         stage = self.stage
         bpath = base.GetPath()
         parent = bpath.GetParentPath()
+        if bpath.GetPrefixes()[0] != prim.GetPath().GetPrefixes()[0]:
+            # the base lies under another root prim: keep the derived material where a
+            # reference through the mesh's root keeps it (issue 23)
+            parent = anchor_path(prim).AppendChild("SkinWrinklesMaterials")
+            if not stage.GetPrimAtPath(parent):
+                stage.DefinePrim(parent, "Scope")
         new_path = parent.AppendChild(f"{bpath.name}_{prim.GetName()}_skinWrinkles")
         if str(new_path) in taken:
             joined = "_".join(str(prim.GetPath()).strip("/").split("/"))
@@ -454,7 +490,7 @@ class OutputLayer:
             texs[kind] = tex
         ntex = texs["normal"]
         g = tf.green_sign  # DirectX files store -Y: a negative green scale undoes it
-        if tf.integer:
+        if tf.unsigned_normals:  # n·0.5 + 0.5 (PNG, and EXR unless signed): scale 2, bias -1
             ntex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set((2.0, 2.0 * g, 2.0, 1.0))
             ntex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set((-1.0, -g, -1.0, 0.0))
         elif g < 0:
@@ -496,13 +532,28 @@ class OutputLayer:
                                  Sdf.ValueTypeNames.TexCoord2fArray, custom=False)
         a.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uv_polyline, np.float32)))
 
+    def _guides_target(self):
+        """An edit context on the guides' layer (the root when they have none)."""
+        from pxr import Usd
+
+        return Usd.EditContext(self.stage, self.guides_layer or self.root)
+
     def define_guides(self, mesh_prim, names: list[str], counts: list[int]) -> str:
         """Define guide BasisCurves (linear, purpose guide) beside the mesh; returns path."""
-        from pxr import Sdf, UsdGeom, Vt
+        from pxr import Sdf
 
+        # a gprim may not nest under a gprim (usdGeom EncapsulationChecker): a root
+        # mesh's guides stay a root prim beside it (a reference through the mesh drops
+        # them; --guides none leaves them out)
         parent = mesh_prim.GetParent()
-        path = (parent.GetPath() if not parent.IsPseudoRoot() else Sdf.Path.absoluteRootPath
-                ).AppendChild(f"{mesh_prim.GetName()}_skinWrinkleGuides")
+        base = Sdf.Path.absoluteRootPath if parent.IsPseudoRoot() else parent.GetPath()
+        path = base.AppendChild(f"{mesh_prim.GetName()}_skinWrinkleGuides")
+        with self._guides_target():
+            return self._define_guides(path, names, counts)
+
+    def _define_guides(self, path, names: list[str], counts: list[int]) -> str:
+        from pxr import UsdGeom, Vt
+
         curves = UsdGeom.BasisCurves.Define(self.stage, path)
         curves.CreateTypeAttr(UsdGeom.Tokens.linear)
         curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
@@ -518,8 +569,9 @@ class OutputLayer:
         from pxr import UsdGeom, Vt
 
         curves = UsdGeom.BasisCurves(self.stage.GetPrimAtPath(mo.guides_path))
-        curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(
-            np.ascontiguousarray(points, np.float32)))
+        with self._guides_target():
+            curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(
+                np.ascontiguousarray(points, np.float32)))
 
     def set_static_assets(self, mo: MeshOutput, height: str, normal: str) -> None:
         """Non-animated bake: one default ``inputs:file`` per texture and asset attr."""
@@ -548,25 +600,40 @@ class OutputLayer:
         if full not in self._sample_specs:
             spec_of = _SAMPLE_SPECS[key.kind]
             ppath, name = mo.sample_prim(key), spec_of.attr.format(part=key.part)
-            spec = self.attr_spec(self.data, ppath, name,
+            spec = self.attr_spec(self._sample_layer(key), ppath, name,
                                   getattr(Sdf.ValueTypeNames, spec_of.type_name))
             if spec_of.interpolation is not None:
                 spec.SetInfo("interpolation", spec_of.interpolation)
             self._sample_specs[full] = f"{ppath}.{name}"
         return self._sample_specs[full]
 
+    def _sample_layer(self, key: SampleKey):
+        """The layer that holds ``key``'s samples: the guides' own layer for the guide
+        points (``guides="layer"``), else the data layer."""
+        if key.kind is SampleKind.GUIDES and self.guides_layer is not None:
+            return self.guides_layer
+        return self.data
+
     def _put(self, mo: MeshOutput, frames) -> None:
         """The one writer of time samples: ``frames`` ``[(time, {SampleKey: value})]``
         into the specs registered for ``mo`` (keys never registered are skipped), with
-        Sdf calls inside one ``Sdf.ChangeBlock``."""
+        Sdf calls inside one ``Sdf.ChangeBlock``. Keys of :data:`_DEFAULTED` kinds also
+        get the earliest time's value as the spec's default (in the same layer, so the
+        time samples still win wherever a time is asked for)."""
         from pxr import Sdf
 
         with Sdf.ChangeBlock():
             for time, samples in frames:
                 for key, val in samples.items():
                     attr_path = self._sample_specs.get((mo.mesh_path, key))
-                    if attr_path is not None:
-                        self.data.SetTimeSample(Sdf.Path(attr_path), float(time), val)
+                    if attr_path is None:
+                        continue
+                    path, layer = Sdf.Path(attr_path), self._sample_layer(key)
+                    layer.SetTimeSample(path, float(time), val)
+                    if key.kind in _DEFAULTED and float(time) < self._default_times.get(
+                            attr_path, float("inf")):
+                        self._default_times[attr_path] = float(time)
+                        layer.GetAttributeAtPath(path).default = val
 
     def prepare_samples(self, mo: MeshOutput, with_primvars: bool, with_guides: bool) -> None:
         """Create every spec of the samples :meth:`write_frame` writes for a mesh."""
@@ -676,6 +743,9 @@ class OutputLayer:
 
         pairs = []
         subs = [relpath(self.input_path, self.out_dir)]
+        if self.guides_layer is not None:
+            subs = ["./" + self.guides_file.name] + subs
+            pairs.append((self.guides_layer, self.guides_file))
         if self.split:
             subs = ["./" + self.data_path.name] + subs
             pairs.append((self.data, self.data_path))
