@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from test_process import RES, patch_stage
+from fixtures_stages import PATCH_RES as RES
+from fixtures_stages import patch_stage
 
 from usdskin_wrinkles.pipeline.process import process_stage
 

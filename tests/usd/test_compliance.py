@@ -17,8 +17,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from fixtures_stages import PATCH_RES as RES
+from fixtures_stages import patch_stage
 from pxr import Sdf, UsdUtils
-from test_process import RES, patch_stage
 
 from usdskin_wrinkles.cli import main as cli_main
 from usdskin_wrinkles.pipeline.process import process_stage

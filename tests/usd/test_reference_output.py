@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fixtures_meshes import define_grid_mesh
+from fixtures_stages import PATCH_RES as RES
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
-from test_process import RES
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.pipeline.process import process_stage
