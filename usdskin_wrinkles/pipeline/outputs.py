@@ -1,7 +1,8 @@
 """The processor's output options and the outputs beyond the frame textures (issue 14).
 
-- :class:`OutputOptions` / :func:`output_options`: texture encoding
-  (``core.texformat``), ``--displacement``, ``--material``, ``--masks``, checked;
+- :class:`OutputOptions`: texture encoding (``core.texformat``), ``--displacement``,
+  ``--material``, ``--masks`` (made and checked by
+  :meth:`.options.ProcessOptions.output_options`);
 - :func:`activations_step`: per-curve activations (``pipeline.masks``), authored as
   time samples and stored in the plans for the mask textures;
 - :func:`mask_entries`: what ``--json`` tells an engine about the mask textures;
@@ -19,15 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from usdskin_wrinkles.core.errors import WrinkleError
+from usdskin_wrinkles.pipeline.options import DEFAULT_DISPLACEMENT
 
-__all__ = ["DEFAULT_DISPLACEMENT", "OutputOptions", "output_options", "activations_step",
-           "mask_entries", "views_step"]
+__all__ = ["DEFAULT_DISPLACEMENT", "OutputOptions", "activations_step", "mask_entries",
+           "views_step"]
 
-#: ``--displacement`` default: Storm applies displacement per vertex of the coarse
-#: mesh, which costs far more than the normal map and shows nothing the normal map
-#: does not (docs/processor.md, "Displacement"; benchmarks/storm_preview.py).
-DEFAULT_DISPLACEMENT = "none"
 
 
 @dataclass(frozen=True)
@@ -45,30 +42,6 @@ class OutputOptions:
     displacement: str = DEFAULT_DISPLACEMENT
     masks: bool = False
     material: str = "preview"
-
-
-def output_options(fmt="exr", mipmap: bool = False, normal_convention: str = "opengl",
-                   displacement: str = DEFAULT_DISPLACEMENT, masks: bool = False,
-                   material: str = "preview") -> OutputOptions:
-    """Check the output options (one-line errors) into an :class:`OutputOptions`.
-    ``mipmap``: False, True (``.exr``) or ``"tx"`` (``.tx``)."""
-    from usdskin_wrinkles.core.texformat import TextureFormat
-
-    if displacement not in ("none", "height"):
-        raise WrinkleError(f"--displacement must be none or height, got {displacement!r}")
-    try:
-        tf = TextureFormat(kind=str(fmt), mipmap=bool(mipmap), tx=mipmap == "tx",
-                           normal_convention=normal_convention)
-    except ValueError as exc:
-        raise WrinkleError(str(exc)) from None
-    if material not in ("preview", "materialx", "both"):
-        raise WrinkleError(f"--material must be preview, materialx or both, got {material!r}")
-    if material != "preview":
-        from usdskin_wrinkles.usd.materialx import require_materialx
-
-        require_materialx()
-    return OutputOptions(texfmt=tf, displacement=displacement, masks=bool(masks),
-                         material=material)
 
 
 def activations_step(meshes: list, heights, kept, layer, times: list, static: bool,

@@ -3,8 +3,7 @@
 Every check raises one :class:`WrinkleError` (or ``TypeError`` for a wrong Python
 type) naming the parameter, prim or file; nothing has been written when it does.
 
-- :func:`check_process_args`: the Python API's values and types (``jobs=0``,
-  ``resolution="abc"``, ``prims="/a"``, ``frames=(0, 2)``...), item 6;
+- (the options' values and types, item 6: :func:`.options.validate`);
 - :func:`check_input_path`, :func:`check_output_path`: a folder given as INPUT or
   OUTPUT, a missing input;
 - :func:`check_stage`: a missing sublayer (named against INPUT, not OUTPUT);
@@ -19,7 +18,6 @@ type) naming the parameter, prim or file; nothing has been written when it does.
 
 from __future__ import annotations
 
-import math
 import numbers
 import os
 from collections.abc import Sequence
@@ -30,7 +28,7 @@ import numpy as np
 from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.pipeline.frames import MAX_FRAMES
 
-__all__ = ["check_process_args", "check_input_path", "check_output_path", "check_stage",
+__all__ = ["check_input_path", "check_output_path", "check_stage",
            "check_meshes", "check_frame_labels", "check_resources",
            "check_existing_outputs", "check_path_limits", "OUR_COMMENT", "MAX_FRAMES",
            "COORD_MAX", "EXTENT_MIN"]
@@ -48,101 +46,6 @@ _NAME_MAX = 255  # bytes in one file name (ext4, APFS, NTFS)
 
 def _is_int(v) -> bool:
     return isinstance(v, numbers.Integral) and not isinstance(v, bool)
-
-
-def check_process_args(*, input, output, textures_dir, frames, resolution, fmt,  # noqa: A002
-                       prims, jobs, smooth, write_layer, reuse_textures, force=False
-                       ) -> list[str] | None:
-    """Check the Python API's arguments of ``process_stage``; return ``prims`` as a list
-    of path strings (or None).
-
-    Raises:
-        TypeError: a value of the wrong type, naming the parameter.
-        WrinkleError: a value out of range, naming the parameter.
-    """
-    for name, v, opt in (("input", input, False), ("output", output, True),
-                         ("textures_dir", textures_dir, True)):
-        if v is None and opt:
-            continue
-        if not isinstance(v, str | os.PathLike):
-            raise TypeError(f"process_stage: {name} must be a path (str or os.PathLike), "
-                            f"got {type(v).__name__}")
-    if not _is_int(jobs):
-        raise TypeError(f"process_stage: jobs must be an int, got {type(jobs).__name__}")
-    if jobs < 1:
-        raise WrinkleError(f"jobs must be >= 1 worker process, got {jobs}")
-    if not _is_int(smooth):
-        raise TypeError(f"process_stage: smooth must be an int (frames), "
-                        f"got {type(smooth).__name__}")
-    if smooth < 0:
-        raise WrinkleError(f"--smooth must be >= 0 frames, got {smooth}")
-    if resolution is not None:
-        if not isinstance(resolution, numbers.Real) or isinstance(resolution, bool):
-            raise TypeError(f"process_stage: resolution must be an int (texels per tile "
-                            f"side) or None, got {resolution!r}")
-        from usdskin_wrinkles.usd.params import override_problem
-
-        why = override_problem("SkinWrinklesAPI", "resolution", resolution)
-        if why:  # the schema's limit of skinWrinkles:resolution, which it overrides
-            raise WrinkleError(why, attr="--resolution")
-    if not isinstance(fmt, str):
-        raise TypeError(f"process_stage: fmt must be 'exr', 'png' or 'png8', got {fmt!r}")
-    if fmt not in ("exr", "png", "png8"):
-        raise WrinkleError(f"must be 'exr', 'png' or 'png8', got {fmt!r}", attr="fmt")
-    for name, v in (("write_layer", write_layer), ("reuse_textures", reuse_textures),
-                    ("force", force)):
-        if not isinstance(v, bool | np.bool_):
-            raise TypeError(f"process_stage: {name} must be a bool, got {v!r}")
-    if isinstance(frames, list):  # explicit time codes (a parsed farm frame list)
-        if not frames or not all(isinstance(x, numbers.Real) and not isinstance(x, bool)
-                                 and math.isfinite(x) for x in frames):
-            raise WrinkleError(f"a list of frames must hold finite numbers, got {frames!r}",
-                               attr="frames")
-        if len(frames) > MAX_FRAMES:
-            raise WrinkleError(f"{len(frames)} frames in one run is more than {MAX_FRAMES}",
-                               attr="frames")
-    elif frames is not None and not isinstance(frames, str):
-        if (not isinstance(frames, Sequence) or len(frames) != 3
-                or not all(isinstance(x, numbers.Real) and not isinstance(x, bool)
-                           for x in frames)):
-            raise WrinkleError(f"expected a string 'A:B[:STEP]' or a tuple (A, B, STEP) of "
-                               f"numbers, got {frames!r}", attr="frames")
-        a, b, step = (float(x) for x in frames)
-        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(step)
-                and step > 0 and b >= a):
-            raise WrinkleError(f"need A <= B and STEP > 0, got {tuple(frames)!r}",
-                               attr="frames")
-    if isinstance(frames, str):  # every accepted form, one line on a bad one
-        from usdskin_wrinkles.pipeline.frames import parse_frame_list
-
-        parse_frame_list(frames)
-    if isinstance(frames, tuple):
-        rng = tuple(map(float, frames))
-        if rng is not None:
-            n = math.floor((rng[1] - rng[0]) / rng[2] + 1e-9) + 1
-            if n > MAX_FRAMES:  # before a list of that many frames is built
-                raise WrinkleError(f"{n} frames in one run is more than {MAX_FRAMES}: "
-                                   "split the range into farm chunks", attr="frames")
-    if prims is None:
-        return None
-    if isinstance(prims, str | bytes | os.PathLike):
-        raise TypeError("process_stage: prims must be a list of prim paths, got a single "
-                        f"{type(prims).__name__} {prims!r} (use [{str(prims)!r}])")
-    try:
-        items = list(prims)
-    except TypeError:
-        raise TypeError(f"process_stage: prims must be a list of prim paths, "
-                        f"got {type(prims).__name__}") from None
-    out: list[str] = []
-    for p in items:
-        if not isinstance(p, str) and type(p).__name__ != "Path":  # Sdf.Path
-            raise TypeError(f"process_stage: prims must hold prim path strings, "
-                            f"got {type(p).__name__} {p!r}")
-        s = str(p)
-        if s in out:
-            raise WrinkleError("--prim names this mesh twice", prim=s)
-        out.append(s)
-    return out
 
 
 def check_path_limits(path: Path, what: str) -> None:

@@ -41,10 +41,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import os
 import signal
-import tempfile
 import time as _time
 from collections import deque
 from dataclasses import dataclass, field
@@ -61,15 +59,15 @@ from usdskin_wrinkles.pipeline.frames import (
     pass1_times,
     texture_name,
 )
+from usdskin_wrinkles.pipeline.options import DEFAULT_DISPLACEMENT, ProcessOptions, validate
 from usdskin_wrinkles.pipeline.outputs import (
-    DEFAULT_DISPLACEMENT,
     OutputOptions,
     activations_step,
     mask_entries,
-    output_options,
     views_step,
 )
 from usdskin_wrinkles.pipeline.progress import Progress as _Progress
+from usdskin_wrinkles.pipeline.run_guard import SLOT_SUFFIX, RunGuard, both_slots
 
 if TYPE_CHECKING:
     from usdskin_wrinkles.pipeline.compose import MeshPlan
@@ -81,7 +79,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.process")
 
-__all__ = ["process_stage", "ProcessSummary", "MeshJob", "parse_frames", "texture_name"]
+__all__ = ["process_stage", "ProcessSummary", "ProcessOptions", "MeshJob", "parse_frames",
+           "texture_name", "DEFAULT_DISPLACEMENT", "SLOT_SUFFIX"]
 
 
 @dataclass
@@ -120,37 +119,6 @@ class ProcessSummary:
     masks: list = field(default_factory=list)
     view_files: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
-
-
-def _missing_dirs(folder: Path) -> list[Path]:
-    """``folder`` and its ancestors that do not exist yet, outermost first."""
-    out = []
-    p = folder
-    while not p.exists() and p != p.parent:
-        out.append(p)
-        p = p.parent
-    return out[::-1]
-
-
-def _remove_empty_dirs(dirs: list[Path]) -> None:
-    """Remove the folders this run created, innermost first, where they are still
-    empty (textures already written are never removed)."""
-    for p in sorted(dirs, key=lambda q: len(q.parts), reverse=True):
-        try:
-            p.rmdir()
-        except OSError:
-            pass
-
-
-def _check_texture_dir(tex_root: Path, what: str = "texture directory") -> None:
-    try:
-        tex_root.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".write-test.", dir=tex_root)
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as exc:
-        raise WrinkleError(f"{what} is not writable ({exc.strerror})",
-                           attr=str(tex_root)) from None
 
 
 @dataclass
@@ -193,12 +161,17 @@ class _Paths:
     textures: Path
 
 
-def _check_args(input, output, textures_dir, write_layer: bool) -> _Paths:  # noqa: A002
+def _check_args(input, output, opts: ProcessOptions) -> _Paths:  # noqa: A002
     """Check the paths (one-line errors: a folder as INPUT or OUTPUT, a missing input,
     a wrong suffix) and resolve them; the other arguments are checked by
-    :func:`.preflight.check_process_args`."""
+    :func:`.options.validate`."""
     from usdskin_wrinkles.pipeline import preflight as pre
 
+    for name, v in (("input", input), ("output", output)):
+        if not (v is None and name == "output") and not isinstance(v, str | os.PathLike):
+            raise TypeError(f"process_stage: {name} must be a path (str or os.PathLike), "
+                            f"got {type(v).__name__}")
+    write_layer, textures_dir = opts.write_layer, opts.textures_dir
     in_path = pre.check_input_path(input).resolve()
     if output is None and write_layer:
         raise WrinkleError("an OUTPUT layer is required (or use --no-layer)")
@@ -272,34 +245,13 @@ def _previous_texture_dirs(paths: _Paths, write_layer: bool) -> set[Path]:
     return dirs
 
 
-#: suffix of a mesh's second texture folder: a rerun writes into the folder the old
-#: layer does not name, so the old output stays complete until the new layer commits
-SLOT_SUFFIX = ".1"
-
-
-def _slot(folder: Path, previous: set[Path], reuse: bool,
-          recorded: set[Path] | None = None) -> Path:
-    """The texture folder of a mesh for this run: ``folder``, or ``folder.1`` when the
-    existing OUTPUT names ``folder`` (and not ``folder.1``). With ``reuse`` (a farm
-    merge, or a failed run resumed) the folder the records' manifests name (``recorded``):
-    ``folder.1`` where a failed rerun wrote beside a complete output, else ``folder``,
-    where farm chunks write."""
-    other = folder.with_name(folder.name + SLOT_SUFFIX)
-    if reuse:
-        return other if (recorded and other in recorded and folder not in recorded
-                         and other not in previous) else folder
-    if folder not in previous:
-        return folder
-    return other if other not in previous else folder
-
-
 def _check_textures(meshes: list, times: list, in_files, force: bool,
-                    new_claims: list[Path], output: str | None) -> None:
+                    run: RunGuard) -> None:
     """Issue 11, before any texture is written: distinct frame labels, name lengths and
     frame counts, no texture path that is an input file or an existing file this tool
     did not write (unless ``force``); then the names are claimed as this tool's."""
     from usdskin_wrinkles.pipeline import preflight as pre
-    from usdskin_wrinkles.pipeline.claims import claim, refuse_foreign_files
+    from usdskin_wrinkles.pipeline.claims import refuse_foreign_files
     from usdskin_wrinkles.usd.layer_stack import refuse_input_overlap
 
     pre.check_frame_labels(times, frame_label)
@@ -309,9 +261,7 @@ def _check_textures(meshes: list, times: list, in_files, force: bool,
     refuse_input_overlap(None, {"a texture file": every}, files=in_files)
     refuse_foreign_files(every, force)
     for m, files in zip(meshes, per_mesh, strict=True):
-        path, created = claim(Path(m.tex_dir), [p.name for p in files], output)
-        if created:
-            new_claims.append(path)
+        run.claim(Path(m.tex_dir), [p.name for p in files])
 
 
 def _select_and_check(stage, prims, input_name: str) -> tuple[list, list[MeshParams]]:
@@ -348,10 +298,11 @@ def _check_uv_overlap(prim, md, face_subset: str):
     return subset
 
 
-def _read(mesh_prims: list, mesh_params: list[MeshParams], resolution, tex_root: Path,
-          made_dirs: list[Path], previous: set[Path] | None = None, reuse: bool = False,
-          recorded: set[Path] | None = None) -> list[MeshJob]:
-    """Rest pose, mesh data, resolution and texture folder (created) of every mesh."""
+def _read(mesh_prims: list, mesh_params: list[MeshParams], resolutions: list[int],
+          tex_root: Path, folder) -> list[MeshJob]:
+    """Rest pose, mesh data and texture folder of every mesh (``resolutions``: texels
+    per tile side, per mesh; ``folder``: the mesh's texture folder ``tex_root/<name>``
+    -> the folder of this run, created: :meth:`.run_guard.RunGuard.folder`)."""
     from usdskin_wrinkles.core.naming import mesh_folders
     from usdskin_wrinkles.usd.deform import Deformer
     from usdskin_wrinkles.usd.mesh_data import read_mesh
@@ -359,7 +310,7 @@ def _read(mesh_prims: list, mesh_params: list[MeshParams], resolution, tex_root:
     meshes = []
     # unique portable folders: /World/X/Patch and /World_X/Patch never share one
     folders = mesh_folders([str(p.GetPath()) for p in mesh_prims])
-    for prim, params in zip(mesh_prims, mesh_params, strict=True):
+    for prim, params, res in zip(mesh_prims, mesh_params, resolutions, strict=True):
         d = Deformer(prim)
         rest = d.rest_points()
         md = read_mesh(prim, uv_primvar=params.uv_primvar, projection=params.projection,
@@ -368,10 +319,7 @@ def _read(mesh_prims: list, mesh_params: list[MeshParams], resolution, tex_root:
             raise WrinkleError(f"rest pose has {len(rest)} points, the mesh {md.n_points}",
                                prim=md.path, attr=d.rest_source)
         subset = _check_uv_overlap(prim, md, params.face_subset)
-        res = int(resolution if resolution is not None else params.resolution)
-        mtex = _slot(tex_root / folders[md.path], previous or set(), reuse, recorded)
-        made_dirs += [p for p in _missing_dirs(mtex) if p not in made_dirs]
-        mtex.mkdir(parents=True, exist_ok=True)
+        mtex = folder(tex_root / folders[md.path])
         meshes.append(MeshJob(prim=prim, params=params, deformer=d, md=md, rest=rest, res=res,
                               tex_dir=mtex, face_subset=subset))
     return meshes
@@ -584,23 +532,6 @@ def _bake_reusing(meshes: list[MeshJob], times: list, frame_heights: list, jobs:
     return [p for plan in plans for t in times for p in plan.texture_files(t)]
 
 
-def _remove_stale(meshes: list[MeshJob], paths: _Paths, previous: set[Path],
-                  summary: ProcessSummary) -> None:
-    """After the commit: remove the textures this OUTPUT's earlier runs wrote (its
-    claims) that the new layer does not name, in both folders of every mesh."""
-    from usdskin_wrinkles.pipeline.claims import remove_stale
-
-    folders = set(previous)
-    for m in meshes:
-        base = Path(m.tex_dir)
-        if base.name.endswith(SLOT_SUFFIX):
-            base = base.with_name(base.name[:-len(SLOT_SUFFIX)])
-        folders |= {base, base.with_name(base.name + SLOT_SUFFIX)}
-    n = remove_stale(sorted(folders), str(paths.output), set(summary.textures))
-    if n:
-        log.info("removed %d stale texture(s) of the previous run", n)
-
-
 def _save_layer(layer, paths: _Paths, validate: bool, summary: ProcessSummary,
                 clip_writer=None) -> None:
     """Save the layer(s) atomically (value clips with a ``clip_writer``), then
@@ -619,22 +550,16 @@ def _save_layer(layer, paths: _Paths, validate: bool, summary: ProcessSummary,
             log.error("validation: %s", line)
 
 
-def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A002
-                  resolution: int | None = None, fmt: str = "exr", prims=None,
-                  jobs: int = 1, smooth: int = 0, write_layer: bool = True,
-                  reuse_textures: bool = False, quiet: bool = True,
-                  validate: bool = True, force: bool = False,
-                  smooth_radius: float = 0.0,
-                  displacement: str = DEFAULT_DISPLACEMENT, mipmap: bool | str = False,
-                  normal_convention: str = "opengl", masks: bool = False,
-                  material: str = "preview", scheduler: str | None = None,
-                  clips: int | None = None) -> ProcessSummary:
+def process_stage(input, output=None, options: ProcessOptions | None = None,  # noqa: A002
+                  **kwargs) -> ProcessSummary:
     """Bake wrinkles of ``input`` into ``output`` (see the module docstring).
 
     Args:
         input: the input stage file (never written).
         output: the output layer (``.usda``: small root + ``.data.usdc``); may be None
             only with ``write_layer=False``.
+        options: a :class:`.options.ProcessOptions` (default: its defaults); each
+            keyword below replaces one of its fields.
         textures_dir: texture folder (default ``<output stem>_textures`` beside
             OUTPUT); textures go to ``DIR/<mesh name>/``.
         frames: ``"A:B[:STEP]"`` or None for the stage's animated range (a single
@@ -647,7 +572,7 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
         smooth_radius: area-weighted spatial average of the strain across each wrinkle
             over a disc of this radius on the rest surface, in scene units (0 = off).
         write_layer: False for farm chunks (textures only).
-        reuse_textures: skip frames whose texture files already exist.
+        reuse_textures: skip frames whose textures exist.
         quiet: no progress output.
         validate: run UsdValidation on the written output.
         force: overwrite an existing OUTPUT, data layer or texture file that this tool
@@ -667,211 +592,158 @@ def process_stage(input, output=None, textures_dir=None, frames=None,  # noqa: A
     Returns:
         :class:`ProcessSummary`.
     """
-    from usdskin_wrinkles.pipeline.preflight import check_process_args
-
-    # issue 11: the Python API's types and values, then the paths (nothing written)
-    prims = check_process_args(
-        input=input, output=output, textures_dir=textures_dir, frames=frames,
-        resolution=resolution, fmt=fmt, prims=prims, jobs=jobs, smooth=smooth,
-        write_layer=write_layer, reuse_textures=reuse_textures, force=force)
-    paths = _check_args(input, output, textures_dir, write_layer)
-    if not (isinstance(smooth_radius, int | float) and not isinstance(smooth_radius, bool)
-            and math.isfinite(smooth_radius) and smooth_radius >= 0):
-        raise WrinkleError(f"--smooth-radius must be >= 0 scene units, got {smooth_radius}")
-    opts = output_options(fmt, mipmap, normal_convention, displacement, masks, material)
-    if paths.output is not None and write_layer:
+    # issue 11: the options' types and values, then the paths (nothing written)
+    opts = validate(ProcessOptions.from_kwargs(options, **kwargs))
+    paths = _check_args(input, output, opts)
+    if paths.output is not None and opts.write_layer:
         from usdskin_wrinkles.usd.clips import check_clips_output
 
-        check_clips_output(paths.output, clips)
-    farm = contextlib.ExitStack()  # the Dask client (connected before any work)
-    if scheduler is not None:
-        from usdskin_wrinkles.pipeline.dask_backend import connect
-
-        client = farm.enter_context(connect(scheduler))
-    else:
+        check_clips_output(paths.output, opts.clips)
+    with contextlib.ExitStack() as farm:  # the Dask client (connected before any work)
         client = None
-    with farm:
-        return _process(paths, prims, input, frames, resolution, fmt, jobs, smooth,
-                        write_layer, reuse_textures, quiet, validate, force, client, clips,
-                        float(smooth_radius), opts)
+        if opts.scheduler is not None:
+            from usdskin_wrinkles.pipeline.dask_backend import connect
+
+            client = farm.enter_context(connect(opts.scheduler))
+        return _process(paths, input, opts, client)
 
 
-def _process(paths: _Paths, prims, input, frames, resolution, fmt, jobs, smooth,  # noqa: A002
-             write_layer, reuse_textures, quiet, validate, force, client, clips,
-             smooth_radius: float, opts: OutputOptions) -> ProcessSummary:
-    """:func:`process_stage` once the arguments are checked (``client``: Dask or None;
-    ``opts``: the output options, :func:`.outputs.output_options`)."""
-    from usdskin_wrinkles.pipeline.claims import drop_unused_claim
-    from usdskin_wrinkles.pipeline.lock import OutputLock
+def _process(paths: _Paths, input, opts: ProcessOptions, client) -> ProcessSummary:  # noqa: A002
+    """:func:`process_stage` once the options are checked (``client``: Dask or None):
+    the paper's steps inside the run's :class:`.run_guard.RunGuard`."""
+    from usdskin_wrinkles.pipeline import records
     from usdskin_wrinkles.usd.authoring import open_stage
 
+    out_opts = opts.output_options()
     stage = open_stage(str(paths.input))  # one-line WrinkleError on a bad file
-    in_files = _preflight_stage(stage, paths, write_layer, force)
-    mesh_prims, mesh_params = _select_and_check(stage, prims, input)
-    # the inputs are valid: now create and probe the folders (before the expensive work);
-    # a failure before any texture is written removes the (empty) folders this run made
-    with_layer = paths.output is not None and write_layer
-    clip_writer = None
-    made_dirs = _missing_dirs(paths.textures)
-    new_claims: list[Path] = []
-    lock = OutputLock(paths.output) if with_layer else None
-    if with_layer:
-        made_dirs += [p for p in _missing_dirs(paths.output.parent) if p not in made_dirs]
-    resume, baking, finished = None, False, None  # a run's record for a rerun on failure
-    committed = False
-    try:
-        _check_texture_dir(paths.textures)
-        if with_layer:
-            _check_texture_dir(paths.output.parent, what="output folder")
-            lock.acquire()  # one line naming the holder when another run writes OUTPUT
-        summary = ProcessSummary(output=paths.output if write_layer else None)
-
+    in_files = _preflight_stage(stage, paths, opts.write_layer, opts.force)
+    mesh_prims, mesh_params = _select_and_check(stage, opts.prims, input)
+    with_layer = paths.output is not None and opts.write_layer
+    # the inputs are valid: now the folders are made and probed and OUTPUT locked
+    with RunGuard(paths.textures, paths.output if with_layer else None) as run:
+        summary = ProcessSummary(output=paths.output if opts.write_layer else None)
         clock = _time.perf_counter()
-        previous = _previous_texture_dirs(paths, write_layer)
-        from usdskin_wrinkles.pipeline import records as farm_records
-
-        # what this run's records are keyed by (records.run_key; nothing read yet)
-        key_all = farm_records.run_key(
-            stage, [(str(p.GetPath()), resolution if resolution is not None
-                     else mp.resolution, mp) for p, mp in zip(mesh_prims, mesh_params,
-                                                               strict=True)],
-            f"{opts.texfmt!r}|masks={opts.masks}", smooth, smooth_radius)
-        meshes = _read(mesh_prims, mesh_params, resolution, paths.textures, made_dirs,
-                       previous, reuse_textures,
-                       farm_records.manifest_folders(paths.textures, key_all)
-                       if reuse_textures else None)
+        # read: every mesh, in this run's texture-folder slot
+        previous = _previous_texture_dirs(paths, opts.write_layer)
+        res = [int(opts.resolution if opts.resolution is not None else mp.resolution)
+               for mp in mesh_params]
+        key_all = records.run_key(stage, [(str(p.GetPath()), r, mp) for p, r, mp in
+                                          zip(mesh_prims, res, mesh_params, strict=True)],
+                                  opts)
+        slots = (records.manifest_folders(paths.textures, key_all)
+                 if opts.reuse_textures else None)
+        meshes = _read(mesh_prims, mesh_params, res, paths.textures,
+                       lambda f: run.folder(f, previous, opts.reuse_textures, slots))
         if client is not None:  # one line naming the path and the worker, before the plan
             from usdskin_wrinkles.pipeline.dask_backend import check_workers
 
             check_workers(client, [paths.input], sorted({m.tex_dir for m in meshes}))
-        _plan(meshes, opts.texfmt, set(), float(smooth_radius))
+        # plan: the static plan and the mechanics of every mesh; the frames; the claims
+        _plan(meshes, out_opts.texfmt, set(), opts.smooth_radius)
         summary.meshes = [m.md.path for m in meshes]
-        times = frame_times(stage, [m.deformer for m in meshes], frames, meshes[0].md.path)
-        _check_textures(meshes, times, in_files, force, new_claims,
-                        str(paths.output) if with_layer else None)
+        times = frame_times(stage, [m.deformer for m in meshes], opts.frames,
+                            meshes[0].md.path)
+        _check_textures(meshes, times, in_files, opts.force, run)
         static = times == [None]
         summary.frames = list(times)
         summary.timings["plan"] = _time.perf_counter() - clock
 
+        # strain: pass 1 over frames, each frame written to the layer once
         clock = _time.perf_counter()
-        layer = _open_layer(paths, stage, meshes, opts, static) if write_layer else None
-        if layer is not None and clips is not None:
-            if static:
-                raise WrinkleError("--clips needs an animated bake (no animated frames)",
-                                   attr="--clips")
-            from usdskin_wrinkles.usd.clips import ClipWriter
-
-            clip_writer = ClipWriter(layer, times, clips)
-        # farm chunks record their per-frame results; a merge replays them (issue 15)
-        key = key_all if not static else None
-        chunk_record = [] if key is not None and not write_layer else None
-        # a layered run records its own work, so that a rerun resumes after a failure
-        # (records.ResumeRecorder): its finished frames' manifest, and on Dask also its
-        # strain results as they arrive; removed once the layer commits
-        resume = (farm_records.ResumeRecorder(paths.textures, key,
-                                              strain=client is not None)
+        layer = _open_layer(paths, stage, meshes, out_opts, static) \
+            if opts.write_layer else None
+        clip_writer = _clip_writer(layer, times, opts.clips, static)
+        run.abandon_on_failure(clip_writer)
+        key = key_all if not static else None  # farm chunks record, a merge replays
+        chunk_record = [] if key is not None and not opts.write_layer else None
+        resume = (run.resume_records(key, strain=client is not None)
                   if key is not None and with_layer else None)
-        recorded = (farm_records.load_records(paths.textures, key)
-                    if key is not None and reuse_textures else None)
-        pass_fn = None
-        if client is not None:  # strain chunks as Dask tasks (workers read INPUT)
-            from usdskin_wrinkles.pipeline.dask_strain import dask_strain_pass
-
-            pass_fn = dask_strain_pass(client, str(paths.input))
+        recorded = (records.load_records(paths.textures, key)
+                    if key is not None and opts.reuse_textures else None)
         heights, kept, uv_strains = _strain_and_write(
-            meshes, times, smooth, layer, static, quiet,
+            meshes, times, opts.smooth, layer, static, opts.quiet,
             clip_writer and clip_writer.frame_done,
             record=resume if resume is not None and resume.strain else chunk_record,
-            recorded=recorded,
-            pass_fn=pass_fn)
+            recorded=recorded, pass_fn=_strain_backend(client, paths))
         if resume is not None:
             resume.flush()
-        for mi, m in enumerate(meshes):
-            for ci, c in enumerate(m.plan.curves):
-                h = heights.over(mi, ci, kept)
-                summary.max_heights[(m.plan.path, c.name)] = float(h.max()) if len(h) else 0.0
-                summary.curve_heights[(m.plan.path, c.name)] = h.max(axis=1).copy()
-        summary.activations = activations_step(meshes, heights, kept, layer, times, static,
-                                           opts.masks)
-        summary.masks = mask_entries(meshes) if opts.masks else []
+        _note_heights(summary, meshes, heights, kept)
+        summary.activations = activations_step(meshes, heights, kept, layer, times,
+                                               static, out_opts.masks)
+        summary.masks = mask_entries(meshes) if out_opts.masks else []
         view_files = views_step(meshes, layer, times, static, summary.activations) \
             if layer is not None else []
         summary.timings["strain"] = _time.perf_counter() - clock
 
+        # bake: every frame's textures
         clock = _time.perf_counter()
         frame_heights = [[heights.frame(mi, fi) for mi in range(len(meshes))] for fi in kept]
         strains = uv_strains.frames(kept, len(meshes))
-        if resume is not None:  # finished frames noted as they land
-            plans = [m.plan for m in meshes]
-
-            def finished(t, plans=plans):
-                resume.finished(plans, t)
-        baking = True
-        if recorded is not None and recorded.textures:
-            summary.textures = _bake_reusing(meshes, times, frame_heights, jobs, quiet,
-                                             client, paths.textures, recorded, strains,
-                                             finished)
-        else:
-            if reuse_textures:
-                log.warning("--reuse-textures: no farm record matches these inputs "
-                            "(no manifest proves a texture the same): every frame is "
-                            "baked again")
-            summary.textures = _bake(meshes, times, frame_heights, jobs, False,
-                                     quiet, strains, client, finished)
+        finished = run.bake_started([m.plan for m in meshes])
+        summary.textures = _bake_all(meshes, times, frame_heights, opts, client,
+                                     paths.textures, recorded, strains, finished)
         if chunk_record is not None:
-            rpath = farm_records.write_record(paths.textures, key, chunk_record,
-                                              [m.plan for m in meshes], times)
+            rpath = records.write_record(paths.textures, key, chunk_record,
+                                         [m.plan for m in meshes], times)
             log.info("farm record: %s", rpath)
             chunk_record.clear()
         summary.view_files = view_files
         summary.timings["bake"] = _time.perf_counter() - clock
 
+        # write and validate: the layer commits, then the old run's textures are stale
         clock = _time.perf_counter()
         if layer is not None:
-            _save_layer(layer, paths, validate, summary, clip_writer)
-            committed = True  # from here on an interruption leaves the new output
-            # committed: now the old run's textures are stale (a merge's too: only files
-            # this OUTPUT claims that the new layer does not name; the chunks' are kept)
-            _remove_stale(meshes, paths, previous, summary)
-            if key is not None:  # committed: a failed run's resume records are spent
-                farm_records.discard_resume_records(paths.textures, key)
+            _save_layer(layer, paths, opts.validate, summary, clip_writer)
+            run.commit(set(previous) | both_slots(m.tex_dir for m in meshes),
+                       set(summary.textures))
         summary.timings["layer"] = _time.perf_counter() - clock
         return summary
-    except BaseException:
-        if resume is not None and committed:  # interrupted after the commit: spent
-            farm_records.discard_resume_records(paths.textures, resume.key)
-        elif resume is not None:
-            _keep_for_resume(resume, baking)
-        if clip_writer is not None:
-            clip_writer.abandon()
-        for cpath in new_claims:  # a run that wrote no texture leaves no claim
-            drop_unused_claim(cpath)
-        _remove_empty_dirs(made_dirs)
-        raise
-    finally:
-        if lock is not None:
-            lock.release()
 
 
-def _keep_for_resume(resume, baking: bool) -> None:
-    """A run failed or was interrupted: once its bake had started and finished a frame,
-    record the finished frames' textures (beside a Dask run's strain records) and say
-    how to resume; before that (bad input found by the strain pass, or nothing baked),
-    remove its records."""
-    if not baking or not resume.n_finished:
-        resume.discard()
-        return
-    try:
-        resume.flush_finished()  # the frames noted since the last batch (no hashing)
-    except BaseException as exc:  # noqa: BLE001 - a best effort: the run already failed
-        # (a second Ctrl-C lands here too: the cleanup after it still runs and the
-        # first failure is the one re-raised; the write is atomic)
-        log.warning("resume record not written (%s)", type(exc).__name__
-                    if not str(exc) else exc)
-        return
-    log.warning("%d frame(s) finished; the same command with --reuse-textures resumes "
-                "(%sbakes only the rest)", resume.n_finished,
-                "replays the strain pass, " if resume.strain else "")
+def _clip_writer(layer, times: list, clips: int | None, static: bool):
+    """A ``usd.clips.ClipWriter`` for ``--clips`` (None without a layer or clips)."""
+    if layer is None or clips is None:
+        return None
+    if static:
+        raise WrinkleError("--clips needs an animated bake (no animated frames)",
+                           attr="--clips")
+    from usdskin_wrinkles.usd.clips import ClipWriter
+
+    return ClipWriter(layer, times, clips)
+
+
+def _strain_backend(client, paths: _Paths):
+    """The strain pass to run: None (in process) or Dask tasks (workers read INPUT)."""
+    if client is None:
+        return None
+    from usdskin_wrinkles.pipeline.dask_strain import dask_strain_pass
+
+    return dask_strain_pass(client, str(paths.input))
+
+
+def _note_heights(summary: ProcessSummary, meshes: list[MeshJob], heights, kept) -> None:
+    """Per curve, the largest height of the run and of every kept frame."""
+    for mi, m in enumerate(meshes):
+        for ci, c in enumerate(m.plan.curves):
+            h = heights.over(mi, ci, kept)
+            summary.max_heights[(m.plan.path, c.name)] = float(h.max()) if len(h) else 0.0
+            summary.curve_heights[(m.plan.path, c.name)] = h.max(axis=1).copy()
+
+
+def _bake_all(meshes: list[MeshJob], times: list, frame_heights: list,
+              opts: ProcessOptions, client, tex_root: Path, recorded, strains,
+              finished) -> list[Path]:
+    """The texture pass: a merge's recorded frames reused where their manifest matches
+    (:func:`_bake_reusing`), every other frame baked (:func:`_bake`)."""
+    if recorded is not None and recorded.textures:
+        return _bake_reusing(meshes, times, frame_heights, opts.jobs, opts.quiet,
+                             client, tex_root, recorded, strains, finished)
+    if opts.reuse_textures:
+        log.warning("--reuse-textures: no farm record matches these inputs "
+                    "(no manifest proves a texture the same): every frame is "
+                    "baked again")
+    return _bake(meshes, times, frame_heights, opts.jobs, False, opts.quiet, strains,
+                 client, finished)
 
 
 def _is_main_thread() -> bool:

@@ -77,17 +77,17 @@ def _canonical(obj):
     return repr(obj)
 
 
-def run_key(stage, meshes: Sequence[tuple], fmt: str, smooth: int,
-            smooth_radius: float = 0.0) -> str:
+def run_key(stage, meshes: Sequence[tuple], options) -> str:
     """Hash of what a frame's strain results and textures depend on (besides the frame):
     the input's layers (path, size, mtime), every mesh's ``(path, resolution, checked
-    parameters)``, the format, the smoothing window and radius, the package version and
-    :data:`BAKE_REVISION`."""
+    parameters)``, the options that change the bytes (``options``: a
+    :class:`.options.ProcessOptions`, hashed canonically by its ``key_items``: every
+    field declared with ``bytes``), the package version and :data:`BAKE_REVISION`."""
     from usdskin_wrinkles import __version__
     from usdskin_wrinkles.usd.stages import layer_fingerprints
 
     h = hashlib.sha256()
-    parts: list = [__version__, BAKE_REVISION, fmt, int(smooth), repr(float(smooth_radius))]
+    parts: list = [__version__, BAKE_REVISION, options.key_items()]
     parts += [list(fp) for fp in layer_fingerprints(stage)]
     for path, res, params in meshes:
         parts.append((str(path), int(res), _canonical(params)))
