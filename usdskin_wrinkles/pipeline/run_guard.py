@@ -214,20 +214,24 @@ class RunGuard:
     def __exit__(self, exc_type, exc, tb) -> bool:
         try:
             if exc_type is not None:
-                self.rollback()
+                self.rollback(self._rollback_records, self._rollback_clips,
+                              self._rollback_claims)
         finally:
             if self.lock is not None:
                 self.lock.release()
+        if exc_type is not None:  # last, once the lock file is gone from OUTPUT's folder
+            self.rollback(self._rollback_dirs)
         return False
 
     # ------------------------------------------------------------------ the rollback
 
-    def rollback(self) -> None:
-        """Undo what the run did: every step runs whatever the others raise (a second
-        Ctrl-C included); their failures are logged, never raised, so the run's own
-        error is the one that propagates."""
-        for step in (self._rollback_records, self._rollback_clips, self._rollback_claims,
-                     self._rollback_dirs):
+    def rollback(self, *steps: Callable[[], None]) -> None:
+        """Undo what the run did (``steps``; default every one: its records, staged
+        clips, claims and folders). Every step runs whatever the others raise (a
+        second Ctrl-C included); their failures are logged, never raised, so the run's
+        own error is the one that propagates."""
+        for step in steps or (self._rollback_records, self._rollback_clips,
+                              self._rollback_claims, self._rollback_dirs):
             try:
                 step()
             except BaseException as exc:  # noqa: BLE001 - every step runs
