@@ -298,20 +298,38 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
     [plans_f] = client.scatter([shipped], broadcast=True, hash=False)  # a key per run
     run = uuid.uuid4().hex[:12]
     per_host = _threads_per_host(client)
-    futures = [client.submit(_bake_task, t, hs, plans_f, skip_existing, per_host,
-                             strains[fi] if strains is not None else None,
-                             key=f"bake-frame-{fi}-{run}", pure=False)
-               for fi, (t, hs) in enumerate(zip(times, heights, strict=True))]
-    frame_of = {fut.key: times[fi] for fi, fut in enumerate(futures)}
+    # a bounded window of frames in flight: a frame's strain tensors are read
+    # (strain_pass.UVStrains) and sent when its task is submitted, so the client's
+    # memory stays flat in the number of frames
+    window = max(4, 4 * sum(per_host.values()))
+    frame_of: dict = {}
+    pending: set = set()
+
+    def submit(fi: int):
+        fut = client.submit(_bake_task, times[fi], heights[fi], plans_f, skip_existing,
+                            per_host, strains[fi] if strains is not None else None,
+                            key=f"bake-frame-{fi}-{run}", pure=False)
+        frame_of[fut.key] = times[fi]
+        pending.add(fut)
+        return fut
+
+    nxt = min(window, len(times))
+    done = distributed.as_completed()
     try:
-        for fut in distributed.as_completed(futures):
+        for fi in range(nxt):
+            done.add(submit(fi))
+        for fut in done:
+            pending.discard(fut)
             task_result(fut)  # a task's WrinkleError (NaN, unwritable) re-raised here
+            if nxt < len(times):
+                done.add(submit(nxt))
+                nxt += 1
             if finished is not None:
-                finished(frame_of[fut.key])
+                finished(frame_of.pop(fut.key))
             if step:
                 step()
     except BaseException:
-        client.cancel(futures)
+        client.cancel(list(pending))
         raise
     finally:
         sweep_run_temporaries(plans, times)

@@ -392,7 +392,7 @@ def _write_frame(layer, meshes: list[MeshJob], rec, heights) -> None:
 
 def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, static: bool,
                       quiet: bool, on_frame=None, record: list | None = None,
-                      recorded=None, pass_fn=None):
+                      recorded=None, pass_fn=None, uv_strains=None):
     """Pass 1 over frames: curve heights of every frame (returned with the indices of
     the requested frames) and, with a layer, each requested frame written once.
 
@@ -414,7 +414,8 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
     ptimes, first_kept = pass1_times(times, [m.deformer for m in meshes], smooth)
     kept = range(first_kept, first_kept + len(times))
     heights = CurveHeights([m.mech.curves for m in meshes], len(ptimes), smooth, static)
-    uv_strains = UVStrains()  # dynamic micro structure only
+    if uv_strains is None:  # dynamic micro structure only (closed by the caller)
+        uv_strains = UVStrains()
     pending: deque = deque()
     prog = _Progress(len(ptimes), quiet, "strain")
     fields = layer is not None or record is not None
@@ -526,7 +527,7 @@ def _bake_reusing(meshes: list[MeshJob], times: list, frame_heights: list, jobs:
     if todo:
         _bake(meshes, [times[fi] for fi in todo], [frame_heights[fi] for fi in todo],
               jobs, False, quiet,
-              [strains[fi] for fi in todo] if strains is not None else None, client,
+              strains.subset(todo) if strains is not None else None, client,
               finished)
     log.info("bake: %d of %d frames reused (manifest matches)", len(ok), len(times))
     return [p for plan in plans for t in times for p in plan.texture_files(t)]
@@ -612,6 +613,7 @@ def _process(paths: _Paths, input, opts: ProcessOptions, client) -> ProcessSumma
     """:func:`process_stage` once the options are checked (``client``: Dask or None):
     the paper's steps inside the run's :class:`.run_guard.RunGuard`."""
     from usdskin_wrinkles.pipeline import records
+    from usdskin_wrinkles.pipeline.strain_pass import UVStrains
     from usdskin_wrinkles.usd.authoring import open_stage
 
     out_opts = opts.output_options()
@@ -664,7 +666,8 @@ def _process(paths: _Paths, input, opts: ProcessOptions, client) -> ProcessSumma
             meshes, times, opts.smooth, layer, static, opts.quiet,
             clip_writer and clip_writer.frame_done,
             record=resume if resume is not None and resume.strain else chunk_record,
-            recorded=recorded, pass_fn=_strain_backend(client, paths))
+            recorded=recorded, pass_fn=_strain_backend(client, paths),
+            uv_strains=run.temporary(UVStrains()))
         if resume is not None:
             resume.flush()
         _note_heights(summary, meshes, heights, kept)

@@ -15,7 +15,9 @@ interrupted (``__exit__`` on any exception, ``KeyboardInterrupt`` and
 - the **resume records** (:class:`.records.ResumeRecorder`): a run that failed during
   its bake keeps the finished frames' record (and says how to resume); one that failed
   before its bake, or after its commit, leaves none;
-- the **value-clip writer** (``usd.clips.ClipWriter``): its staged clips abandoned.
+- the **value-clip writer** (``usd.clips.ClipWriter``): its staged clips abandoned;
+- the run's **temporaries** (:meth:`RunGuard.temporary`, e.g. the strain tensors
+  spilled between the strain pass and the bake): closed on every exit.
 
 Use::
 
@@ -131,6 +133,7 @@ class RunGuard:
         self.lock = OutputLock(self.output) if self.output is not None else None
         self.resume = None  # records.ResumeRecorder
         self.clip_writer = None
+        self._temporaries: list = []
         self.baking = False
         self.committed = False
 
@@ -178,6 +181,12 @@ class RunGuard:
         self.resume = ResumeRecorder(self.textures, key, strain=strain)
         return self.resume
 
+    def temporary(self, obj):
+        """``obj`` (with a ``close()``: e.g. ``strain_pass.UVStrains``'s spill folder) is
+        closed on every exit, success or failure; returns ``obj``."""
+        self._temporaries.append(obj)
+        return obj
+
     def abandon_on_failure(self, clip_writer) -> None:
         """A ``usd.clips.ClipWriter`` whose staged clips a failure abandons (None: none)."""
         self.clip_writer = clip_writer
@@ -213,6 +222,7 @@ class RunGuard:
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         try:
+            self.rollback(*(t.close for t in self._temporaries))  # on every exit
             if exc_type is not None:
                 self.rollback(self._rollback_records, self._rollback_clips,
                               self._rollback_claims)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -302,20 +303,75 @@ class CurveHeights:
 
 class UVStrains:
     """The texture-space strain tensors of the kept frames (dynamic micro structure):
-    ``(F, 3)`` float32 per mesh and frame (12 bytes per triangle and frame), held until
-    the texture pass; nothing for meshes without ``micro:dynamic``."""
+    ``(F, 3)`` float32 per mesh and frame (12 bytes per triangle and frame), carried
+    from the strain pass to the bake; nothing for meshes without ``micro:dynamic``.
+
+    The tensors cross the strain -> bake barrier on disk, not in memory: each kept
+    frame's arrays are written as they arrive (``np.save``, exact bytes) into a run
+    temporary folder, and :meth:`frames` reads one frame at a time, so the memory stays
+    flat in the number of frames (DESIGN: streaming) while the bake sees the very same
+    arrays. :meth:`close` removes the folder (``RunGuard.temporary``: on every exit).
+    """
 
     def __init__(self) -> None:
-        self._by_frame: dict[int, tuple] = {}
+        self._dir: Path | None = None
+        #: ``{frame index: which meshes have tensors}``
+        self._by_frame: dict[int, tuple[bool, ...]] = {}
 
     def add(self, rec: FrameRecord) -> None:
         """Keep a kept frame's tensors (if any mesh has them)."""
-        if rec.kept and any(mf.uv_strain is not None for mf in rec.meshes):
-            self._by_frame[rec.index] = tuple(mf.uv_strain for mf in rec.meshes)
+        if not (rec.kept and any(mf.uv_strain is not None for mf in rec.meshes)):
+            return
+        if self._dir is None:
+            import tempfile
 
-    def frames(self, kept: range, n_meshes: int) -> list[tuple] | None:
-        """``[frame][mesh]`` tensors (or None) over ``kept``; None when no mesh has any."""
+            self._dir = Path(tempfile.mkdtemp(prefix="usdskin-wrinkles-uvstrain-"))
+        for mi, mf in enumerate(rec.meshes):
+            if mf.uv_strain is not None:
+                np.save(self._dir / f"{rec.index}.{mi}.npy", np.asarray(mf.uv_strain),
+                        allow_pickle=False)
+        self._by_frame[rec.index] = tuple(mf.uv_strain is not None for mf in rec.meshes)
+
+    def frame(self, fi: int, n_meshes: int) -> tuple:
+        """Frame ``fi``'s tensors per mesh (None where a mesh has none)."""
+        present = self._by_frame.get(fi)
+        if present is None:
+            return (None,) * n_meshes
+        return tuple(np.load(self._dir / f"{fi}.{mi}.npy", allow_pickle=False) if has
+                     else None for mi, has in enumerate(present))
+
+    def frames(self, kept: range, n_meshes: int) -> Sequence[tuple] | None:
+        """``[frame][mesh]`` tensors (or None) over ``kept``, read from disk one frame
+        at a time; None when no mesh has any."""
         if not self._by_frame:
             return None
-        none = (None,) * n_meshes
-        return [self._by_frame.get(fi, none) for fi in kept]
+        return _LazyFrames(self, list(kept), n_meshes)
+
+    def close(self) -> None:
+        """Remove the temporary folder (the arrays are gone)."""
+        if self._dir is not None:
+            import shutil
+
+            shutil.rmtree(self._dir, ignore_errors=True)
+            self._dir = None
+        self._by_frame = {}
+
+
+class _LazyFrames(Sequence):
+    """``[frame][mesh]`` strain tensors of :class:`UVStrains`, each frame read when
+    indexed (a sequence: ``len``, indexing, slicing to a list of frames)."""
+
+    def __init__(self, store: UVStrains, kept: list[int], n_meshes: int) -> None:
+        self._store, self._kept, self._n = store, kept, n_meshes
+
+    def __len__(self) -> int:
+        return len(self._kept)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        return self._store.frame(self._kept[i], self._n)
+
+    def subset(self, positions: Sequence[int]) -> _LazyFrames:
+        """The frames at ``positions`` (still read when indexed)."""
+        return _LazyFrames(self._store, [self._kept[p] for p in positions], self._n)

@@ -81,9 +81,11 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
             (what a failed run records for its resume, ``records.ResumeRecorder``).
     """
     none = [None] * len(plans)
-    work = [(fi, t, heights[fi], skip_existing,
-             strains[fi] if strains is not None else none) for fi, t in enumerate(times)]
-    n_frames = len(work)
+    # a generator: a frame's strain tensors are read (strain_pass.UVStrains) when its
+    # task is sent, so the memory stays flat in the number of frames
+    work = ((fi, t, heights[fi], skip_existing,
+             strains[fi] if strains is not None else none) for fi, t in enumerate(times))
+    n_frames = len(times)
     if jobs <= 1 or n_frames <= 1:
         for _, t, hs, skip, sts in work:
             for plan, h, st in zip(plans, hs, sts, strict=True):
