@@ -27,7 +27,7 @@ PKG = Path(usdskin_wrinkles.__file__).resolve().parent
 
 DUMMY = '''
     dummy_option: int = _opt(
-        0, flag="--dummy-option", bytes=True, arg={"type": int, "metavar": "K"},
+        0, flag="--dummy-option", bytes=True, usage=True, arg={"type": int, "metavar": "K"},
         check=lambda v: v if v >= 0 else (_ for _ in ()).throw(
             WrinkleError(f"--dummy-option must be >= 0, got {v}")),
         help="a dummy option of the table test")

@@ -227,3 +227,48 @@ def test_missing_dirs_lists_outermost_first(tmp_path):
     deep = tmp_path / "a" / "b" / "c"
     assert missing_dirs(deep) == [tmp_path / "a", tmp_path / "a" / "b", deep]
     assert missing_dirs(tmp_path) == []
+
+
+# ------------------------------------------------------------------ temporaries
+
+
+@pytest.mark.parametrize("fail", [False, True])
+def test_the_spilled_strain_tensors_are_exact_and_removed_on_every_exit(tmp_path, fail):
+    """The strain -> bake barrier (strain_pass.UVStrains): each kept frame's tensors
+    cross on disk, read back bit for bit one frame at a time, and the spill folder is
+    gone after the run whether it commits or fails."""
+    import numpy as np
+
+    from usdskin_wrinkles.pipeline.strain_pass import FrameRecord, MeshFrame, UVStrains
+
+    rng = np.random.default_rng(7)
+    tensors = {i: rng.standard_normal((50, 3)).astype(np.float32) for i in range(6)}
+
+    def rec(i, kept=True):
+        return FrameRecord(index=i, time=float(i), kept=kept, meshes=(
+            MeshFrame(curve_heights=(), curve_strains=(), uv_strain=tensors[i]),
+            MeshFrame(curve_heights=(), curve_strains=())))
+
+    store = None
+    with pytest.raises(_Stop) if fail else _nothing(), RunGuard(tmp_path / "tex") as run:
+        store = run.temporary(UVStrains())
+        for i in range(6):
+            store.add(rec(i, kept=i != 0))  # frame 0: a smoothing margin, not kept
+        spill = store._dir
+        assert spill is not None and len(list(spill.iterdir())) == 5
+        # the store holds no array: only which meshes have tensors per frame
+        assert all(isinstance(v, tuple) and all(isinstance(b, bool) for b in v)
+                   for v in store._by_frame.values())
+        frames = store.frames(range(1, 6), 2)
+        assert len(frames) == 5
+        for pos, fi in enumerate(range(1, 6)):
+            a, b = frames[pos]
+            assert b is None and a.dtype == np.float32
+            assert a.tobytes() == tensors[fi].tobytes()
+        sub = frames.subset([4, 0])
+        assert [x[0].tobytes() for x in sub[:]] == [tensors[5].tobytes(),
+                                                    tensors[1].tobytes()]
+        if fail:
+            raise _Stop
+    assert not spill.exists()
+    assert store.frames(range(1, 6), 2) is None  # closed: nothing left to read

@@ -30,14 +30,16 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from usdskin_wrinkles.core.errors import UsageError, WrinkleError
-    from usdskin_wrinkles.pipeline.options import from_namespace, validate
+    from usdskin_wrinkles.pipeline.options import from_namespace, is_usage, validate
     from usdskin_wrinkles.pipeline.process import process_stage
     from usdskin_wrinkles.usd.inputs import check_local_output, has_scheme, local_input
 
-    try:  # the one check of every option; a bad one is a usage error (exit 2)
+    try:  # the one check of every option
         opts = validate(from_namespace(args, quiet=args.quiet))
     except WrinkleError as exc:
-        raise UsageError(f"process: {exc}") from None
+        if is_usage(exc):  # exit status 2, like argparse's own
+            raise UsageError(f"process: {exc}") from None
+        raise
     if args.output is None and opts.write_layer:
         raise UsageError("process: -o OUTPUT is required (or --no-layer with --textures)")
     # URIs are refused here; the processor checks (and makes) local folders itself

@@ -10,7 +10,9 @@ package needs to know about that option:
 - ``check``: ``value -> value``, raising one line (``TypeError`` for a wrong Python
   type, :class:`WrinkleError` for a bad value) and returning the normalized value;
 - ``bytes``: the textures and the strain results depend on it, so the farm records'
-  key (:func:`.records.run_key`) hashes it (:meth:`ProcessOptions.key_items`).
+  key (:func:`.records.run_key`) hashes it (:meth:`ProcessOptions.key_items`);
+- ``usage``: a bad value on the command line is a usage error (exit status 2, like
+  argparse's own); the others exit 1 (docs/cli.md).
 
 ``cli/process_cmd.py`` builds its parser from this table (:func:`add_arguments`,
 :func:`from_namespace`), ``process_stage(..., **kwargs)`` builds the object from its
@@ -38,7 +40,7 @@ from usdskin_wrinkles.core.errors import WrinkleError
 #: does not (docs/processor.md, "Displacement"; benchmarks/storm_preview.py).
 DEFAULT_DISPLACEMENT = "none"
 
-__all__ = ["ProcessOptions", "DEFAULT_DISPLACEMENT", "FRAMES_HELP", "validate",
+__all__ = ["ProcessOptions", "DEFAULT_DISPLACEMENT", "FRAMES_HELP", "validate", "is_usage",
            "add_arguments", "from_namespace", "default_jobs"]
 
 FRAMES_HELP = ("frames to bake: A:B[:STEP] or a farm list (1001-1050, 1-100x2, 1,5,9, "
@@ -233,11 +235,13 @@ def _cli_frames(v):
 
 def _opt(default, *, flag: str | None = None, help: str = "",  # noqa: A002
          choices: Sequence | None = None, check: Callable | None = None,
-         arg: dict | None = None, cli: Callable | None = None, bytes: bool = False):  # noqa: A002
+         arg: dict | None = None, cli: Callable | None = None, bytes: bool = False,  # noqa: A002
+         usage: bool = False):
     """A :class:`ProcessOptions` field and its metadata (the module docstring)."""
     return field(default=default, metadata={
         "flag": flag, "help": help, "choices": tuple(choices) if choices else None,
-        "check": check, "arg": dict(arg or {}), "cli": cli, "bytes": bytes})
+        "check": check, "arg": dict(arg or {}), "cli": cli, "bytes": bytes,
+        "usage": usage})
 
 
 @dataclass(frozen=True)
@@ -253,7 +257,7 @@ class ProcessOptions:
     frames: Any = _opt(None, flag="--frames", check=_check_frames, cli=_cli_frames,
                        arg={"metavar": "FRAMES"}, help=FRAMES_HELP)
     resolution: Any = _opt(
-        None, flag="--resolution", check=_check_resolution,
+        None, usage=True, flag="--resolution", check=_check_resolution,
         arg={"type": int, "metavar": "N"},
         help="texels per tile side (default: skinWrinkles:resolution)")
     fmt: str = _opt(
@@ -262,7 +266,7 @@ class ProcessOptions:
         help="exr: float height, half normal; png: 16-bit; png8: 8-bit normal maps "
         "(16-bit heights). Every file is tagged raw (data, not colour)")
     mipmap: Any = _opt(
-        False, flag="--mipmap", choices=("exr", "tx"), check=_check_mipmap, bytes=True,
+        False, usage=True, flag="--mipmap", choices=("exr", "tx"), check=_check_mipmap, bytes=True,
         arg={"nargs": "?", "const": "exr", "default": None},
         cli=lambda v: {None: False, "exr": True, "tx": "tx"}[v],
         help="tiled, mipmapped EXR through OpenImageIO make_texture (as maketx does), "
@@ -291,7 +295,7 @@ class ProcessOptions:
         None, flag="--prim", check=_check_prims, arg={"action": "append", "metavar": "PATH"},
         help="process this mesh (repeatable); default every SkinWrinklesAPI mesh")
     jobs: int = _opt(
-        1, flag="--jobs", check=_check_jobs, arg={"type": int, "default": None,
+        1, usage=True, flag="--jobs", check=_check_jobs, arg={"type": int, "default": None,
                                                     "metavar": "N"},
         cli=lambda v: default_jobs() if v is None else v,
         help="worker processes for the texture pass (bytes identical for any N; default: "
@@ -302,7 +306,7 @@ class ProcessOptions:
         help="area-weighted spatial average of the strain across each wrinkle over a "
         "disc of radius R on the rest surface, scene units (0: off)")
     smooth: int = _opt(
-        0, flag="--smooth", check=_check_smooth, bytes=True,
+        0, usage=True, flag="--smooth", check=_check_smooth, bytes=True,
         arg={"type": int, "metavar": "FRAMES"},
         help="centred moving average of curve heights over FRAMES (0: off)")
     write_layer: bool = _opt(
@@ -323,7 +327,7 @@ class ProcessOptions:
         "worker processes (needs pip install 'usdskin-wrinkles[dask]'; workers share "
         "the filesystem)")
     clips: Any = _opt(
-        None, flag="--clips", check=_check_clips, arg={"type": int, "metavar": "CHUNK"},
+        None, usage=True, flag="--clips", check=_check_clips, arg={"type": int, "metavar": "CHUNK"},
         help="long shots: write the time samples as value clips of CHUNK frames each "
         "(<stem>.clips/), assembled by the data layer (OUTPUT .usda)")
     validate: bool = _opt(True, flag="--no-validate", arg={"action": "store_false"},
@@ -355,9 +359,17 @@ class ProcessOptions:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             check = f.metadata.get("check")
-            values[f.name] = check(v) if check is not None else v
+            try:
+                values[f.name] = check(v) if check is not None else v
+            except WrinkleError as exc:
+                exc.option = f.name  # which option (the CLI's exit status: usage)
+                raise
         out = dataclasses.replace(self, **values)
-        out.output_options()  # the texture encoding (e.g. --mipmap needs --format exr)
+        try:
+            out.output_options()  # the texture encoding (e.g. --mipmap needs exr)
+        except WrinkleError as exc:
+            exc.option = "mipmap"
+            raise
         return out
 
     def output_options(self):
@@ -391,6 +403,13 @@ def validate(options: ProcessOptions) -> ProcessOptions:
     (``TypeError`` for a wrong Python type, :class:`WrinkleError` for a bad value)
     naming the option; returns the normalized options."""
     return options.checked()
+
+
+def is_usage(exc: WrinkleError) -> bool:
+    """Whether :func:`validate` raised ``exc`` for an option declared ``usage``."""
+    name = getattr(exc, "option", None)
+    fields = {f.name: f for f in dataclasses.fields(ProcessOptions)}
+    return name in fields and bool(fields[name].metadata.get("usage"))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

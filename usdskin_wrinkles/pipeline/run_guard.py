@@ -222,7 +222,8 @@ class RunGuard:
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         try:
-            self.rollback(*(t.close for t in self._temporaries))  # on every exit
+            if self._temporaries:  # closed on every exit
+                self.rollback(*(t.close for t in self._temporaries))
             if exc_type is not None:
                 self.rollback(self._rollback_records, self._rollback_clips,
                               self._rollback_claims)
