@@ -392,7 +392,7 @@ def _write_frame(layer, meshes: list[MeshJob], rec, heights) -> None:
 
 def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, static: bool,
                       quiet: bool, on_frame=None, record: list | None = None,
-                      recorded=None, pass_fn=None, uv_strains=None):
+                      pass_fn=None, uv_strains=None):
     """Pass 1 over frames: curve heights of every frame (returned with the indices of
     the requested frames) and, with a layer, each requested frame written once.
 
@@ -402,14 +402,15 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
     heights depend on have been seen, so at most half a window of records is held.
 
     ``record``: a list that receives every visited frame's record, with the layer's
-    fields (a farm chunk's :mod:`.records`); ``recorded``: a :class:`.records.Recorded`
-    whose frames are replayed instead of measured (the final merge); ``pass_fn``: the
-    strain pass to run (default :func:`.strain_pass.strain_pass`; with Dask,
-    :func:`.dask_strain.dask_strain_pass`: frame chunks as tasks, same records).
+    fields (a farm chunk's :mod:`.records`); ``pass_fn``: the strain pass to run
+    (a backend's, :meth:`.backends.Backend.strain_pass`: in process, Dask tasks or
+    a record replay, the same records; default :func:`.strain_pass.strain_pass`);
+    ``uv_strains``: the :class:`.strain_pass.UVStrains` that receives the texture-space
+    strain tensors (its owner closes it).
     """
     from usdskin_wrinkles.pipeline.strain_pass import CurveHeights, UVStrains, strain_pass
 
-    run_pass = pass_fn or strain_pass  # the one seam choosing the backend
+    run_pass = pass_fn or strain_pass
 
     ptimes, first_kept = pass1_times(times, [m.deformer for m in meshes], smooth)
     kept = range(first_kept, first_kept + len(times))
@@ -419,14 +420,8 @@ def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, st
     pending: deque = deque()
     prog = _Progress(len(ptimes), quiet, "strain")
     fields = layer is not None or record is not None
-    if recorded is not None and recorded.frames:
-        from usdskin_wrinkles.pipeline.records import replay_strain_pass
-
-        visits = replay_strain_pass(run_pass, [m.mech for m in meshes], ptimes, kept,
-                                    fields, static, recorded, step=prog.step)
-    else:
-        visits = run_pass([m.mech for m in meshes], ptimes, kept, fields=fields,
-                          static=static, step=prog.step)
+    visits = run_pass([m.mech for m in meshes], ptimes, kept, fields=fields,
+                      static=static, step=prog.step)
     with contextlib.closing(visits):  # an interruption stops (and cancels) the pass now
         _consume(visits, meshes, heights, uv_strains, pending, layer, record, on_frame)
     if pending:  # pragma: no cover - every frame is final once all were seen
@@ -455,27 +450,13 @@ def _consume(visits, meshes: list[MeshJob], heights, uv_strains, pending: deque,
                 on_frame(done.time)
 
 
-def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
-          reuse_textures: bool, quiet: bool, strains: list | None = None,
-          client=None, finished=None) -> list[Path]:
-    """The texture pass (``jobs`` workers, or Dask tasks with a ``client``; SIGTERM
-    stops it); returns every file, checked to exist. ``finished`` is called with the
-    time of every finished frame (what a failed run records for its resume)."""
+def _bake(meshes: list[MeshJob], times: list, frame_heights: list, backend,
+          quiet: bool, strains=None, finished=None) -> list[Path]:
+    """The texture pass on ``backend`` (:meth:`.backends.Backend.bake`; SIGTERM stops
+    it); returns every file, checked to exist. ``finished`` is called with the time of
+    every finished frame (what a failed run records for its resume)."""
     plans = [m.plan for m in meshes]
     prog = _Progress(len(times), quiet, "bake")
-    if client is not None:  # the one seam choosing the backend
-        from usdskin_wrinkles.pipeline.dask_backend import bake_frames_dask
-
-        def run() -> None:
-            bake_frames_dask(client, plans, times, frame_heights,
-                             skip_existing=reuse_textures, step=prog.step, strains=strains,
-                             finished=finished)
-    else:
-        from usdskin_wrinkles.pipeline.workers import bake_frames
-
-        def run() -> None:
-            bake_frames(plans, times, frame_heights, jobs=jobs, skip_existing=reuse_textures,
-                        step=prog.step, strains=strains, finished=finished)
     old_term = signal.getsignal(signal.SIGTERM)
 
     def _term(signum, frame):  # noqa: ARG001
@@ -487,11 +468,12 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
         signal.signal(signal.SIGTERM, _term)
     t0 = _time.perf_counter()
     try:
-        run()
+        backend.bake(plans, times, frame_heights, strains, False, prog.step, finished)
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, old_term)
-    log.debug("texture pass: %.2f s for %d frames", _time.perf_counter() - t0, len(times))
+    log.debug("texture pass (%s): %.2f s for %d frames", backend.name,
+              _time.perf_counter() - t0, len(times))
     files = []
     for plan in plans:
         for t in times:
@@ -501,36 +483,6 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
                                        attr=str(p), frame=t if t is not None else 0.0)
                 files.append(p)
     return files
-
-
-def _bake_reusing(meshes: list[MeshJob], times: list, frame_heights: list, jobs: int,
-                  quiet: bool, client, tex_root: Path, recorded,
-                  strains: list | None = None, finished=None) -> list[Path]:
-    """The texture pass of a merge over recorded chunks: only frames whose files match
-    their manifest entry (size and SHA-256, under a key that hashes every input) are
-    reused; every other frame is baked again (issue 11: reuse only what is provably
-    the same)."""
-    from usdskin_wrinkles.pipeline.records import verified_frames
-
-    plans = [m.plan for m in meshes]
-    ok = verified_frames(tex_root, recorded, plans, times)
-    listed = {fi for fi, t in enumerate(times)
-              if (repr(float(t)) if t is not None else "static") in recorded.textures}
-    unlisted = [fi for fi in range(len(times)) if fi not in listed]
-    if unlisted:
-        log.info("bake: %d frame(s) no manifest names are baked again", len(unlisted))
-    todo = sorted([fi for fi in listed if times[fi] not in ok] + unlisted)
-    if finished is not None:
-        for t in times:
-            if t in ok:
-                finished(t)
-    if todo:
-        _bake(meshes, [times[fi] for fi in todo], [frame_heights[fi] for fi in todo],
-              jobs, False, quiet,
-              strains.subset(todo) if strains is not None else None, client,
-              finished)
-    log.info("bake: %d of %d frames reused (manifest matches)", len(ok), len(times))
-    return [p for plan in plans for t in times for p in plan.texture_files(t)]
 
 
 def _save_layer(layer, paths: _Paths, validate: bool, summary: ProcessSummary,
@@ -600,18 +552,17 @@ def process_stage(input, output=None, options: ProcessOptions | None = None,  # 
         from usdskin_wrinkles.usd.clips import check_clips_output
 
         check_clips_output(paths.output, opts.clips)
-    with contextlib.ExitStack() as farm:  # the Dask client (connected before any work)
-        client = None
-        if opts.scheduler is not None:
-            from usdskin_wrinkles.pipeline.dask_backend import connect
+    from usdskin_wrinkles.pipeline.backends import open_backend
 
-            client = farm.enter_context(connect(opts.scheduler))
-        return _process(paths, input, opts, client)
+    # the one seam choosing where the passes run (a Dask client connects before any work)
+    with open_backend(opts.jobs, opts.scheduler, paths.input) as backend:
+        return _process(paths, input, opts, backend)
 
 
-def _process(paths: _Paths, input, opts: ProcessOptions, client) -> ProcessSummary:  # noqa: A002
-    """:func:`process_stage` once the options are checked (``client``: Dask or None):
-    the paper's steps inside the run's :class:`.run_guard.RunGuard`."""
+def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSummary:  # noqa: A002
+    """:func:`process_stage` once the options are checked (``backend``: a
+    :class:`.backends.Backend`): the paper's steps inside the run's
+    :class:`.run_guard.RunGuard`."""
     from usdskin_wrinkles.pipeline import records
     from usdskin_wrinkles.pipeline.strain_pass import UVStrains
     from usdskin_wrinkles.usd.authoring import open_stage
@@ -636,10 +587,7 @@ def _process(paths: _Paths, input, opts: ProcessOptions, client) -> ProcessSumma
                  if opts.reuse_textures else None)
         meshes = _read(mesh_prims, mesh_params, res, paths.textures,
                        lambda f: run.folder(f, previous, opts.reuse_textures, slots))
-        if client is not None:  # one line naming the path and the worker, before the plan
-            from usdskin_wrinkles.pipeline.dask_backend import check_workers
-
-            check_workers(client, [paths.input], sorted({m.tex_dir for m in meshes}))
+        backend.check([paths.input], sorted({m.tex_dir for m in meshes}))  # before the plan
         # plan: the static plan and the mechanics of every mesh; the frames; the claims
         _plan(meshes, out_opts.texfmt, set(), opts.smooth_radius)
         summary.meshes = [m.md.path for m in meshes]
@@ -658,16 +606,15 @@ def _process(paths: _Paths, input, opts: ProcessOptions, client) -> ProcessSumma
         run.abandon_on_failure(clip_writer)
         key = key_all if not static else None  # farm chunks record, a merge replays
         chunk_record = [] if key is not None and not opts.write_layer else None
-        resume = (run.resume_records(key, strain=client is not None)
+        resume = (run.resume_records(key, strain=backend.records_strain)
                   if key is not None and with_layer else None)
-        recorded = (records.load_records(paths.textures, key)
-                    if key is not None and opts.reuse_textures else None)
+        if opts.reuse_textures:  # what the records prove is replayed and reused
+            backend = _replaying(backend, paths.textures, key)
         heights, kept, uv_strains = _strain_and_write(
             meshes, times, opts.smooth, layer, static, opts.quiet,
             clip_writer and clip_writer.frame_done,
             record=resume if resume is not None and resume.strain else chunk_record,
-            recorded=recorded, pass_fn=_strain_backend(client, paths),
-            uv_strains=run.temporary(UVStrains()))
+            pass_fn=backend.strain_pass, uv_strains=run.temporary(UVStrains()))
         if resume is not None:
             resume.flush()
         _note_heights(summary, meshes, heights, kept)
@@ -683,8 +630,8 @@ def _process(paths: _Paths, input, opts: ProcessOptions, client) -> ProcessSumma
         frame_heights = [[heights.frame(mi, fi) for mi in range(len(meshes))] for fi in kept]
         strains = uv_strains.frames(kept, len(meshes))
         finished = run.bake_started([m.plan for m in meshes])
-        summary.textures = _bake_all(meshes, times, frame_heights, opts, client,
-                                     paths.textures, recorded, strains, finished)
+        summary.textures = _bake(meshes, times, frame_heights, backend, opts.quiet,
+                                 strains, finished)
         if chunk_record is not None:
             rpath = records.write_record(paths.textures, key, chunk_record,
                                          [m.plan for m in meshes], times)
@@ -715,13 +662,18 @@ def _clip_writer(layer, times: list, clips: int | None, static: bool):
     return ClipWriter(layer, times, clips)
 
 
-def _strain_backend(client, paths: _Paths):
-    """The strain pass to run: None (in process) or Dask tasks (workers read INPUT)."""
-    if client is None:
-        return None
-    from usdskin_wrinkles.pipeline.dask_strain import dask_strain_pass
+def _replaying(backend, tex_root: Path, key: str | None):
+    """``--reuse-textures``: ``backend`` wrapped in :class:`.backends.replay.Replay`
+    when farm records of ``key`` exist (a warning when none proves a texture)."""
+    from usdskin_wrinkles.pipeline.backends.replay import Replay
+    from usdskin_wrinkles.pipeline.records import load_records
 
-    return dask_strain_pass(client, str(paths.input))
+    recorded = load_records(tex_root, key) if key is not None else None
+    if recorded is None or not recorded.textures:
+        log.warning("--reuse-textures: no farm record matches these inputs "
+                    "(no manifest proves a texture the same): every frame is "
+                    "baked again")
+    return Replay(backend, recorded, tex_root) if recorded is not None else backend
 
 
 def _note_heights(summary: ProcessSummary, meshes: list[MeshJob], heights, kept) -> None:
@@ -731,22 +683,6 @@ def _note_heights(summary: ProcessSummary, meshes: list[MeshJob], heights, kept)
             h = heights.over(mi, ci, kept)
             summary.max_heights[(m.plan.path, c.name)] = float(h.max()) if len(h) else 0.0
             summary.curve_heights[(m.plan.path, c.name)] = h.max(axis=1).copy()
-
-
-def _bake_all(meshes: list[MeshJob], times: list, frame_heights: list,
-              opts: ProcessOptions, client, tex_root: Path, recorded, strains,
-              finished) -> list[Path]:
-    """The texture pass: a merge's recorded frames reused where their manifest matches
-    (:func:`_bake_reusing`), every other frame baked (:func:`_bake`)."""
-    if recorded is not None and recorded.textures:
-        return _bake_reusing(meshes, times, frame_heights, opts.jobs, opts.quiet,
-                             client, tex_root, recorded, strains, finished)
-    if opts.reuse_textures:
-        log.warning("--reuse-textures: no farm record matches these inputs "
-                    "(no manifest proves a texture the same): every frame is "
-                    "baked again")
-    return _bake(meshes, times, frame_heights, opts.jobs, False, opts.quiet, strains,
-                 client, finished)
 
 
 def _is_main_thread() -> bool:
