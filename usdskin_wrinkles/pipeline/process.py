@@ -24,11 +24,13 @@
    whatever ``jobs`` is;
 7. **layer**: the output layer(s), written last and atomically, then UsdValidation.
 
-This module orchestrates; the parts live in :mod:`.frames` (frame selection, file
-names), :mod:`usdskin_wrinkles.usd.curves` (curve fitting), :mod:`.plan` (the
+This module orchestrates; the parts live in :mod:`.options` (every option, declared
+once, and its check), :mod:`.run_guard` (the run's transaction: lock, claims, folder
+slots, resume records, rollback), :mod:`.backends` (where the passes run: in process,
+``jobs`` processes, Dask; record replay around any), :mod:`.frames` (frame selection,
+file names), :mod:`usdskin_wrinkles.usd.curves` (curve fitting), :mod:`.plan` (the
 static plan), :mod:`.compose` (plans and one frame's composition), :mod:`.bake`
-(one frame's textures), :mod:`.workers` (the texture pass over frames),
-:mod:`usdskin_wrinkles.usd.output_layer` and
+(one frame's textures), :mod:`usdskin_wrinkles.usd.output_layer` and
 :mod:`usdskin_wrinkles.usd.output_validation`.
 
 Farm splitting: run chunks with ``frames="A:B"`` and ``write_layer=False`` into a
@@ -563,7 +565,6 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
     """:func:`process_stage` once the options are checked (``backend``: a
     :class:`.backends.Backend`): the paper's steps inside the run's
     :class:`.run_guard.RunGuard`."""
-    from usdskin_wrinkles.pipeline import records
     from usdskin_wrinkles.pipeline.strain_pass import UVStrains
     from usdskin_wrinkles.usd.authoring import open_stage
 
@@ -575,18 +576,10 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
     # the inputs are valid: now the folders are made and probed and OUTPUT locked
     with RunGuard(paths.textures, paths.output if with_layer else None) as run:
         summary = ProcessSummary(output=paths.output if opts.write_layer else None)
-        clock = _time.perf_counter()
+        lap = _Laps(summary.timings)
         # read: every mesh, in this run's texture-folder slot
-        previous = _previous_texture_dirs(paths, opts.write_layer)
-        res = [int(opts.resolution if opts.resolution is not None else mp.resolution)
-               for mp in mesh_params]
-        key_all = records.run_key(stage, [(str(p.GetPath()), r, mp) for p, r, mp in
-                                          zip(mesh_prims, res, mesh_params, strict=True)],
-                                  opts)
-        slots = (records.manifest_folders(paths.textures, key_all)
-                 if opts.reuse_textures else None)
-        meshes = _read(mesh_prims, mesh_params, res, paths.textures,
-                       lambda f: run.folder(f, previous, opts.reuse_textures, slots))
+        meshes, key_all, previous = _read_step(stage, mesh_prims, mesh_params, paths,
+                                               opts, run)
         backend.check([paths.input], sorted({m.tex_dir for m in meshes}))  # before the plan
         # plan: the static plan and the mechanics of every mesh; the frames; the claims
         _plan(meshes, out_opts.texfmt, set(), opts.smooth_radius)
@@ -596,10 +589,9 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
         _check_textures(meshes, times, in_files, opts.force, run)
         static = times == [None]
         summary.frames = list(times)
-        summary.timings["plan"] = _time.perf_counter() - clock
+        lap("plan")
 
         # strain: pass 1 over frames, each frame written to the layer once
-        clock = _time.perf_counter()
         layer = _open_layer(paths, stage, meshes, out_opts, static) \
             if opts.write_layer else None
         clip_writer = _clip_writer(layer, times, opts.clips, static)
@@ -617,37 +609,78 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
             pass_fn=backend.strain_pass, uv_strains=run.temporary(UVStrains()))
         if resume is not None:
             resume.flush()
-        _note_heights(summary, meshes, heights, kept)
-        summary.activations = activations_step(meshes, heights, kept, layer, times,
-                                               static, out_opts.masks)
-        summary.masks = mask_entries(meshes) if out_opts.masks else []
-        view_files = views_step(meshes, layer, times, static, summary.activations) \
-            if layer is not None else []
-        summary.timings["strain"] = _time.perf_counter() - clock
+        view_files = _strain_outputs(summary, meshes, heights, kept, layer, times, static,
+                                     out_opts.masks)
+        lap("strain")
 
         # bake: every frame's textures
-        clock = _time.perf_counter()
         frame_heights = [[heights.frame(mi, fi) for mi in range(len(meshes))] for fi in kept]
-        strains = uv_strains.frames(kept, len(meshes))
         finished = run.bake_started([m.plan for m in meshes])
         summary.textures = _bake(meshes, times, frame_heights, backend, opts.quiet,
-                                 strains, finished)
+                                 uv_strains.frames(kept, len(meshes)), finished)
         if chunk_record is not None:
-            rpath = records.write_record(paths.textures, key, chunk_record,
-                                         [m.plan for m in meshes], times)
-            log.info("farm record: %s", rpath)
-            chunk_record.clear()
+            _write_chunk_record(paths.textures, key, chunk_record, meshes, times)
         summary.view_files = view_files
-        summary.timings["bake"] = _time.perf_counter() - clock
+        lap("bake")
 
         # write and validate: the layer commits, then the old run's textures are stale
-        clock = _time.perf_counter()
         if layer is not None:
             _save_layer(layer, paths, opts.validate, summary, clip_writer)
             run.commit(set(previous) | both_slots(m.tex_dir for m in meshes),
                        set(summary.textures))
-        summary.timings["layer"] = _time.perf_counter() - clock
+        lap("layer")
         return summary
+
+
+class _Laps:
+    """``lap(name)``: the seconds since the previous lap, into ``timings[name]``."""
+
+    def __init__(self, timings: dict) -> None:
+        self.timings, self.t0 = timings, _time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        now = _time.perf_counter()
+        self.timings[name], self.t0 = now - self.t0, now
+
+
+def _read_step(stage, mesh_prims: list, mesh_params: list, paths: _Paths,
+               opts: ProcessOptions, run: RunGuard) -> tuple[list[MeshJob], str, set]:
+    """Every mesh read (:func:`_read`) in this run's texture-folder slot; returns the
+    meshes, the run's record key (:func:`.records.run_key`: each mesh's resolution,
+    resolved here once) and the texture folders the existing OUTPUT names."""
+    from usdskin_wrinkles.pipeline import records
+
+    previous = _previous_texture_dirs(paths, opts.write_layer)
+    res = [int(opts.resolution if opts.resolution is not None else mp.resolution)
+           for mp in mesh_params]
+    key = records.run_key(stage, [(str(p.GetPath()), r, mp) for p, r, mp in
+                                  zip(mesh_prims, res, mesh_params, strict=True)], opts)
+    slots = records.manifest_folders(paths.textures, key) if opts.reuse_textures else None
+    meshes = _read(mesh_prims, mesh_params, res, paths.textures,
+                   lambda f: run.folder(f, previous, opts.reuse_textures, slots))
+    return meshes, key, previous
+
+
+def _strain_outputs(summary: ProcessSummary, meshes: list[MeshJob], heights, kept,
+                    layer, times: list, static: bool, masks: bool) -> list[Path]:
+    """What the strain pass gives beside the frames: the heights in the summary, the
+    activations (and masks), the view variants; returns the view files."""
+    _note_heights(summary, meshes, heights, kept)
+    summary.activations = activations_step(meshes, heights, kept, layer, times, static,
+                                           masks)
+    summary.masks = mask_entries(meshes) if masks else []
+    return views_step(meshes, layer, times, static, summary.activations) \
+        if layer is not None else []
+
+
+def _write_chunk_record(tex_root: Path, key: str, chunk_record: list,
+                        meshes: list[MeshJob], times: list) -> None:
+    """A farm chunk's record (:func:`.records.write_record`), for the merge."""
+    from usdskin_wrinkles.pipeline.records import write_record
+
+    rpath = write_record(tex_root, key, chunk_record, [m.plan for m in meshes], times)
+    log.info("farm record: %s", rpath)
+    chunk_record.clear()
 
 
 def _clip_writer(layer, times: list, clips: int | None, static: bool):
