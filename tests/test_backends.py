@@ -89,3 +89,36 @@ def test_replay_without_a_manifest_hands_everything_on(tmp_path):
     inner = _Spy()
     Replay(inner, _Recorded({}), Path(tmp_path)).bake([], [1.0, 2.0], ["a", "b"])
     assert inner.baked == [([1.0, 2.0], ["a", "b"], None)]
+
+
+def _state_probe():
+    """On a worker: the plugin's thread setting and its INPUT stage cache at work."""
+    from usdskin_wrinkles.pipeline.backends.dask_state import worker_state
+
+    st = worker_state()
+    opened: list = []
+    with st.lock:
+        for run in ["a", "b", "a", "c", "d"]:
+            st.stage(run, lambda run=run: opened.append(run) or f"stage-{run}")
+    return st.threads, opened, list(st._stages)
+
+
+def test_dask_worker_state_lives_in_a_worker_plugin():
+    distributed = pytest.importorskip("distributed")
+    import os
+
+    from usdskin_wrinkles.pipeline.backends.dask_state import MAX_RUNS, PLUGIN_NAME, register
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        register(client)
+        register(client)  # idempotent: the state (and its cache) is kept
+        threads, opened, kept = client.submit(_state_probe, pure=False).result()
+        names = next(iter(client.run(lambda dask_worker: sorted(dask_worker.plugins))
+                          .values()))
+    assert PLUGIN_NAME in names
+    cores = len(os.sched_getaffinity(0))
+    assert threads == max(1, cores // 2)  # the host's cores shared by its 2 threads
+    assert opened == ["a", "b", "c", "d"]  # INPUT opened once per run
+    assert MAX_RUNS == 3 and kept == ["a", "c", "d"]  # the oldest run dropped first

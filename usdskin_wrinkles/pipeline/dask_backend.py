@@ -202,38 +202,13 @@ def check_workers(client, read_paths: Sequence[Path], write_dirs: Sequence[Path]
     return len(problems)
 
 
-_OIIO_THREADS: int | None = None
-
-
-def _oiio_threads(per_host: dict[str, int]) -> int:
-    """OpenImageIO/OpenEXR threads for this worker: its host's usable cores shared by
-    the worker threads on that host (``per_host``: worker threads per host, from the
-    scheduler), so one worker on a node compresses with every core and N workers do not
-    oversubscribe it. The bytes written do not depend on it."""
+def _bake_task(t, heights_per_mesh, plans, skip: bool, strains=None) -> int:
+    """One frame of every mesh (runs on a worker, whose OpenImageIO threads the
+    worker's ``backends.dask_state.WorkerState`` set once); returns the number of
+    meshes baked."""
     import distributed
 
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
-    host = distributed.get_worker().address.rsplit(":", 1)[0]
-    return max(1, cores // max(1, per_host.get(host, 1)))
-
-
-def _bake_task(t, heights_per_mesh, plans, skip: bool, per_host: dict[str, int],
-               strains=None) -> int:
-    """One frame of every mesh (runs on a worker); returns the number of meshes baked."""
-    global _OIIO_THREADS
     from usdskin_wrinkles.pipeline.bake import bake_frame
-
-    threads = _oiio_threads(per_host)
-    if threads != _OIIO_THREADS:
-        import OpenImageIO as oiio
-
-        oiio.attribute("threads", threads)
-        oiio.attribute("exr_threads", threads)
-        _OIIO_THREADS = threads
-    import distributed
 
     # several threads on this worker bake from the same scattered plans at once
     worker = distributed.get_worker()
@@ -258,15 +233,6 @@ def task_result(fut):
         raise WrinkleError(f"Dask task {fut.key} was lost with its worker too many times "
                            f"(out of memory, or a crash in native code?){where}",
                            attr="--scheduler") from None
-
-
-def _threads_per_host(client) -> dict[str, int]:
-    """``{worker address without port: worker threads on that host}``."""
-    out: dict[str, int] = {}
-    for addr, w in client.scheduler_info()["workers"].items():
-        host = addr.rsplit(":", 1)[0]
-        out[host] = out.get(host, 0) + int(w.get("nthreads", 1) or 1)
-    return out
 
 
 def bake_frames_dask(client, plans: Sequence, times: Sequence,
@@ -297,17 +263,19 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
     shipped = [p.for_frames() for p in plans]
     [plans_f] = client.scatter([shipped], broadcast=True, hash=False)  # a key per run
     run = uuid.uuid4().hex[:12]
-    per_host = _threads_per_host(client)
+    from usdskin_wrinkles.pipeline.backends.dask_state import register, threads_per_host
+
+    register(client)  # the per-worker state: OpenImageIO threads set once (per cluster)
     # a bounded window of frames in flight: a frame's strain tensors are read
     # (strain_pass.UVStrains) and sent when its task is submitted, so the client's
     # memory stays flat in the number of frames
-    window = max(4, 4 * sum(per_host.values()))
+    window = max(4, 4 * sum(threads_per_host(client).values()))
     frame_of: dict = {}
     pending: set = set()
 
     def submit(fi: int):
         fut = client.submit(_bake_task, times[fi], heights[fi], plans_f, skip_existing,
-                            per_host, strains[fi] if strains is not None else None,
+                            strains[fi] if strains is not None else None,
                             key=f"bake-frame-{fi}-{run}", pure=False)
         frame_of[fut.key] = times[fi]
         pending.add(fut)

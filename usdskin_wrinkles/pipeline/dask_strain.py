@@ -27,9 +27,8 @@ from __future__ import annotations
 
 import contextlib
 import math
-import threading
 import uuid
-from collections import OrderedDict, deque
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
@@ -77,17 +76,6 @@ def _shippable(mechs: Sequence, input_path: str, layers: Sequence[tuple]) -> lis
             for m in mechs]
 
 
-#: per worker process: ``{run token: the open INPUT stage}`` of the latest runs (a stage
-#: is held: its prims expire with it); a few, so that runs of several shots sharing one
-#: cluster do not reopen INPUT every task
-_STAGES: OrderedDict[str, object] = OrderedDict()
-_MAX_RUNS = 3
-#: ``{(run token, thread id): mechanics with live deformers}``: each worker thread has its
-#: own (the strain analyzer's scratch buffers are per object)
-_LIVE: dict[tuple[str, int], list] = {}
-_LOCK = threading.Lock()  # a worker may run several threads
-
-
 def _same_files(a: Sequence[tuple], b: Sequence[tuple]) -> tuple | None:
     """The first layer whose (path, size, mtime to the second) differs, or None (whole
     seconds: some network filesystems show other clients coarser times)."""
@@ -131,26 +119,21 @@ def _open_input(ref: DeformerRef):
 
 def _resolved(run: str, mechs: Sequence) -> list:
     """This thread's mechanics with live deformers (INPUT opened once per run and
-    worker; the scattered mechanics deep-copied for a second thread)."""
+    worker; the scattered mechanics deep-copied for a second thread), held by the
+    worker's ``backends.dask_state.WorkerState``."""
     import copy
 
     from usdskin_wrinkles.core.errors import WrinkleError
+    from usdskin_wrinkles.pipeline.backends.dask_state import worker_state
     from usdskin_wrinkles.usd.deform import Deformer
 
-    tid = threading.get_ident()
-    with _LOCK:
-        live = _LIVE.get((run, tid))
-        if live is not None:
-            return live
-        stage = _STAGES.get(run)
-        if stage is None:
-            while len(_STAGES) >= _MAX_RUNS:  # drop the oldest run first
-                old, _ = _STAGES.popitem(last=False)
-                for k in [k for k in _LIVE if k[0] == old]:
-                    del _LIVE[k]
-            stage = _STAGES[run] = _open_input(mechs[0].deformer)
-        _STAGES.move_to_end(run)
-        shared = any(k[0] == run for k in _LIVE)  # another thread uses the scattered ones
+    state = worker_state()
+    live = state.live(run)
+    if live is not None:
+        return live
+    with state.lock:
+        stage = state.stage(run, lambda: _open_input(mechs[0].deformer))
+        shared = state.shared(run)  # another thread uses the scattered ones
         live = []
         for m in mechs:
             ref = m.deformer
@@ -163,7 +146,7 @@ def _resolved(run: str, mechs: Sequence) -> list:
             d._rest, d.rest_source = ref.rest, ref.rest_source
             own = copy.deepcopy(replace(m, deformer=None)) if shared else m
             live.append(replace(own, deformer=d))
-        _LIVE[(run, tid)] = live
+        state.keep_live(run, live)
         return live
 
 
@@ -211,6 +194,9 @@ def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fiel
         yield from strain_pass(meshes, ptimes, kept, fields=fields, static=static,
                                step=step)
         return
+    from usdskin_wrinkles.pipeline.backends.dask_state import register
+
+    register(client)  # the per-worker state (once per cluster)
     n_workers = max(1, len(client.scheduler_info()["workers"]))
     size = int(chunk) if chunk else chunk_size(len(ptimes), n_workers)
     starts = list(range(0, len(ptimes), size))
