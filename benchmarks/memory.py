@@ -11,7 +11,10 @@ dynamic micro structure's strain tensors cross the strain -> bake barrier on dis
 grows.
 
 Run: ``python benchmarks/memory.py [--example micro_patch --grid 301] [--frames 12 48
-192] [--resolution 512] [--jobs 1]``.
+192] [--resolution 512] [--jobs 1] [--layer one|clips|none]``. The output layer's time
+samples (strain primvars, guides: per face and point of every frame) are held by USD
+until the layer is saved, so ``--layer one`` grows with the frames on a dense mesh;
+``--layer none`` measures the strain pass and the bake alone.
 """
 
 from __future__ import annotations
@@ -35,20 +38,23 @@ out = Path(sys.argv[2]); frames = int(sys.argv[3]); res = int(sys.argv[4])
 jobs = int(sys.argv[5])
 if int(sys.argv[6]):  # vertices per side of micro_patch's grid
     example.N = int(sys.argv[6])
+layer = sys.argv[7]
 src = example.build(out, frames=frames)
-summary = process_stage(src, out / "o.usda", resolution=res, quiet=True, jobs=jobs)
+summary = process_stage(src, out / "o.usda", resolution=res, quiet=True, jobs=jobs,
+                        write_layer=layer != "none", textures_dir=out / "tex",
+                        clips=8 if layer == "clips" else None)
 assert len(summary.frames) >= frames, summary.frames
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
 
 def peak_rss_kib(frames: int, resolution: int, example: str = "forehead",
-                 jobs: int = 1, grid: int = 0) -> int:
+                 jobs: int = 1, grid: int = 0, layer: str = "one") -> int:
     """The peak RSS (KiB) of one ``process_stage`` run in a fresh interpreter."""
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.run(
             [sys.executable, "-c", CHILD, str(REPO / "examples" / f"{example}.py"), tmp,
-             str(frames), str(resolution), str(jobs), str(grid)],
+             str(frames), str(resolution), str(jobs), str(grid), layer],
             capture_output=True, text=True, check=True)
     return int(proc.stdout.strip().splitlines()[-1])
 
@@ -65,12 +71,18 @@ def main(argv: list[str] | None = None) -> int:
                         help="micro_patch: vertices per side of its grid (default: the "
                         "example's); a denser grid makes every frame's strain tensors "
                         "(12 bytes per triangle) weigh")
+    parser.add_argument("--layer", choices=("one", "clips", "none"), default="one",
+                        help="one: the output layer (its time samples are held in memory "
+                        "until it is saved: they grow with the frames); clips: value clips "
+                        "of 8 frames; none: --no-layer, the textures only (the strain "
+                        "pass and the bake alone)")
     args = parser.parse_args(argv)
     base = None
     print(f"process peak RSS vs frame count ({args.example} example, {args.resolution}², "
-          f"--jobs {args.jobs})")
+          f"--jobs {args.jobs}, layer: {args.layer})")
     for n in args.frames:
-        kib = peak_rss_kib(n, args.resolution, args.example, args.jobs, args.grid)
+        kib = peak_rss_kib(n, args.resolution, args.example, args.jobs, args.grid,
+                           args.layer)
         base = base or kib
         print(f"  {n:5d} frames: peak RSS {kib / 1024:8.1f} MiB   ratio {kib / base:5.2f}x")
     print("  target: flat in the number of frames (ratio ~1)")
