@@ -5,10 +5,12 @@ Builds an example (``--example forehead``, examples/forehead.py, by default; or
 ``skinWrinkles:micro:dynamic`` on, so every frame carries its per-triangle strain
 tensors from the strain pass to the bake) with N frames for several N, runs
 ``process_stage`` on each in a fresh interpreter, and prints the child's peak resident
-set size (``ru_maxrss``) and its ratio to the smallest N. Frames are streamed (the
-dynamic micro structure's strain tensors cross the strain -> bake barrier on disk,
-``strain_pass.UVStrains``), so the ratio should stay close to 1 while the frame count
-grows.
+set size (``ru_maxrss``) and its ratio to the smallest N. The target is a ratio close
+to 1 while the frame count grows: frames are streamed, and the dynamic micro
+structure's strain tensors cross the strain -> bake barrier on disk
+(``strain_pass.UVStrains``). On ``--example micro_patch --grid 301 --layer clips`` the
+peak still grows with the frames (about 2 MB a frame besides the tensors, source not
+yet found), less than before the spill.
 
 Run: ``python benchmarks/memory.py [--example micro_patch --grid 301] [--frames 12 48
 192] [--resolution 512] [--jobs 1] [--layer one|clips|none]``. The output layer's time
