@@ -22,7 +22,7 @@ from usdskin_wrinkles.core.errors import UsageError
 from usdskin_wrinkles.pipeline.frames import parse_frame_list
 from usdskin_wrinkles.pipeline.progress import Progress
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _json_run(capsys, *argv) -> tuple[int, dict, str]:

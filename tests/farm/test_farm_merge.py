@@ -241,7 +241,7 @@ def test_a_run_killed_outright_resumes_from_its_last_batch_of_finished_frames(
     out.mkdir()
     code = f"""
 import os, signal, sys
-sys.path.insert(0, {str(Path(__file__).resolve().parent.parent)!r})
+sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
 import usdskin_wrinkles.usd
 from usdskin_wrinkles.pipeline import records, workers
 from usdskin_wrinkles.pipeline.process import process_stage
