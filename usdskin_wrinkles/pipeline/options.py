@@ -40,11 +40,32 @@ from usdskin_wrinkles.core.errors import WrinkleError
 #: does not (docs/processor.md, "Displacement"; benchmarks/storm_preview.py).
 DEFAULT_DISPLACEMENT = "none"
 
-__all__ = ["ProcessOptions", "DEFAULT_DISPLACEMENT", "FRAMES_HELP", "validate", "is_usage",
+__all__ = ["ProcessOptions", "OutputOptions", "DEFAULT_DISPLACEMENT", "FRAMES_HELP", "validate",
+           "is_usage",
            "add_arguments", "from_namespace", "default_jobs"]
 
 FRAMES_HELP = ("frames to bake: A:B[:STEP] or a farm list (1001-1050, 1-100x2, 1,5,9, "
                "1-10,20); default: the stage's animated range ('all')")
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """What the outputs look like (issue 14): texture encoding, displacement, masks.
+
+    Attributes:
+        texfmt: ``core.texformat.TextureFormat`` (format, mipmaps, normal convention).
+        displacement: ``"none"`` or ``"height"`` (material displacement + bound).
+        masks: per-frame RGBA engine masks (:mod:`.masks`).
+        material: ``"preview"``, ``"materialx"`` or ``"both"`` (``usd.materialx``).
+    """
+
+    texfmt: object
+    displacement: str = DEFAULT_DISPLACEMENT
+    masks: bool = False
+    material: str = "preview"
+    #: the guide curves: ``"output"`` (in the output layer), ``"layer"`` (a layer of
+    #: their own that the output sublayers) or ``"none"`` (omitted)
+    guides: str = "output"
 
 
 def default_jobs() -> int:
@@ -395,7 +416,6 @@ class ProcessOptions:
         """The :class:`.outputs.OutputOptions` of these options (one line on a bad
         combination)."""
         from usdskin_wrinkles.core.texformat import TextureFormat
-        from usdskin_wrinkles.pipeline.outputs import OutputOptions
 
         try:
             tf = TextureFormat(kind=str(self.fmt), mipmap=bool(self.mipmap),

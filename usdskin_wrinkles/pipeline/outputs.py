@@ -1,8 +1,5 @@
-"""The processor's output options and the outputs beyond the frame textures (issue 14).
+"""The processor's outputs beyond the frame textures (issue 14).
 
-- :class:`OutputOptions`: texture encoding (``core.texformat``), ``--displacement``,
-  ``--material``, ``--masks`` (made and checked by
-  :meth:`.options.ProcessOptions.output_options`);
 - :func:`activations_step`: per-curve activations (``pipeline.masks``), authored as
   time samples and stored in the plans for the mask textures;
 - :func:`mask_entries`: what ``--json`` tells an engine about the mask textures;
@@ -15,41 +12,12 @@ here: process imports this module).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from usdskin_wrinkles.pipeline.options import DEFAULT_DISPLACEMENT
+__all__ = ["activations_step", "mask_entries", "views_step"]
 
-__all__ = ["DEFAULT_DISPLACEMENT", "OutputOptions", "activations_step", "mask_entries",
-           "views_step"]
-
-
-
-@dataclass(frozen=True)
-class OutputOptions:
-    """What the outputs look like (issue 14): texture encoding, displacement, masks.
-
-    Attributes:
-        texfmt: ``core.texformat.TextureFormat`` (format, mipmaps, normal convention).
-        displacement: ``"none"`` or ``"height"`` (material displacement + bound).
-        masks: per-frame RGBA engine masks (:mod:`.masks`).
-        material: ``"preview"``, ``"materialx"`` or ``"both"`` (``usd.materialx``).
-    """
-
-    texfmt: object
-    displacement: str = DEFAULT_DISPLACEMENT
-    masks: bool = False
-    material: str = "preview"
-    # -- issue 23 (hostsout): the guide curves' place --------------------------------
-    #: ``"output"`` (in the output layer), ``"layer"`` (a layer of their own that the
-    #: output sublayers) or ``"none"`` (omitted)
-    guides: str = "output"
-
-
-#: issue 23: ``--guides`` values (``OutputOptions.guides``)
-GUIDES = ("output", "layer", "none")
 
 
 def activations_step(meshes: list, heights, kept, layer, times: list, static: bool,

@@ -61,9 +61,13 @@ from usdskin_wrinkles.pipeline.frames import (
     pass1_times,
     texture_name,
 )
-from usdskin_wrinkles.pipeline.options import DEFAULT_DISPLACEMENT, ProcessOptions, validate
-from usdskin_wrinkles.pipeline.outputs import (
+from usdskin_wrinkles.pipeline.options import (
+    DEFAULT_DISPLACEMENT,
     OutputOptions,
+    ProcessOptions,
+    validate,
+)
+from usdskin_wrinkles.pipeline.outputs import (
     activations_step,
     mask_entries,
     views_step,
