@@ -424,7 +424,8 @@ def test_output_prims_are_the_prims_the_output_layer_defines(tmp_path, bound, sh
 
     src, stage, prim = _bound_stage(tmp_path, bound)
     out = OutputLayer(src, tmp_path / "out.usda", stage)
-    # a material shared with another processed mesh is copied for this one
+    # a bound material gets a derived one for this mesh, beside it, whether or not
+    # another processed mesh shares it (the input's material is never modified)
     out.setup_material(prim, "st", "exr", {"/World/Looks/Mat"} if shared else set())
     out.define_guides(prim, ["a"], [2])
     defined = set()
@@ -435,7 +436,8 @@ def test_output_prims_are_the_prims_the_output_layer_defines(tmp_path, bound, sh
     expected = set(output_prims(prim))
     assert typed and typed <= expected, typed - expected
     assert ("/World/Skin_skinWrinkleGuides", "BasisCurves") in typed
-    assert any(p.startswith("/World/Looks/Mat_Skin_skinWrinkles") for p, _ in typed) == shared
+    assert any(p.startswith("/World/Looks/Mat_Skin_skinWrinkles") for p, _ in typed) == bound
+    assert not any(p.startswith("/World/Looks/Mat/") for p, _ in typed)
     assert any(p.startswith("/World/SkinWrinklesMaterials") for p, _ in typed) == (not bound)
 
 

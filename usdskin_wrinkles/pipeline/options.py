@@ -460,8 +460,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         if md.get("flag") is None:
             continue
         kw = {"dest": f.name, "help": md["help"]}
-        if md.get("choices"):
-            kw["choices"] = md["choices"]
+        if md.get("choices"):  # checked by validate(): one line, not argparse's usage block
+            kw["metavar"] = "{" + ",".join(md["choices"]) + "}"
         kw.update(md.get("arg", {}))
         action = kw.get("action")
         if "default" not in kw and action not in ("store_true", "store_false"):
