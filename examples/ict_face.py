@@ -72,13 +72,19 @@ def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
 
 def build(out_dir: Path, ict: Path | None = None, group: str | None = "M_Face",
           targets: tuple[str, ...] = TARGETS, meters_per_unit: float = 0.01,
-          scale: float = 1.0) -> Path:
+          scale: float = 1.0, others: tuple[str, ...] = (),
+          material: bool = False) -> Path:
     """Write ``out_dir/face.usda``: the ICT face as a UsdSkel mesh with ``targets`` as
     blend shapes animated together (weights 0, 0.5, 1 at frames 0, 1, 2). ``scale``
     multiplies the centimetre coordinates (with ``meters_per_unit`` to author the same
     face in m or mm). SkinWrinklesAPI is applied with nothing authored. ``group=None``
     keeps the whole head (eyes, teeth...) as one mesh with one face GeomSubset per OBJ
-    material (``Face``, ``EyeOcclusion``...), whose UVs overlap in tile 1001."""
+    material (``Face``, ``EyeOcclusion``...), whose UVs overlap in tile 1001.
+
+    ``others``: more OBJ groups (``M_ScleraLeft``...), each its own static Mesh
+    ``/Head/<group without M_>`` beside the face, without SkinWrinklesAPI (not
+    processed). ``material``: bind one skin UsdPreviewSurface ``/Head/Looks/Skin`` to
+    the face and to every one of ``others`` (a material they share)."""
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
     import usdskin_wrinkles.usd  # noqa: F401
@@ -151,8 +157,48 @@ def build(out_dir: Path, ict: Path | None = None, group: str | None = "M_Face",
     binding.CreateBlendShapesAttr(list(targets))
     binding.CreateBlendShapeTargetsRel().SetTargets(shape_paths)
     SkinWrinklesAPI.Apply(mesh.GetPrim())
+    extra = [_static_mesh(stage, f"/Head/{g[2:] if g.startswith('M_') else g}",
+                          v * scale, vt, counts, fv, ft, off, np.flatnonzero(groups == g))
+             for g in others]
+    if material:
+        _bind_skin_material(stage, [mesh.GetPrim()] + extra)
     stage.GetRootLayer().Save()
     return path
+
+
+def _static_mesh(stage, path: str, v: np.ndarray, vt: np.ndarray, counts: np.ndarray,
+                 fv: np.ndarray, ft: np.ndarray, off: np.ndarray, keep: np.ndarray):
+    """A plain Mesh of the OBJ polygons ``keep`` (faceVarying ``st``); its prim."""
+    from pxr import Sdf, UsdGeom, Vt
+
+    if len(keep) == 0:
+        raise ValueError(f"no polygon in the OBJ group for {path}")
+    corner = np.concatenate([off[f] + np.arange(counts[f]) for f in keep])
+    used, local = np.unique(fv[corner], return_inverse=True)
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(v[used].astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts[keep].astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(local.astype(np.int32)))
+    mesh.CreateSubdivisionSchemeAttr("none")
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                 UsdGeom.Tokens.faceVarying)
+    st.Set(Vt.Vec2fArray.FromNumpy(vt.astype(np.float32)))
+    st.SetIndices(Vt.IntArray.FromNumpy(ft[corner].astype(np.int32)))
+    return mesh.GetPrim()
+
+
+def _bind_skin_material(stage, prims) -> None:
+    """One UsdPreviewSurface (skin albedo) at ``/Head/Looks/Skin``, bound to ``prims``."""
+    from pxr import Sdf, UsdShade
+
+    mat = UsdShade.Material.Define(stage, "/Head/Looks/Skin")
+    surf = UsdShade.Shader.Define(stage, "/Head/Looks/Skin/Surface")
+    surf.CreateIdAttr("UsdPreviewSurface")
+    surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set((0.78, 0.57, 0.47))
+    surf.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.7)
+    mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
+    for prim in prims:
+        UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
 
 
 def run(out_dir: Path, resolution: int = 512, quiet: bool = True):
