@@ -277,3 +277,106 @@ def test_render_arguments_are_checked_before_the_worker(tmp_path, capsys):
         assert expect in err[0] and "render venv" not in err[0], (expect, err[0])
         assert not (tmp_path / "out").exists()
     assert a_file.read_bytes() == b"x"
+
+
+# the compressed sheet: 8 x 4 cm, uniaxial compression across y, largest (C) on y = Y0
+SHEET_CELL, C, SIGMA = 0.1, 0.25, 0.6
+
+
+def _squeezed_y(y: np.ndarray, c: float) -> np.ndarray:
+    """In-plane field ``y' = y − c·(y − Y0)·exp(−((y − Y0)/SIGMA)²)``: the stretch across
+    y is ``1 − c`` on y = Y0 and 1 far from it; x is unchanged (uniaxial compression)."""
+    d = y - Y0
+    return y - c * d * np.exp(-((d / SIGMA) ** 2))
+
+
+def compressed_sheet(path: Path) -> Path:
+    """A flat skin patch (W x H cm, facing +Z) at rest at frame 0 and compressed across
+    y at frame 1 (drive C on y = Y0), with one expressive curve along y = Y0, x in
+    [X0, X1], and nothing else authored: band, profile, onset all default."""
+    stage = _new_stage(path)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(1)
+    nx, ny = int(round(W / SHEET_CELL)) + 1, int(round(H / SHEET_CELL)) + 1
+    xx, yy = np.meshgrid(np.linspace(0, W, nx), np.linspace(0, H, ny))
+    rest = np.stack([xx, yy, np.zeros_like(xx)], -1).reshape(-1, 3)
+    j, i = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1))
+    v0 = (i * nx + j).reshape(-1)
+    quads = np.stack([v0, v0 + 1, v0 + nx + 1, v0 + nx], 1)
+    mesh = UsdGeom.Mesh.Define(stage, "/World/Sheet")
+    pts = mesh.CreatePointsAttr()
+    squeezed = rest.copy()
+    squeezed[:, 1] = _squeezed_y(rest[:, 1], C)
+    for t, p in ((0.0, rest), (1.0, squeezed)):
+        pts.Set(Vt.Vec3fArray.FromNumpy(p.astype(np.float32)), t)
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateExtentAttr([(0, 0, 0), (W, H, 0)])
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
+        Vt.Vec2fArray.FromNumpy((rest[:, :2] / W).astype(np.float32)))
+    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
+    api.CreateResolutionAttr(512)
+    api.CreateMicroLevelsAttr(1)
+    api.CreateMicroRidgeHeightAttr(0.0)
+    c = SkinWrinkleCurveAPI.Apply(mesh.GetPrim(), "fold")
+    c.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(
+        (np.array([[X0, Y0], [(X0 + X1) / 2, Y0], [X1, Y0]]) / W).astype(np.float32)))
+    c.CreateTypeAttr("expressive")
+    _skin_material(stage, mesh)
+    stage.GetRootLayer().Save()
+    return path
+
+
+@pytest.mark.render
+def test_baked_expressive_crease_valley_is_the_darkest_and_no_skin_is_black(storm, tmp_path):
+    """An expressive curve across a uniaxially compressed sheet, defaults only: at the
+    compressed frame, under the default light and framing, across the crease the
+    darkest shading lies in its valley (where the crease is below the surface,
+    ``|v| < 1/√7`` of the default band λ/2 in rest coordinates, docs/look.md), darker
+    than the shoulders beside it and than the flat skin; at most 1 % of the skin's
+    pixels are near-black; the rest frame shows no line."""
+    from usdskin_wrinkles.core.mechanics.buckling import half_wavelength
+
+    folder = tmp_path / "sheet"
+    folder.mkdir()
+    summary = process_stage(compressed_sheet(folder / "sheet.usda"), folder / "out.usda")
+    assert summary.validation_errors == []
+    heights = summary.curve_heights[("/World/Sheet", "fold")]
+    assert heights[0].max() == 0.0 and heights[1].max() > 0.0
+    band = float(half_wavelength(0.05, 10.0))           # cm: λ/2 of the default layer
+    out = folder / "out.usda"
+    (peak, rest) = storm(out, tmp_path / "img", times=[1.0, 0.0], width=320, height=240,
+                         frame="wrinkles")
+    img = load_image(peak)
+    skin = coverage(img, 0.99)
+    lum = luminance(img)
+    assert skin.mean() > 0.5
+    assert float((lum[skin] < NEAR_BLACK).mean()) <= 0.01
+    # the rest frame: the sheet is flat and clean, no row stands out
+    rest_lum = luminance(load_image(rest))
+    xm = np.linspace(X0 + (X1 - X0) / 3, X1 - (X1 - X0) / 3, 5)
+    cols = np.floor(project(np.stack([xm, np.full(5, Y0), np.zeros(5)], 1), peak)[:, 0])
+    cols = np.arange(int(cols.min()), int(cols.max()) + 1)
+    profile = lum[:, cols].mean(axis=1)
+    rest_profile = rest_lum[:, cols].mean(axis=1)
+    # rows → deformed world y (through the camera) → rest y (the field is monotone)
+    ys_rest = np.linspace(Y0 - 6 * band, Y0 + 6 * band, 600)
+    ys_def = _squeezed_y(ys_rest, C)
+    rows_of = project(np.stack([np.full(600, (X0 + X1) / 2), ys_def, np.zeros(600)], 1),
+                      peak)[:, 1]
+    rows = np.arange(len(profile)) + 0.5
+    inside = (rows > rows_of.min()) & (rows < rows_of.max())
+    y_rest = np.interp(rows[inside], rows_of[::-1], ys_rest[::-1])
+    prof, rest_prof = profile[inside], rest_profile[inside]
+    v = np.abs(y_rest - Y0) / band
+    px = band / abs(np.interp(Y0 + band, ys_rest, rows_of) - np.interp(Y0, ys_rest, rows_of))
+    darkest = int(np.argmin(prof))
+    assert v[darkest] <= 1 / math.sqrt(7) + px, f"darkest at v = {v[darkest]:.2f}"
+    shoulders = (v > 1 / math.sqrt(7) + 2 * px) & (v < 1.0)
+    flat = v > 3.0
+    assert prof[darkest] < prof[shoulders].min() - 2 / 255   # beyond 8-bit steps
+    assert prof[darkest] < np.median(prof[flat]) - 0.05
+    assert prof[darkest] > NEAR_BLACK, "the valley is dark, not crushed to black"
+    assert np.ptp(rest_prof) < 0.02, "the rest frame shows a line"
