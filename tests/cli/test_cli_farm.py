@@ -216,7 +216,7 @@ def test_verbose_after_the_subcommand_turns_on_debug(tmp_path, capsys):
 
 
 def test_jobs_defaults_to_the_usable_cores():
-    from usdskin_wrinkles.cli.process_cmd import default_jobs
+    from usdskin_wrinkles.pipeline.options import default_jobs
 
     assert default_jobs() == len(os.sched_getaffinity(0))
 

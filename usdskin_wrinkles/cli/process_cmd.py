@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import logging
 
-from usdskin_wrinkles.pipeline.options import FRAMES_HELP, add_arguments, default_jobs
+from usdskin_wrinkles.pipeline.options import add_arguments
 
 log = logging.getLogger("usdskin_wrinkles.cli.process")
 
-__all__ = ["register", "run", "FRAMES_HELP", "default_jobs"]
+__all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:

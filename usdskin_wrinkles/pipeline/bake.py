@@ -22,13 +22,12 @@ from usdskin_wrinkles.pipeline.compose import (
     MeshPlan,
     compose_dynamic,
     compose_height,
-    compose_tile,
     mask_kind,
     window_normals,
 )
 from usdskin_wrinkles.pipeline.masks import tile_masks
 
-__all__ = ["compose_height", "compose_tile", "bake_frame", "write_texture"]
+__all__ = ["bake_frame", "write_texture"]
 
 
 def write_texture(path: Path, img: np.ndarray, kind: str, fmt, png_range: float) -> None:

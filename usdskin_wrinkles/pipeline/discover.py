@@ -119,7 +119,7 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
     """
     from usdskin_wrinkles.core.discovery import discover
     from usdskin_wrinkles.pipeline import preflight as pre
-    from usdskin_wrinkles.usd.authoring import new_sublayer, open_stage, write_layer_atomic
+    from usdskin_wrinkles.usd.authoring import new_sublayer, write_layer_atomic
     from usdskin_wrinkles.usd.deform import Deformer
     from usdskin_wrinkles.usd.discovered import (
         author_lines,
@@ -130,6 +130,7 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
     from usdskin_wrinkles.usd.layer_stack import refuse_input_overlap
     from usdskin_wrinkles.usd.mesh_data import read_mesh
     from usdskin_wrinkles.usd.params import onset_strain, skin_layer, stage_meters_per_unit
+    from usdskin_wrinkles.usd.stages import open_stage
 
     in_path = os.fspath(pre.check_input_path(input_path))
     out_path = os.fspath(pre.check_output_path(output))

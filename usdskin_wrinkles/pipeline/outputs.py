@@ -22,8 +22,7 @@ import numpy as np
 
 from usdskin_wrinkles.pipeline.options import DEFAULT_DISPLACEMENT
 
-__all__ = ["DEFAULT_DISPLACEMENT", "OutputOptions", "activations_step", "mask_entries",
-           "views_step"]
+__all__ = ["OutputOptions", "activations_step", "mask_entries", "views_step"]
 
 
 

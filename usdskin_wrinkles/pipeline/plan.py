@@ -31,8 +31,7 @@ from usdskin_wrinkles.usd.params import MeshParams, MicroSchemaParams
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.plan")
 
-__all__ = ["TilePlan", "MeshPlan", "MeshSurface", "mesh_surface", "build_plan",
-           "padding_source", "finish_plan"]
+__all__ = ["MeshSurface", "mesh_surface", "build_plan"]
 
 
 @dataclass

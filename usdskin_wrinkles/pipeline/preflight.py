@@ -28,10 +28,9 @@ import numpy as np
 from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.pipeline.frames import MAX_FRAMES
 
-__all__ = ["check_input_path", "check_output_path", "check_stage",
-           "check_meshes", "check_frame_labels", "check_resources",
-           "check_existing_outputs", "check_path_limits", "OUR_COMMENT", "MAX_FRAMES",
-           "COORD_MAX", "EXTENT_MIN"]
+__all__ = ["check_input_path", "check_output_path", "check_stage", "check_meshes",
+           "check_frame_labels", "check_resources", "check_existing_outputs",
+           "check_path_limits", "OUR_COMMENT", "COORD_MAX", "EXTENT_MIN"]
 
 #: the root layer comment of every layer this tool writes starts with this
 OUR_COMMENT = "Written by usdskin-wrinkles"

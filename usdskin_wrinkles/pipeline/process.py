@@ -57,11 +57,9 @@ from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.pipeline.frames import (
     frame_label,
     frame_times,
-    parse_frames,
     pass1_times,
-    texture_name,
 )
-from usdskin_wrinkles.pipeline.options import DEFAULT_DISPLACEMENT, ProcessOptions, validate
+from usdskin_wrinkles.pipeline.options import ProcessOptions, validate
 from usdskin_wrinkles.pipeline.outputs import (
     OutputOptions,
     activations_step,
@@ -69,7 +67,7 @@ from usdskin_wrinkles.pipeline.outputs import (
     views_step,
 )
 from usdskin_wrinkles.pipeline.progress import Progress as _Progress
-from usdskin_wrinkles.pipeline.run_guard import SLOT_SUFFIX, RunGuard, both_slots
+from usdskin_wrinkles.pipeline.run_guard import RunGuard, both_slots
 
 if TYPE_CHECKING:
     from usdskin_wrinkles.core.mesh import MeshData
@@ -81,8 +79,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.process")
 
-__all__ = ["process_stage", "ProcessSummary", "ProcessOptions", "MeshJob", "parse_frames",
-           "texture_name", "DEFAULT_DISPLACEMENT", "SLOT_SUFFIX"]
+__all__ = ["process_stage", "ProcessSummary", "MeshJob"]
 
 
 @dataclass
@@ -545,7 +542,7 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
     :class:`.backends.Backend`): the paper's steps inside the run's
     :class:`.run_guard.RunGuard`."""
     from usdskin_wrinkles.pipeline.strain_pass import UVStrains
-    from usdskin_wrinkles.usd.authoring import open_stage
+    from usdskin_wrinkles.usd.stages import open_stage
 
     out_opts = opts.output_options()
     stage = open_stage(str(paths.input))  # one-line WrinkleError on a bad file

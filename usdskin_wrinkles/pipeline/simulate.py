@@ -141,7 +141,7 @@ def simulate_stage(input_path: str | os.PathLike, output_path: str | os.PathLike
             is missing or not writable (checked before the solve), no muscle-driven
             mesh, bad muscle/attachment data, a solve that does not converge.
     """
-    from usdskin_wrinkles.usd.authoring import open_stage
+    from usdskin_wrinkles.usd.stages import open_stage
 
     t0 = _time.perf_counter()
     from usdskin_wrinkles.pipeline.lock import OutputLock

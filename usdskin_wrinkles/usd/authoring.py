@@ -70,8 +70,6 @@ __all__ = [
     "resolve_property",
     "new_sublayer",
     "write_layer_atomic",
-    "open_stage",
-    "usd_error_text",
 ]
 
 log = logging.getLogger("usdskin_wrinkles.usd.authoring")

@@ -62,7 +62,7 @@ def local_input(identifier: str | os.PathLike) -> str:
 
 def open_input(identifier: str | os.PathLike):
     """Open the stage ``identifier`` names (any resolvable identifier)."""
-    from usdskin_wrinkles.usd.authoring import open_stage
+    from usdskin_wrinkles.usd.stages import open_stage
 
     text = os.fspath(identifier)
     resolve_input(text)

@@ -72,7 +72,7 @@ def _export_to(layer, tmp: str, dest: Path) -> None:
     try:
         ok = layer.Export(tmp)
     except Tf.ErrorException as exc:
-        from usdskin_wrinkles.usd.authoring import usd_error_text
+        from usdskin_wrinkles.usd.stages import usd_error_text
 
         raise WrinkleError(f"USD could not write the layer: {usd_error_text(exc)}",
                            attr=str(dest)) from None
