@@ -451,7 +451,7 @@ assert np.allclose(st, uv[:4])
 assert macro.planar_projection(pts).shape == (len(pts), 2)
 
 params = micro.MicroParams(levels=2, cell_size=8.0, seed=1)
-micro.check_micro_params(params, 32)
+micro.params.check_micro_params(params, 32)
 hm = micro.micro_height(32, params)
 assert hm.shape == (32, 32) and hm.max() > 0
 
@@ -499,11 +499,20 @@ def test_the_pxr_blocker_blocks():
     assert proc.returncode != 0 and "pxr is blocked" in proc.stderr
 
 
+#: The core subpackages whose face is curated (a few names, the paper's API), not the
+#: union of their submodules' ``__all__``.
+CURATED_FACES = {
+    f"{ROOT}.core.micro": {"MicroParams", "furrow_triangulations", "shape_function",
+                           "micro_height", "write_micro_texture"},
+}
+
+
 @pytest.mark.parametrize("name", sorted(m for m in package_modules()
                                         if layer(m) == "core" and m.count(".") == 2
                                         and (PKG_DIR / "core" / m.split(".")[2]).is_dir()))
 def test_core_subpackages_declare_and_re_export_their_names(name):
-    """Every core subpackage's __init__ has an explicit __all__ whose names it holds."""
+    """Every core subpackage's __init__ has an explicit __all__ whose names it holds,
+    each one defined in (and exported by) one of its own submodules."""
     mod = __import__(name, fromlist=["__all__"])
     assert hasattr(mod, "__all__") and mod.__all__, name
     missing = [n for n in mod.__all__ if not hasattr(mod, n)]
@@ -516,5 +525,10 @@ def test_core_subpackages_declare_and_re_export_their_names(name):
     assert imported == set(mod.__all__)
     subs = {n.module for n in tree.body if isinstance(n, ast.ImportFrom)
             and (n.module or "").startswith(name + ".")}
-    for sub in subs:
-        assert set(__import__(sub, fromlist=["__all__"]).__all__) <= set(mod.__all__), sub
+    owned = set().union(*(__import__(sub, fromlist=["__all__"]).__all__ for sub in subs))
+    assert set(mod.__all__) <= owned, "a name no submodule exports as its own"
+    if name in CURATED_FACES:
+        assert set(mod.__all__) == CURATED_FACES[name]
+    else:  # the whole face: every submodule's names
+        for sub in subs:
+            assert set(__import__(sub, fromlist=["__all__"]).__all__) <= set(mod.__all__), sub

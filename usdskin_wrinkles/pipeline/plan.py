@@ -118,6 +118,7 @@ def _static_base(micro_p: MicroSchemaParams, md, res: int, tile: int,
     finer than 2 texels are dropped with one warning per mesh (not an error).
     """
     from usdskin_wrinkles.core import micro
+    from usdskin_wrinkles.core.micro.params import check_micro_params
 
     cell_scene = float(micro_p.cell_size)
     levels = int(micro_p.levels)
@@ -143,7 +144,7 @@ def _static_base(micro_p: MicroSchemaParams, md, res: int, tile: int,
         from usdskin_wrinkles.core.macro.curves import constraint_polyline
 
         params = micro_p.core_params(cell_tx, usable, tile - 1001)
-        micro.check_micro_params(params, res)
+        check_micro_params(params, res)
         # the band polylines have one vertex per texel; every constraint vertex is a
         # triangulation vertex, so resample them at half a level-1 cell (vertices stay
         # on the polyline: the macro lines are still micro furrows, Fig. 7)
