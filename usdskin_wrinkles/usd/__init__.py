@@ -17,10 +17,29 @@ what is missing. Then it registers our plugins with USD's plugin registry:
 
 Registration only: querying the schema registry here would lock it before other
 plugins are registered.
+
+Public API (what a user or TD calls; the adapters behind it are imported from their
+modules):
+
+- the schemas: :class:`SkinWrinklesAPI`, :class:`SkinWrinkleCurveAPI`,
+  :class:`SkinMuscleAPI`;
+- authoring (``usdskin-wrinkles apply``): :func:`apply`, :class:`CurveSpec`,
+  :class:`ApplyResult`;
+- checking (``validate``): :func:`validate_stage`, :func:`validate_file`, and of a
+  written output :func:`validate_output`;
+- reporting (``inspect``): :func:`inspect_stage`, :func:`inspect_file`,
+  :func:`format_reports`;
+- reading: :func:`open_stage` (one-line errors), :func:`read_mesh_params` and its
+  frozen :class:`MeshParams`, :class:`CurveParams`, :class:`MuscleParams`;
+  :func:`read_mesh` (a ``UsdGeom.Mesh`` as :class:`usdskin_wrinkles.core.MeshData`).
+
+The names are imported lazily (on first use): ``inspect``, ``validate`` and ``apply``
+import this package without loading numpy.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 
 from usdskin_wrinkles import MIN_USD_VERSION, PxrUnavailable
@@ -63,3 +82,39 @@ def _register_plugins() -> None:
 
 _check_pxr()
 _register_plugins()
+
+
+#: public name -> the module that defines it
+_EXPORTS = {
+    "SkinWrinklesAPI": "schema",
+    "SkinWrinkleCurveAPI": "schema",
+    "SkinMuscleAPI": "schema",
+    "apply": "authoring",
+    "CurveSpec": "authoring",
+    "ApplyResult": "authoring",
+    "validate_stage": "validation",
+    "validate_file": "validation",
+    "validate_output": "output_validation",
+    "inspect_stage": "report",
+    "inspect_file": "report",
+    "format_reports": "report",
+    "open_stage": "stages",
+    "read_mesh_params": "params",
+    "MeshParams": "params",
+    "CurveParams": "params",
+    "MuscleParams": "params",
+    "read_mesh": "mesh_data",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    """Import a public name's module on first use (PEP 562)."""
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
