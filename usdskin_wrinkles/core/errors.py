@@ -6,6 +6,8 @@ attribute (or file) and what is wrong; the CLI prints it and exits non-zero.
 
 from __future__ import annotations
 
+__all__ = ["WrinkleError", "UsageError", "Interrupted"]
+
 
 class WrinkleError(Exception):
     """A user-facing problem: bad input, unwritable output, invalid schema values."""
