@@ -52,7 +52,21 @@ def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def twice_areas(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Doubled areas ``(...)`` of triangles with corners ``(..., D)``, ``D`` 2 or 3
-    (signed in 2D: positive counter-clockwise in a y-up frame)."""
+    (signed in 2D: positive counter-clockwise in a y-up frame).
+
+    Example (the unit right triangle both ways round, then a 2 × 3 right triangle in
+    3D: twice its area is the product of its legs)::
+
+        >>> import numpy as np
+        >>> from usdskin_wrinkles.core.geometry import twice_areas
+        >>> a = np.zeros((2, 2))
+        >>> b = np.array([[1.0, 0.0], [0.0, 1.0]])
+        >>> c = np.array([[0.0, 1.0], [1.0, 0.0]])
+        >>> twice_areas(a, b, c).tolist()
+        [1.0, -1.0]
+        >>> float(twice_areas(np.zeros(3), np.array([2.0, 0, 0]), np.array([0, 0, 3.0])))
+        6.0
+    """
     e1, e2 = b - a, c - a
     if np.shape(e1)[-1] == 2:
         return e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]

@@ -125,6 +125,15 @@ def triangulate(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np
     Returns:
         ``tris (F,3)`` vertex indices, ``tri_face (F,)`` polygon index,
         ``tri_corner (F,3)`` face-vertex (corner) indices.
+
+    Example (a quad fans into two triangles from its first corner, a triangle stays)::
+
+        >>> from usdskin_wrinkles.core.mesh import triangulate
+        >>> tris, tri_face, tri_corner = triangulate([4, 3], [5, 6, 7, 8, 0, 1, 2])
+        >>> tris.tolist(), tri_face.tolist()
+        ([[5, 6, 7], [5, 7, 8], [0, 1, 2]], [0, 0, 1])
+        >>> tri_corner.tolist()
+        [[0, 1, 2], [0, 2, 3], [4, 5, 6]]
     """
     counts = np.asarray(counts, dtype=np.int64)
     indices = np.asarray(indices, dtype=np.int64)

@@ -56,6 +56,15 @@ def wavelength(thickness: float | np.ndarray, stiffness_ratio: float | np.ndarra
     Args:
         thickness: ``t`` of the stiff skin layer (> 0), any shape.
         stiffness_ratio: ``r = Ē_f/Ē_s`` (> 0), broadcast with ``thickness``.
+
+    Example (``r = 24``: ``(r/3)^⅓ = 2``, so ``λ = 4π·t``)::
+
+        >>> import math
+        >>> from usdskin_wrinkles.core.mechanics.buckling import wavelength
+        >>> float(wavelength(1.0, 24.0)) == 4 * math.pi
+        True
+        >>> wavelength([0.5, 1.0], 24.0).tolist() == [2 * math.pi, 4 * math.pi]
+        True
     """
     t = _positive("thickness", thickness)
     r = _positive("stiffness ratio", stiffness_ratio)
@@ -69,7 +78,14 @@ def half_wavelength(thickness: float | np.ndarray, stiffness_ratio: float | np.n
 
 
 def onset_strain(stiffness_ratio: float | np.ndarray) -> np.ndarray:
-    """Critical compressive strain ``ε_c = ¼·(3/r)^⅔`` of the layer (unitless)."""
+    """Critical compressive strain ``ε_c = ¼·(3/r)^⅔`` of the layer (unitless).
+
+    Example (``r = 24``: ``ε_c = ¼·(1/8)^⅔ = ¼·¼``)::
+
+        >>> from usdskin_wrinkles.core.mechanics.buckling import onset_strain
+        >>> round(float(onset_strain(24.0)), 12)
+        0.0625
+    """
     r = _positive("stiffness ratio", stiffness_ratio)
     return 0.25 * np.cbrt(3.0 / r) ** 2
 
@@ -96,6 +112,15 @@ def fold_rise(wavelength_: float | np.ndarray, compression: np.ndarray) -> np.nd
 
     ``l0 = λ/2``, ``l = (1 − Δ)·l0``; ``Δ`` clipped to [0, 1]. Valley-to-crest rise,
     unit of ``λ``: ``≈ (λ/√2)·√Δ`` for small ``Δ``, ``l0`` at ``Δ = 1``.
+
+    Example (``λ = 2``, so ``l0 = 1``: no rise uncompressed, ``l0`` fully compressed,
+    ``sqrt(0.75)`` at ``Δ = ½``)::
+
+        >>> from usdskin_wrinkles.core.mechanics.buckling import fold_rise
+        >>> fold_rise(2.0, [0.0, 1.0]).tolist()
+        [0.0, 1.0]
+        >>> bool(fold_rise(2.0, 0.5) == 0.75 ** 0.5)
+        True
     """
     l0 = 0.5 * _positive("wavelength", wavelength_)
     d = np.clip(np.asarray(compression, np.float64), 0.0, 1.0)

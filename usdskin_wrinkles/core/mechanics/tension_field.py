@@ -62,6 +62,16 @@ def wrinkle_drive(eps1: np.ndarray, eps2: np.ndarray, poisson: float) -> np.ndar
 
     Returns:
         ``drive`` (float64, the broadcast shape), ≥ 0, exactly 0 on taut skin.
+
+    Example (``ν = 0.25``: uniaxial compression ``c = 0.5`` gives ``c``, equal biaxial
+    compression gives ``c·(1 + ν)``, a stretch with its free Poisson contraction
+    ``ε2 = −ν·ε1`` gives 0)::
+
+        >>> from usdskin_wrinkles.core.mechanics.tension_field import wrinkle_drive
+        >>> wrinkle_drive([0.0, -0.5], [-0.5, -0.5], 0.25).tolist()
+        [0.5, 0.625]
+        >>> bool(wrinkle_drive(0.5, -0.125, 0.25) == 0)
+        True
     """
     e1 = np.asarray(eps1, dtype=np.float64)
     e2 = np.asarray(eps2, dtype=np.float64)
