@@ -20,7 +20,7 @@ and ``apply`` start without the numeric stack.
 
 from __future__ import annotations
 
-import importlib
+from usdskin_wrinkles.core.lazy import lazy_exports
 
 #: public name -> the module that defines it (a subpackage maps to itself)
 _EXPORTS = {
@@ -48,14 +48,4 @@ _EXPORTS = {
 
 __all__ = list(_EXPORTS)
 
-
-def __getattr__(name: str):
-    """Import a public name's module on first use (PEP 562)."""
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    module = importlib.import_module(f"{__name__}.{_EXPORTS[name]}")
-    return module if _EXPORTS[name] == name else getattr(module, name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -39,10 +39,10 @@ import this package without loading numpy.
 
 from __future__ import annotations
 
-import importlib
 import os
 
 from usdskin_wrinkles import MIN_USD_VERSION, PxrUnavailable
+from usdskin_wrinkles.core.lazy import lazy_exports
 
 _INSTALL_HINT = ("pip install 'usdskin-wrinkles[usd]' (usd-core), or run it inside a host "
                  "that provides pxr (Blender, Houdini, Maya, an OpenUSD build)")
@@ -108,13 +108,4 @@ _EXPORTS = {
 
 __all__ = list(_EXPORTS)
 
-
-def __getattr__(name: str):
-    """Import a public name's module on first use (PEP 562)."""
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
