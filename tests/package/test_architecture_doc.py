@@ -145,4 +145,5 @@ def test_the_layers_declare_their_public_api(package):
         assert home == source.__name__, f"{name} is defined in {home}"
         if obj is not source:
             assert name in source.__all__, f"{source.__name__} does not export {name}"
-    assert sorted(pkg.__all__) == sorted(n for n in dir(pkg) if n in pkg._EXPORTS)
+    assert set(pkg._EXPORTS) == set(pkg.__all__)  # the table and __all__ agree
+    assert set(pkg.__all__) <= set(dir(pkg))

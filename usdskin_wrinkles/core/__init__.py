@@ -20,32 +20,30 @@ and ``apply`` start without the numeric stack.
 
 from __future__ import annotations
 
-from usdskin_wrinkles.core.lazy import lazy_exports
+from usdskin_wrinkles.core.lazy import exports_table, lazy_exports
 
-#: public name -> the module that defines it (a subpackage maps to itself)
-_EXPORTS = {
-    "WrinkleError": "errors",
-    "UsageError": "errors",
-    "MeshData": "mesh",
-    "micro": "micro",
-    "MicroParams": "micro.params",
-    "micro_height": "micro.height",
-    "write_micro_texture": "micro.height",
-    "macro": "macro",
-    "fit_curve": "macro.curves",
-    "macro_height": "macro.bands",
-    "MacroBands": "macro.bands",
-    "mechanics": "mechanics",
-    "StrainAnalyzer": "mechanics.strain",
-    "bulge_height": "mechanics.bulge",
-    "SkinSimulator": "mechanics.biomech",
-    "height_to_normal": "shading",
-    "shade_preview": "shading",
-    "write_height": "imagefiles",
-    "write_normal": "imagefiles",
-    "read_image": "imagefiles",
-}
+#: where each public name is defined: ``submodule: Name Name ...``
+_EXPORTS = exports_table("""
+    errors: WrinkleError UsageError
+    mesh: MeshData
+    micro: micro
+    micro.params: MicroParams
+    micro.height: micro_height write_micro_texture
+    macro: macro
+    macro.curves: fit_curve
+    macro.bands: macro_height MacroBands
+    mechanics: mechanics
+    mechanics.strain: StrainAnalyzer
+    mechanics.bulge: bulge_height
+    mechanics.biomech: SkinSimulator
+    shading: height_to_normal shade_preview
+    imagefiles: write_height write_normal read_image
+""")
 
-__all__ = list(_EXPORTS)
+__all__ = ["WrinkleError", "UsageError", "MeshData", "micro", "MicroParams",
+           "micro_height", "write_micro_texture", "macro", "fit_curve", "macro_height",
+           "MacroBands", "mechanics", "StrainAnalyzer", "bulge_height", "SkinSimulator",
+           "height_to_normal", "shade_preview", "write_height", "write_normal",
+           "read_image"]
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -2,11 +2,16 @@
 loads nothing heavy: ``import usdskin_wrinkles`` imports ``core``, and ``inspect``,
 ``validate`` and ``apply`` import ``usd``, without numpy.
 
-A package lists ``{public name: the submodule that defines it}`` and sets::
+A package lists its public names in a literal ``__all__`` and where each is defined in
+a table, one line a submodule (``submodule: Name Name ...``), then sets::
 
+    _EXPORTS = exports_table('''
+        errors: WrinkleError UsageError
+        micro: micro
+    ''')
     __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
-A name that maps to itself is a subpackage (``"micro": "micro"``).
+A name equal to its submodule's is the submodule itself (``micro: micro``).
 """
 
 from __future__ import annotations
@@ -15,7 +20,16 @@ import importlib
 import sys
 from collections.abc import Callable, Mapping
 
-__all__ = ["lazy_exports"]
+__all__ = ["exports_table", "lazy_exports"]
+
+
+def exports_table(table: str) -> dict[str, str]:
+    """``{public name: submodule}`` from lines ``submodule: Name Name ...``."""
+    out: dict[str, str] = {}
+    for line in table.strip().splitlines():
+        module, _, names = line.partition(":")
+        out.update(dict.fromkeys(names.split(), module.strip()))
+    return out
 
 
 def lazy_exports(package: str, exports: Mapping[str, str]

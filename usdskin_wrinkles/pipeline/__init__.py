@@ -17,20 +17,18 @@ The names are imported lazily, so importing this package loads neither pxr nor n
 
 from __future__ import annotations
 
-from usdskin_wrinkles.core.lazy import lazy_exports
+from usdskin_wrinkles.core.lazy import exports_table, lazy_exports
 
-#: public name -> the module that defines it
-_EXPORTS = {
-    "process_stage": "process",
-    "ProcessOptions": "options",
-    "ProcessSummary": "process",
-    "simulate_stage": "simulate",
-    "SimulationSummary": "simulate",
-    "discover_stage": "discover",
-    "DiscoverSummary": "discover",
-    "parse_frame_list": "frames",
-}
+#: where each public name is defined: ``submodule: Name Name ...``
+_EXPORTS = exports_table("""
+    process: process_stage ProcessSummary
+    options: ProcessOptions
+    simulate: simulate_stage SimulationSummary
+    discover: discover_stage DiscoverSummary
+    frames: parse_frame_list
+""")
 
-__all__ = list(_EXPORTS)
+__all__ = ["process_stage", "ProcessOptions", "ProcessSummary", "simulate_stage",
+           "SimulationSummary", "discover_stage", "DiscoverSummary", "parse_frame_list"]
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -42,7 +42,7 @@ from __future__ import annotations
 import os
 
 from usdskin_wrinkles import MIN_USD_VERSION, PxrUnavailable
-from usdskin_wrinkles.core.lazy import lazy_exports
+from usdskin_wrinkles.core.lazy import exports_table, lazy_exports
 
 _INSTALL_HINT = ("pip install 'usdskin-wrinkles[usd]' (usd-core), or run it inside a host "
                  "that provides pxr (Blender, Houdini, Maya, an OpenUSD build)")
@@ -84,28 +84,22 @@ _check_pxr()
 _register_plugins()
 
 
-#: public name -> the module that defines it
-_EXPORTS = {
-    "SkinWrinklesAPI": "schema",
-    "SkinWrinkleCurveAPI": "schema",
-    "SkinMuscleAPI": "schema",
-    "apply": "authoring",
-    "CurveSpec": "authoring",
-    "ApplyResult": "authoring",
-    "validate_stage": "validation",
-    "validate_file": "validation",
-    "validate_output": "output_validation",
-    "inspect_stage": "report",
-    "inspect_file": "report",
-    "format_reports": "report",
-    "open_stage": "stages",
-    "read_mesh_params": "params",
-    "MeshParams": "params",
-    "CurveParams": "params",
-    "MuscleParams": "params",
-    "read_mesh": "mesh_data",
-}
+#: where each public name is defined: ``submodule: Name Name ...``
+_EXPORTS = exports_table("""
+    schema: SkinWrinklesAPI SkinWrinkleCurveAPI SkinMuscleAPI
+    authoring: apply CurveSpec ApplyResult
+    validation: validate_stage validate_file
+    output_validation: validate_output
+    report: inspect_stage inspect_file format_reports
+    stages: open_stage
+    params: read_mesh_params MeshParams CurveParams MuscleParams
+    mesh_data: read_mesh
+""")
 
-__all__ = list(_EXPORTS)
+__all__ = ["SkinWrinklesAPI", "SkinWrinkleCurveAPI", "SkinMuscleAPI", "apply",
+           "CurveSpec", "ApplyResult", "validate_stage", "validate_file",
+           "validate_output", "inspect_stage", "inspect_file", "format_reports",
+           "open_stage", "read_mesh_params", "MeshParams", "CurveParams", "MuscleParams",
+           "read_mesh"]
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
