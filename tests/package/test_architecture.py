@@ -70,8 +70,6 @@ PXR_ALLOWED: dict[str, str | None] = {
     f"{ROOT}.render": None,  # the Storm renders (the render venv's own pxr)
     f"{ROOT}.tools": None,  # developer tools: schema generation and docs, compare_outputs
     f"{ROOT}.cli": "_heavy_imports",  # the preload, with signals deferred (issue 12)
-    # until the "discover" branch moves its pxr calls behind usd/ (drop it at merge)
-    f"{ROOT}.pipeline.discover": None,
 }
 
 #: The texture rooms: the per-frame bake and what texture workers import. They reach
