@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 
 from usdskin_wrinkles.core.mechanics import strain as S
+from usdskin_wrinkles.core.mechanics.strain import SLACK, TAUT, WRINKLED
 from usdskin_wrinkles.core.mechanics.tension_field import (
-    SLACK,
-    TAUT,
-    WRINKLED,
     across_drive,
     tension_field_class,
     wrinkle_drive,

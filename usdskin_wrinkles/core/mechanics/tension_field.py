@@ -42,12 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from usdskin_wrinkles.core.mechanics.strain import (  # noqa: F401 (states re-exported)
-    SLACK,
-    TAUT,
-    WRINKLED,
-    tension_field_state,
-)
+from usdskin_wrinkles.core.mechanics.strain import tension_field_state
 
 __all__ = ["wrinkle_drive", "tension_field_class", "across_drive"]
 
