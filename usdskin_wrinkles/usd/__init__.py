@@ -17,6 +17,24 @@ what is missing. Then it registers our plugins with USD's plugin registry:
 
 Registration only: querying the schema registry here would lock it before other
 plugins are registered.
+
+Public API (what a user or TD calls; the adapters behind it are imported from their
+modules):
+
+- the schemas: :class:`SkinWrinklesAPI`, :class:`SkinWrinkleCurveAPI`,
+  :class:`SkinMuscleAPI`;
+- authoring (``usdskin-wrinkles apply``): :func:`apply`, :class:`CurveSpec`,
+  :class:`ApplyResult`;
+- checking (``validate``): :func:`validate_stage`, :func:`validate_file`, and of a
+  written output :func:`validate_output`;
+- reporting (``inspect``): :func:`inspect_stage`, :func:`inspect_file`,
+  :func:`format_reports`;
+- reading: :func:`open_stage` (one-line errors), :func:`read_mesh_params` and its
+  frozen :class:`MeshParams`, :class:`CurveParams`, :class:`MuscleParams`;
+  :func:`read_mesh` (a ``UsdGeom.Mesh`` as :class:`usdskin_wrinkles.core.MeshData`).
+
+The names are imported lazily (on first use): ``inspect``, ``validate`` and ``apply``
+import this package without loading numpy.
 """
 
 from __future__ import annotations
@@ -24,6 +42,7 @@ from __future__ import annotations
 import os
 
 from usdskin_wrinkles import MIN_USD_VERSION, PxrUnavailable
+from usdskin_wrinkles.core.lazy import exports_table, lazy_exports
 
 _INSTALL_HINT = ("pip install 'usdskin-wrinkles[usd]' (usd-core), or run it inside a host "
                  "that provides pxr (Blender, Houdini, Maya, an OpenUSD build)")
@@ -63,3 +82,24 @@ def _register_plugins() -> None:
 
 _check_pxr()
 _register_plugins()
+
+
+#: where each public name is defined: ``submodule: Name Name ...``
+_EXPORTS = exports_table("""
+    schema: SkinWrinklesAPI SkinWrinkleCurveAPI SkinMuscleAPI
+    authoring: apply CurveSpec ApplyResult
+    validation: validate_stage validate_file
+    output_validation: validate_output
+    report: inspect_stage inspect_file format_reports
+    stages: open_stage
+    params: read_mesh_params MeshParams CurveParams MuscleParams
+    mesh_data: read_mesh
+""")
+
+__all__ = ["SkinWrinklesAPI", "SkinWrinkleCurveAPI", "SkinMuscleAPI", "apply",
+           "CurveSpec", "ApplyResult", "validate_stage", "validate_file",
+           "validate_output", "inspect_stage", "inspect_file", "format_reports",
+           "open_stage", "read_mesh_params", "MeshParams", "CurveParams", "MuscleParams",
+           "read_mesh"]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
