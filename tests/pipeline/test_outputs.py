@@ -339,8 +339,10 @@ def test_materialx_network_validates(tmp_path, mode, fmt):
     assert UsdShade.Shader(disp.GetPrim()).GetIdAttr().Get() == "ND_displacement_float"
     ids = {UsdShade.Shader(p).GetIdAttr().Get() for p in mat.GetPrim().GetChildren()
            if p.GetName().startswith("skinWrinkles_mtlx_")}
-    assert {"ND_image_vector3", "ND_image_float", "ND_normalmap_float",
+    assert {"ND_image_vector3", "ND_image_float", "ND_multiply_vector3", "ND_add_vector3",
             "ND_geompropvalue_vector2"} <= ids
+    # the surface's normal is tangent space: no normal map node in front of it
+    assert "ND_normalmap_float" not in ids
     ntex = stage.GetPrimAtPath(f"{MAT}/skinWrinkles_mtlx_normalTex").GetAttribute("inputs:file")
     assert ntex.GetColorSpace() == "raw"
     assert ntex.GetTimeSamples() == [0.0, 1.0, 2.0, 3.0, 4.0]
@@ -368,15 +370,15 @@ def test_materialx_document_rejects_a_wrong_input(tmp_path):
                   validate=False)
     stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
     from pxr import Sdf
-    UsdShade.Shader(stage.GetPrimAtPath(f"{MAT}/skinWrinkles_mtlx_normalMap")).CreateInput(
+    UsdShade.Shader(stage.GetPrimAtPath(f"{MAT}/skinWrinkles_mtlx_decodeOffset")).CreateInput(
         "bogus", Sdf.ValueTypeNames.Float).Set(1.0)
     with pytest.raises(ValueError, match="no input 'bogus'"):
         materialx_document(stage, MAT)
     # a type mismatch is caught by MaterialX's own validation
-    stage.GetPrimAtPath(f"{MAT}/skinWrinkles_mtlx_normalMap").RemoveProperty("inputs:bogus")
+    stage.GetPrimAtPath(f"{MAT}/skinWrinkles_mtlx_decodeOffset").RemoveProperty("inputs:bogus")
     assert materialx_document(stage, MAT).validate()[0]
-    UsdShade.Shader(stage.GetPrimAtPath(f"{MAT}/skinWrinkles_mtlx_normalMap")).GetInput(
-        "in").ConnectToSource(UsdShade.Shader(stage.GetPrimAtPath(
+    UsdShade.Shader(stage.GetPrimAtPath(f"{MAT}/skinWrinkles_mtlx_decodeOffset")).GetInput(
+        "in1").ConnectToSource(UsdShade.Shader(stage.GetPrimAtPath(
             f"{MAT}/skinWrinkles_mtlx_heightTex")).ConnectableAPI(), "out")
     ok, _ = materialx_document(stage, MAT).validate()
     assert not ok

@@ -8,11 +8,11 @@ hdMtlx/Storm, Karma, RenderMan and Arnold read from USD), connected to the Mater
 
     skinWrinkles_mtlx_st       ND_geompropvalue_vector2   geomprop = uvPrimvar
     skinWrinkles_mtlx_normalTex ND_image_vector3          file (time-sampled, raw)
-    skinWrinkles_mtlx_encode   ND_multiply_vector3 / ND_add_vector3FA  signed EXR
-                               [-1, 1] → [0, 1] (and DirectX green back to +Y)
-    skinWrinkles_mtlx_normalMap ND_normalmap_float        tangent-space normal
+    skinWrinkles_mtlx_decodeScale  ND_multiply_vector3  the file's encoding → the
+    skinWrinkles_mtlx_decodeOffset ND_add_vector3       tangent-space normal in [-1, 1],
+                               +Y up (unsigned n/2+1/2 → n; DirectX green back)
     skinWrinkles_mtlx_surface  ND_UsdPreviewSurface_surfaceshader  (the PreviewSurface's
-                               constant inputs copied)
+                               constant inputs copied; ``normal`` = the decoded normal)
     skinWrinkles_mtlx_heightTex ND_image_float            (displacement height only)
     skinWrinkles_mtlx_displacement ND_displacement_float
 
@@ -20,6 +20,19 @@ hdMtlx/Storm, Karma, RenderMan and Arnold read from USD), connected to the Mater
 document (a ``surfacematerial`` node and one node per shader), which
 ``document.validate()`` checks against the standard library; ``write_mtlx`` writes it
 as a ``.mtlx`` file.
+
+The surface's ``normal`` is, like UsdPreviewSurface's, a *tangent-space* normal in
+[-1, 1]: the ``ND_UsdPreviewSurface_surfaceshader`` node graph maps it to [0, 1] and
+through its own ``normalmap`` with the host's tangent frame (Storm: from the
+texture-coordinate derivatives, as for UsdPreviewSurface). No ``ND_normalmap`` goes in
+front of it: that hands a world-space normal to a tangent-space input, which tilts every
+normal of a surface not facing world +Z (issue 23: the MaterialX render darkened or
+streaked wherever the skin's tangent frame left the world axes).
+
+``--material both``: the Material's universal ``outputs:surface`` stays on the
+UsdPreviewSurface network and ``outputs:mtlx:surface`` gets this one, so a host whose
+render contexts lack ``mtlx`` resolves the UsdPreviewSurface
+(``UsdShadeMaterial.ComputeSurfaceSource()``).
 """
 
 from __future__ import annotations
@@ -112,29 +125,30 @@ def author_materialx(stage, material, preview_surface, uv_primvar: str, texfmt,
 
     ntex = image("normalTex", "ND_image_vector3", tn.Float3)
     g = texfmt.green_sign
-    # ND_normalmap_float decodes in*2-1: bring the file's values to [0, 1] with +Y up
-    if texfmt.unsigned_normals:
-        scale, offset = (1.0, g, 1.0), (0.0, 0.5 * (1 - g), 0.0)
-    else:
-        scale, offset = (0.5, 0.5 * g, 0.5), (0.5, 0.5, 0.5)
-    mul = _shader(stage, mp, "encodeScale", "ND_multiply_vector3")
+    # ND_UsdPreviewSurface_surfaceshader's ``normal`` is, like UsdPreviewSurface's, a
+    # tangent-space normal in [-1, 1] (+Y up): the nodedef itself maps it to [0, 1]
+    # and through ND_normalmap with Storm's texcoord-derived tangent frame. Decode the
+    # file to that here, and no further: a normalmap node in front of it would hand a
+    # world-space normal to a tangent-space input (normal mapping applied twice).
+    if texfmt.unsigned_normals:  # f = n/2 + 1/2 (green negated for DirectX)
+        scale, offset = (2.0, 2.0 * g, 2.0), (-1.0, -g, -1.0)
+    else:                        # f = n
+        scale, offset = (1.0, g, 1.0), (0.0, 0.0, 0.0)
+    mul = _shader(stage, mp, "decodeScale", "ND_multiply_vector3")
     mul.CreateInput("in1", tn.Float3).ConnectToSource(ntex.ConnectableAPI(), "out")
     mul.CreateInput("in2", tn.Float3).Set(Gf.Vec3f(*scale))
     mul.CreateOutput("out", tn.Float3)
-    add = _shader(stage, mp, "encodeOffset", "ND_add_vector3")
+    add = _shader(stage, mp, "decodeOffset", "ND_add_vector3")
     add.CreateInput("in1", tn.Float3).ConnectToSource(mul.ConnectableAPI(), "out")
     add.CreateInput("in2", tn.Float3).Set(Gf.Vec3f(*offset))
     add.CreateOutput("out", tn.Float3)
-    nmap = _shader(stage, mp, "normalMap", "ND_normalmap_float")
-    nmap.CreateInput("in", tn.Float3).ConnectToSource(add.ConnectableAPI(), "out")
-    nmap.CreateOutput("out", tn.Float3)
     surf = _shader(stage, mp, "surface", "ND_UsdPreviewSurface_surfaceshader")
     if preview_surface is not None:
         for name in _SURFACE_INPUTS:
             inp = preview_surface.GetInput(name)
             if inp and not inp.HasConnectedSource() and inp.Get() is not None:
                 surf.CreateInput(name, inp.GetTypeName()).Set(inp.Get())
-    surf.CreateInput("normal", tn.Float3).ConnectToSource(nmap.ConnectableAPI(), "out")
+    surf.CreateInput("normal", tn.Float3).ConnectToSource(add.ConnectableAPI(), "out")
     surf.CreateOutput("out", tn.Token)
     material.CreateSurfaceOutput("mtlx").ConnectToSource(surf.ConnectableAPI(), "out")
     htex = image("heightTex", "ND_image_float", tn.Float)
