@@ -111,7 +111,8 @@ def test_materialx_renders_like_the_preview_surface(storm, tmp_path):
 @render
 @slow
 @pytest.mark.xfail(strict=True, reason="Storm's MaterialX texture path samples the normal "
-                   "map at wrong mip levels near triangle edges (llvmpipe, USD 25.08)")
+                   "map at wrong mip levels in pixel quads that straddle a triangle edge "
+                   "(llvmpipe, USD 25.08; docs/processor.md, MaterialX)")
 def test_materialx_band_matches_the_preview_surface_pixel_for_pixel(storm, tmp_path):
     mx, pv, inner, band = _pair_images(storm, tmp_path)
     diff = np.abs(luminance(mx) - luminance(pv))
