@@ -12,10 +12,11 @@ deliverable 5), headless.
 
 Two known gaps are kept as strict xfails, so that they flag when fixed: inside the
 wrinkle band Storm's MaterialX texture path (bpy 5.0.1's USD 25.08 on llvmpipe) samples
-the normal map at wrong mip levels near triangle edges (a grid along the edges, a
-checker inside small triangles; the UsdUVTexture path of the same file, sampler and
-texture coordinates does not), and Storm with MaterialX support but without the
-standard libraries still picks ``outputs:mtlx:surface`` and renders the fallback grey.
+the normal map at wrong mip levels in the pixel quads that straddle a triangle edge (a
+grid along the edges, a checker where the triangles are a few pixels wide; the
+UsdUVTexture path of the same file, sampler and texture coordinates does not), and
+Storm with MaterialX support but without the standard libraries still picks
+``outputs:mtlx:surface`` and renders the fallback grey.
 """
 
 from __future__ import annotations
@@ -110,9 +111,10 @@ def test_materialx_renders_like_the_preview_surface(storm, tmp_path):
 
 @render
 @slow
-@pytest.mark.xfail(strict=True, reason="Storm's MaterialX texture path samples the normal "
-                   "map at wrong mip levels in pixel quads that straddle a triangle edge "
-                   "(llvmpipe, USD 25.08; docs/processor.md, MaterialX)")
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="Storm's MaterialX texture path samples the normal map at wrong "
+                   "mip levels in pixel quads that straddle a triangle edge (llvmpipe, "
+                   "USD 25.08; docs/processor.md, MaterialX)")
 def test_materialx_band_matches_the_preview_surface_pixel_for_pixel(storm, tmp_path):
     mx, pv, inner, band = _pair_images(storm, tmp_path)
     diff = np.abs(luminance(mx) - luminance(pv))
@@ -148,8 +150,9 @@ def test_both_keeps_the_preview_surface_for_hosts_without_materialx(tmp_path):
 
 @render
 @slow
-@pytest.mark.xfail(strict=True, reason="Storm built with MaterialX picks outputs:mtlx:surface "
-                   "even when it cannot find the standard libraries, and renders grey")
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="Storm built with MaterialX picks outputs:mtlx:surface even when "
+                   "it cannot find the standard libraries, and renders grey")
 def test_both_renders_the_preview_surface_in_storm_without_materialx_libraries(
         storm, tmp_path, monkeypatch):
     src = patch(tmp_path / "in.usda", True, None, "static")
