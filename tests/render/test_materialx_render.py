@@ -10,13 +10,14 @@ deliverable 5), headless.
   UsdPreviewSurface network through the universal ``outputs:surface`` (USD's
   render-context resolution).
 
-Two known gaps are kept as strict xfails, so that they flag when fixed: inside the
+One known gap is kept as a strict xfail, so that it flags when fixed: inside the
 wrinkle band Storm's MaterialX texture path (bpy 5.0.1's USD 25.08 on llvmpipe) samples
 the normal map at wrong mip levels in the pixel quads that straddle a triangle edge (a
 grid along the edges, a checker where the triangles are a few pixels wide; the
-UsdUVTexture path of the same file, sampler and texture coordinates does not), and
-Storm with MaterialX support but without the standard libraries still picks
-``outputs:mtlx:surface`` and renders the fallback grey.
+UsdUVTexture path of the same file, sampler and texture coordinates does not). Storm
+with MaterialX support but without the standard libraries would pick
+``outputs:mtlx:surface`` and render grey: ``render`` then blocks that output in its
+session layer where the material also has a universal ``outputs:surface``.
 """
 
 from __future__ import annotations
@@ -150,9 +151,6 @@ def test_both_keeps_the_preview_surface_for_hosts_without_materialx(tmp_path):
 
 @render
 @slow
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="Storm built with MaterialX picks outputs:mtlx:surface even when "
-                   "it cannot find the standard libraries, and renders grey")
 def test_both_renders_the_preview_surface_in_storm_without_materialx_libraries(
         storm, tmp_path, monkeypatch):
     src = patch(tmp_path / "in.usda", True, None, "static")

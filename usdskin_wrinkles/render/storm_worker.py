@@ -162,6 +162,37 @@ def materialx_libraries(site: str, fallback: str | None) -> str | None:
     return None
 
 
+def mtlx_libraries_found() -> bool:
+    """Whether a folder of ``PXR_MTLX_STDLIB_SEARCH_PATHS`` holds the MaterialX
+    standard library (``stdlib/stdlib_defs.mtlx``)."""
+    paths = [p for p in os.environ.get("PXR_MTLX_STDLIB_SEARCH_PATHS", "").split(os.pathsep)
+             if p]
+    return any(os.path.isfile(os.path.join(p, "stdlib", "stdlib_defs.mtlx")) for p in paths)
+
+
+def fall_back_from_materialx(stage) -> int:
+    """Without the MaterialX standard libraries, Storm still picks a material's
+    ``outputs:mtlx:surface`` and renders it grey; where the material also has a
+    universal ``outputs:surface`` (``process --material both``), block the MaterialX
+    one in the session layer (the edit target) so that Storm renders the
+    UsdPreviewSurface network, as a host without MaterialX does. Returns the number of
+    materials changed."""
+    n = 0
+    for prim in stage.Traverse():
+        if prim.GetTypeName() != "Material":
+            continue
+        mx, universal = prim.GetAttribute("outputs:mtlx:surface"), \
+            prim.GetAttribute("outputs:surface")
+        if mx and universal and mx.HasAuthoredConnections() \
+                and universal.HasAuthoredConnections():
+            mx.SetConnections([])
+            n += 1
+    if n:
+        print(f"storm_worker: no MaterialX standard libraries: {n} material(s) render "
+              "their UsdPreviewSurface network", file=sys.stderr)
+    return n
+
+
 def import_pxr(plugin_path: str | None, mtlx_fallback: str | None = None) -> None:
     """Put bpy's pxr on sys.path (with our schema plugin on PXR_PLUGINPATH_NAME,
     set before the first ``import pxr``) and fill :data:`P` with its modules."""
@@ -547,6 +578,8 @@ def render(job: dict) -> int:
 
     stage.SetEditTarget(Usd.EditTarget(stage.GetSessionLayer()))
     select_variants(stage, job.get("variants") or {})
+    if not mtlx_libraries_found():
+        fall_back_from_materialx(stage)
     if job.get("camera"):
         camera = fit_user_camera(stage, job)
     else:
