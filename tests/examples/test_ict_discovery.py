@@ -120,6 +120,20 @@ def test_brow_raise_gives_horizontal_forehead_bulges_with_defaults(face, tmp_pat
             # y), within 30° of horizontal: the ones near the brows follow their arch
             assert abs(chord[1]) < np.tan(np.radians(30)) * abs(chord[0])
         assert g[:, 1].min() > 4.0  # on the forehead, above the brows
+    # issue 22: discover's fullDrive is the processor's own statistic at the target's
+    # full weight, so process gives activation 1 there (within 2 %: the bake fits the
+    # curve at 256² here, discover at the mesh's resolution), 0 at rest; frame 1 is
+    # half the weight (drive ~ linear in the weight for these strains)
+    mesh = out.GetPrimAtPath("/Head/Face")
+    for n in names:
+        full = prim.GetAttribute(f"skinWrinkles:curve:{n}:fullDrive").Get()
+        assert full == pytest.approx(summary.full_drive[("/Head/Face", n)], rel=1e-6)
+        raw = mesh.GetAttribute(f"skinWrinkles:curve:{n}:activationRaw")
+        act = mesh.GetAttribute(f"skinWrinkles:curve:{n}:activation")
+        assert raw.Get(0.0) == 0.0 and act.Get(0.0) == 0.0
+        assert raw.Get(2.0) == pytest.approx(1.0, abs=0.02), n
+        assert act.Get(2.0) == pytest.approx(1.0, abs=0.02), n
+        assert 0.3 < raw.Get(1.0) < 0.7, n
     # the baked relief (crest to valley) at full weight lies in the measured range of
     # real expressive wrinkles, 0.1-1 mm (Lemperle's scale); the rest frame is flat
     from usdskin_wrinkles.core.imagefiles import read_image

@@ -208,6 +208,7 @@ def _two_curve_animated(path: Path) -> Path:
         # no buckling threshold, no softening: the paper's d = l0·sqrt(1 - λ²) itself
         c.GetThresholdAttr().Set(0.0)
         c.GetSofteningAttr().Set(0.0)
+        c.CreateFullDriveAttr(0.4)  # issue 22: activation 1 at a drive of 0.4
         c2 = SkinWrinkleCurveAPI.Apply(mesh.GetPrim(), "upper")
         from pxr import Vt
         c2.CreateUvPointsAttr(Vt.Vec2fArray([(0.2, 0.8), (0.5, 0.8), (0.8, 0.8)]))
@@ -229,34 +230,35 @@ def masked_run(tmp_path_factory):
     return tmp, s
 
 
-def test_activation_zero_at_rest_one_at_peak_monotone_with_compression(masked_run):
+def test_activation_is_the_drive_over_full_drive_in_closed_form(masked_run):
+    """Issue 22: a frame's activation is its own drive over ``fullDrive``. The patch
+    is squeezed along y by ``s = 1 − 0.1 t`` with x unchanged: uniaxial compression
+    ``(ε1, ε2) = (0, −0.1 t)`` whose drive across a horizontal line is ``0.1 t``
+    (docs/look.md), so ``activationRaw = 0.1 t / fullDrive`` (``line``: authored 0.4;
+    ``upper``: the default 0.2) and ``activation`` its clamp to [0, 1]: not the run's
+    peak (``upper``'s height is capped from frame 1 on, its activation still grows)."""
+    from usdskin_wrinkles.core.mechanics.activation import DEFAULT_FULL_DRIVE
+
     tmp, s = masked_run
     assert s.validation_errors == []
     stage = Usd.Stage.Open(str(tmp / "out.usda"))
     mesh = stage.GetPrimAtPath("/World/Patch")
     frames = [0.0, 1.0, 2.0, 3.0, 4.0]
     assert s.frames == frames
-    for name in ("line", "upper"):
+    drive = 0.1 * np.array(frames)
+    for name, full in (("line", 0.4), ("upper", DEFAULT_FULL_DRIVE)):
         attr = mesh.GetAttribute(f"skinWrinkles:curve:{name}:activation")
-        assert attr.GetTimeSamples() == frames
+        raw_attr = mesh.GetAttribute(f"skinWrinkles:curve:{name}:activationRaw")
+        assert attr.GetTimeSamples() == frames == raw_attr.GetTimeSamples()
         a = np.array([attr.Get(t) for t in frames])
+        raw = np.array([raw_attr.Get(t) for t in frames])
         assert np.allclose(a, s.activations[("/World/Patch", name)], atol=1e-7)
-        assert a[0] == 0.0 and a.max() == pytest.approx(1.0)
-        assert np.all((a >= 0) & (a <= 1))
-        peak = int(np.argmax(s.curve_heights[("/World/Patch", name)]))
-        assert a[peak] == pytest.approx(1.0)
-    # the patch is squeezed along y by s = 1 - 0.1 t: the compression grows each frame,
-    # so the uncapped curve's activation grows with it, as the bulge of the paper
-    # (d = bandSize sqrt(1 - λ²), λ = s): d(t) / d(4) in closed form
-    a = np.array([mesh.GetAttribute("skinWrinkles:curve:line:activation").Get(t)
-                  for t in frames])
-    lam = 1 - 0.1 * np.array(frames)
-    assert np.all(np.diff(a) > 0)
-    assert np.allclose(a, np.sqrt(1 - lam ** 2) / np.sqrt(1 - lam[-1] ** 2), atol=0.02)
-    # the capped curve: 1 from the first compressed frame on
-    up = np.array([mesh.GetAttribute("skinWrinkles:curve:upper:activation").Get(t)
-                   for t in frames])
-    assert up[0] == 0 and np.allclose(up[1:], 1.0)
+        assert a[0] == 0.0 and raw[0] == 0.0
+        assert np.allclose(raw, drive / full, rtol=0.01, atol=1e-6), name
+        assert np.allclose(a, np.clip(drive / full, 0, 1), rtol=0.01, atol=1e-6), name
+    # the capped curve's height is flat from frame 1 on; its activation is not
+    up_h = s.curve_heights[("/World/Patch", "upper")]
+    assert np.allclose(up_h[1:], up_h[1]) and s.activations[("/World/Patch", "upper")][1] < 0.6
 
 
 def test_masks_pack_band_regions_times_activation(masked_run):

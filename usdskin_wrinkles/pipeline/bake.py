@@ -23,6 +23,7 @@ from usdskin_wrinkles.pipeline.compose import (
     compose_dynamic,
     compose_height,
     compose_tile,
+    frame_activation_of,
     mask_kind,
     window_normals,
 )
@@ -64,24 +65,27 @@ def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
     for NaN/inf (the static base was checked when the plan was built).
     ``uv_strain``: the frame's ``(F, 3)`` texture-space strain tensors (strain pass),
     used by the tiles with dynamic micro structure (:func:`.compose.compose_dynamic`).
+    ``heights``: per curve ``(M_c,)``; a :class:`.compose.FrameCurves` also carries the
+    frame's activations, which the masks and the artist wrinkle maps need (a frame's
+    bytes depend only on the plan and this frame).
     """
     ext = plan.texfmt
     frame = t if t is not None else 0.0
+    # the frame's own activations (masks, maps): nothing from any other frame
+    act = frame_activation_of(heights, len(plan.curves))
     for tp in plan.tiles:
         hp = plan.texture("height", t, tp.tile)
         np_ = plan.texture("normal", t, tp.tile)
         if skip_existing and all(plan.texture(k, t, tp.tile).exists() for k in plan.kinds()):
             continue
-        if plan.masks and plan.activation_peak:
+        if (plan.masks and plan.curves) or tp.maps:
+            if act is None:
+                raise ValueError(f"{plan.path}: masks and wrinkle maps need the frame's "
+                                 "activations (compose.FrameCurves)")
+        if plan.masks and plan.curves:
             comp = None if plan.texfmt.integer else "zip"
-            for g, m in enumerate(tile_masks(tp, heights, plan.activation_peak)):
+            for g, m in enumerate(tile_masks(tp, act)):
                 write_mask(plan.texture(mask_kind(g), t, tp.tile), m, compression=comp)
-        act = None
-        if tp.maps and plan.activation_peak:
-            from usdskin_wrinkles.pipeline.masks import activations
-
-            act = activations([float(np.max(h)) if np.size(h) else 0.0 for h in heights],
-                              plan.activation_peak)
         if tp.dynamic is not None and uv_strain is not None:
             height, normal = compose_dynamic(tp, heights, uv_strain, act)
             if not (np.all(np.isfinite(height)) and np.all(np.isfinite(normal))):

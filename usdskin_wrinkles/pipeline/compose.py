@@ -26,7 +26,8 @@ from usdskin_wrinkles.core.shading import height_to_normal
 from usdskin_wrinkles.core.texformat import TextureFormat
 from usdskin_wrinkles.pipeline.frames import texture_name
 
-__all__ = ["TilePlan", "MeshPlan", "DynamicTile", "finish_plan", "compose_height",
+__all__ = ["TilePlan", "MeshPlan", "DynamicTile", "FrameCurves", "frame_activation_of",
+           "finish_plan", "compose_height",
            "apply_maps", "window_normals", "compose_tile", "compose_dynamic",
            "curve_heights", "mask_kind", "FRAME_PATTERN"]
 
@@ -108,9 +109,9 @@ class MeshPlan:
 
     ``fmt`` is the files' extension (``exr``, ``tx``, ``png``); ``texfmt`` the whole
     encoding (:class:`~usdskin_wrinkles.core.texformat.TextureFormat`); ``masks``:
-    write the per-frame RGBA wrinkle masks (:mod:`.masks`); ``activation_peak``
-    ``(C,)``: per curve, the largest height of the run (activation 1), set by the
-    processor before the texture pass.
+    write the per-frame RGBA wrinkle masks (:mod:`.masks`). A plan holds nothing
+    computed from any frame: a frame's activations travel with its heights
+    (:class:`FrameCurves`), so a frame bakes the same bytes in any run.
     """
 
     path: str
@@ -122,7 +123,6 @@ class MeshPlan:
     png_range: float
     texfmt: TextureFormat = field(default_factory=TextureFormat)
     masks: bool = False
-    activation_peak: tuple = ()
 
     def for_frames(self) -> MeshPlan:
         """What texture workers receive: a copy without the padding source index
@@ -160,14 +160,41 @@ class MeshPlan:
         """The texture kinds of a frame: height, normal and, with masks, one ``mask``,
         ``mask1``... per group of four curves."""
         out = ["height", "normal"]
-        if self.masks and len(self.activation_peak):
-            out += [mask_kind(g) for g in range((len(self.activation_peak) + 3) // 4)]
+        if self.masks and self.curves:
+            out += [mask_kind(g) for g in range((len(self.curves) + 3) // 4)]
         return out
 
     def texture_files(self, t: float | None) -> list[Path]:
         """Every file of a frame: height then normal (then masks), each over the tiles."""
         return [self.texture(kind, t, tp.tile) for kind in self.kinds()
                 for tp in self.tiles]
+
+
+class FrameCurves(list):
+    """One mesh at one frame, as the bake needs it: the list of per-curve ``(M_c,)``
+    bulge heights (scene units; a plain list of them bakes as before) and
+    ``activation`` ``(C,)`` in [0, 1], the frame's own curve activations
+    (:func:`.strain_pass.frame_activation`) that scale the masks and the artist
+    wrinkle maps. Pickles with both (texture workers, Dask)."""
+
+    def __init__(self, heights, activation) -> None:
+        super().__init__(heights)
+        self.activation = np.asarray(activation, np.float64)
+
+    def __reduce__(self):
+        return (FrameCurves, (list(self), self.activation))
+
+
+def frame_activation_of(heights, n_curves: int) -> np.ndarray | None:
+    """The activation ``(C,)`` a frame's heights carry (:class:`FrameCurves`), or None
+    (plain per-curve heights: no masks or maps can be baked from them)."""
+    act = getattr(heights, "activation", None)
+    if act is None:
+        return None
+    act = np.asarray(act, np.float64)
+    if act.shape != (n_curves,):
+        raise ValueError(f"activation of shape {act.shape} for {n_curves} curves")
+    return act
 
 
 def mask_kind(group: int) -> str:

@@ -20,11 +20,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from usdskin_wrinkles.core.errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.discover")
 
-__all__ = ["DiscoverSummary", "discover_stage", "NOISE_DRIVE", "line_spacing"]
+__all__ = ["DiscoverSummary", "discover_stage", "NOISE_DRIVE", "line_spacing",
+           "reference_drives"]
 
 #: a drive below this is rounding noise (a stretch with exact Poisson contraction)
 NOISE_DRIVE = 1e-6
@@ -85,6 +88,54 @@ def _poses(prim, deformer, rest, frames, targets):
         raise WrinkleError("nothing deforms: no time samples, skinning or blend shapes",
                            prim=str(prim.GetPath()), attr="points")
     return [("frames", [p for _, p in deformer.frames(times)])]
+
+
+def reference_drives(oprim, deformer, md, rest, curves: Sequence[tuple[str, list]]
+                     ) -> dict[str, float]:
+    """Author, on the output layer's mesh ``oprim``, every discovered curve's
+    ``fullDrive`` (issue 22) and return ``{curve: fullDrive}``.
+
+    The statistic is the processor's own: the curve is read back from the composed
+    output (its authored ``uvPoints`` and parameters), fitted like ``process`` fits it
+    (:func:`usdskin_wrinkles.usd.curves.read_curves` at the mesh's resolution), probed
+    like the strain pass probes it (:class:`.strain_pass.MeshMechanics`, no spatial
+    smoothing) and measured by
+    :func:`usdskin_wrinkles.core.mechanics.activation.curve_drive` of its
+    ``across_strains`` in each of its group's poses: the largest is the reference, so
+    ``process`` at that pose gives activation 1. ``curves``: ``[(name, poses (V, 3))]``.
+    A curve whose drive is 0 after the fit keeps the default (logged)."""
+    from pxr import Sdf
+
+    from usdskin_wrinkles.core.mechanics.activation import across_strains, curve_drive
+    from usdskin_wrinkles.pipeline.plan import mesh_surface
+    from usdskin_wrinkles.pipeline.strain_pass import MeshMechanics
+    from usdskin_wrinkles.usd.curves import read_curves
+    from usdskin_wrinkles.usd.params import read_mesh_params
+
+    if not curves:
+        return {}
+    poses = dict(curves)
+    params = read_mesh_params(oprim)
+    mine = [cp for cp in params.curves if cp.name in poses]
+    res = int(params.resolution)
+    surf = mesh_surface(md, rest, res)
+    fitted = read_curves(mine, md, rest, surf.rasters, res, surf.scene_per_texel)
+    mech = MeshMechanics.build(params, deformer, md, rest, fitted, jacobians=surf.jacobians)
+    out = {}
+    for cp, probe in zip(mine, mech.probes, strict=True):
+        if probe is None:  # pragma: no cover - discover authors expressive curves
+            continue
+        drive = max(curve_drive(across_strains(probe.wrinkle_stretch(p)))
+                    for p in poses[cp.name])
+        if not drive > 0:
+            log.warning("%s: curve %s: no drive under the fitted curve; fullDrive left "
+                        "at its default", oprim.GetPath(), cp.name)
+            out[cp.name] = float(cp.full_drive)
+            continue
+        oprim.CreateAttribute(f"skinWrinkles:curve:{cp.name}:fullDrive",
+                              Sdf.ValueTypeNames.Float, custom=False).Set(drive)
+        out[cp.name] = float(np.float32(drive))
+    return out
 
 
 def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
@@ -171,6 +222,7 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
         if not oprim.HasAPI("SkinWrinklesAPI"):
             oprim.ApplyAPI("SkinWrinklesAPI")
         summary.curves[path], summary.lines[path] = [], []
+        pending: list[tuple[str, list]] = []  # (curve, its group's poses)
         for label, poses in _poses(prim, deformer, rest, frames, targets):
             try:
                 found = discover(rest, tris, poses, gap, poisson=poisson,
@@ -188,7 +240,7 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
                                     author_band=spacing is not None)
             summary.lines[path] += lines
             summary.curves[path] += [(a.name, a.band, label) for a in authored]
-            summary.full_drive.update({(path, a.name): a.full_drive for a in authored})
+            pending += [(a.name, poses) for a in authored]
             log.info("%s: %s: %d wrinkle line(s), %d curve(s), spacing %.4g", path, label,
                      len(lines), len(authored), gap)
             for reason, count in found.dropped.items():
@@ -200,6 +252,8 @@ def discover_stage(input_path: str | os.PathLike, output: str | os.PathLike,
                        f"at ({x:.4g}, {y:.4g}, {z:.4g}) (--min-drive {least:.3g})")
                 summary.no_line.append((path, label, msg))
                 log.warning("%s: %s: %s", path, label, msg)
+        full = reference_drives(oprim, deformer, md, rest, pending)
+        summary.full_drive.update({(path, n): v for n, v in full.items()})
     root = stage.GetRootLayer()
     write_layer_atomic(layer, out_path, sublayer_abs=root.realPath or root.identifier)
     return summary

@@ -3,8 +3,8 @@
 - :class:`OutputOptions`: texture encoding (``core.texformat``), ``--displacement``,
   ``--material``, ``--masks`` (made and checked by
   :meth:`.options.ProcessOptions.output_options`);
-- :func:`activations_step`: per-curve activations (``pipeline.masks``), authored as
-  time samples and stored in the plans for the mask textures;
+- :func:`activations_step`: per-curve activations of the kept frames (each frame's
+  own, ``pipeline.masks``) for the summary;
 - :func:`mask_entries`: what ``--json`` tells an engine about the mask textures;
 - :func:`views_step`: the ``skinWrinklesView`` variant set (``usd.view_variants``)
   and its static band image.
@@ -52,43 +52,33 @@ class OutputOptions:
 GUIDES = ("output", "layer", "none")
 
 
-def activations_step(meshes: list, heights, kept, layer, times: list, static: bool,
-                 masks: bool) -> dict:
-    """Per curve, the activation of every kept frame (:mod:`.masks`): authored as
-    ``skinWrinkles:curve:<name>:activation`` time samples (not for a static bake,
-    through the output layer's one writer) and its peak stored in the plan for the
-    mask textures. Returns ``{(mesh, curve): (T,)}``."""
-    from usdskin_wrinkles.pipeline.masks import activations, peaks
-    from usdskin_wrinkles.usd.output_layer import SampleKind
-
+def activations_step(meshes: list, heights, kept, masks: bool) -> dict:
+    """Per curve, the activation of every kept frame: each frame's own
+    (:meth:`.strain_pass.CurveHeights.activation`, the drive under the curve over its
+    ``fullDrive``; the frames wrote them as time samples with their other samples).
+    Sets each plan's ``masks``. Returns ``{(mesh, curve): (T,)}``."""
     out = {}
     for mi, m in enumerate(meshes):
         curves = m.plan.curves
-        per_frame = np.array([[float(np.max(h)) if np.size(h) else 0.0
-                               for h in heights.frame(mi, fi)] for fi in kept]
-                             ).reshape(len(kept), len(curves))
-        peak = peaks(per_frame)
-        act = np.array([activations(row, peak) for row in per_frame]).reshape(per_frame.shape)
+        act = np.array([heights.activation(mi, fi)[0] for fi in kept]
+                       ).reshape(len(kept), len(curves))
         m.plan.masks = masks
-        m.plan.activation_peak = tuple(float(p) for p in peak)
         for ci, c in enumerate(curves):
             out[(m.plan.path, c.name)] = act[:, ci].copy()
-        if layer is not None and not static and curves:
-            layer.write_run_samples(m.out, times, SampleKind.CURVE_ACTIVATION, act)
     return out
 
 
-def views_step(meshes: list, layer, times: list, static: bool,
-           activations: dict) -> list[Path]:
+def views_step(meshes: list, layer, static: bool) -> list[Path]:
     """The ``skinWrinklesView`` variant set of every mesh (``usd.view_variants``) and
     its static image per mesh with curves, in ``<OUTPUT stem>_views/<mesh folder>/``
     beside the layer (the texture folders keep the frames' files only): the band
     regions of the first three curves (``bands[.<UDIM>].png``, RGB, named by
-    :meth:`.compose.MeshPlan.texture`). The band texture's activation samples go
-    through the output layer's one writer. Returns the files written."""
+    :meth:`.compose.MeshPlan.texture`). The band texture's activation samples were
+    written with each frame (``OutputLayer.write_frame``, at the path
+    ``usd.view_variants.view_texture_path`` gave). Returns the files written."""
     from usdskin_wrinkles.core.imagefiles import write_mask
     from usdskin_wrinkles.pipeline.masks import tile_masks
-    from usdskin_wrinkles.usd.output_layer import SampleKind, relpath
+    from usdskin_wrinkles.usd.output_layer import relpath
     from usdskin_wrinkles.usd.view_variants import author_view_variants
 
     files = []
@@ -100,20 +90,19 @@ def views_step(meshes: list, layer, times: list, static: bool,
         names = [c.name for c in plan.curves]
         if names:
             vdir.mkdir(parents=True, exist_ok=True)
-            ones = [np.ones(1)] * len(names)
             for tp in plan.tiles:
-                img = tile_masks(tp, ones, [1.0] * len(names))[0][..., :3]
+                img = tile_masks(tp, np.ones(len(names)))[0][..., :3]
                 p = plan.texture("bands", None, tp.tile, folder=vdir, ext="png")
                 write_mask(p, img)
                 files.append(p)
             region = relpath(plan.texture("bands", None, folder=vdir, ext="png"),
                              layer.out_dir)
         animated = not static and bool(names)
-        m.out.view_tex = author_view_variants(layer.stage, m.prim, m.md.uv_primvar, region,
-                                              names, animated)
-        if animated and m.out.view_tex:
-            act = np.stack([activations[(plan.path, n)] for n in names], 1)
-            layer.write_run_samples(m.out, times, SampleKind.ACTIVATION_VIEW, act)
+        bands = author_view_variants(layer.stage, m.prim, m.md.uv_primvar, region,
+                                     names, animated)
+        if animated and bands != m.out.view_tex:  # pragma: no cover - one path maker
+            raise RuntimeError(f"activation view at {bands}, samples at {m.out.view_tex}")
+        m.out.view_tex = bands
     return files
 
 

@@ -346,6 +346,10 @@ def _open_layer(paths: _Paths, stage, meshes: list[MeshJob], opts: OutputOptions
             mo.guides_path = layer.define_guides(m.prim, mo.curve_names,
                                                  [len(c.uv) for c in plan.curves])
         if not static:
+            if plan.curves:  # issue 22: the activation view is written with the frames
+                from usdskin_wrinkles.usd.view_variants import view_texture_path
+
+                mo.view_tex = view_texture_path(m.prim)
             layer.prepare_samples(mo, with_primvars=True, with_guides=True)
         m.out = mo
     return layer
@@ -358,13 +362,14 @@ def _write_frame(layer, meshes: list[MeshJob], rec, heights) -> None:
 
     t = rec.time
     for mi, (m, mf) in enumerate(zip(meshes, rec.meshes, strict=True)):
+        act, raw = heights.activation(mi, rec.index)  # this frame's own (issue 22)
         layer.write_frame(m.out, t, FrameValues(
             height_file=relpath(m.plan.texture("height", t), layer.out_dir),
             normal_file=relpath(m.plan.texture("normal", t), layer.out_dir),
             curve_heights=tuple(heights.frame(mi, rec.index)),
             curve_strains=mf.curve_strains, strain=mf.strain,
             strain_direction=mf.strain_direction, compression=mf.compression,
-            guides=mf.guides))
+            guides=mf.guides, activation=act, activation_raw=raw))
 
 
 def _strain_and_write(meshes: list[MeshJob], times: list, smooth: int, layer, static: bool,
@@ -593,7 +598,8 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
         lap("strain")
 
         # bake: every frame's textures
-        frame_heights = [[heights.frame(mi, fi) for mi in range(len(meshes))] for fi in kept]
+        frame_heights = [[heights.frame_curves(mi, fi) for mi in range(len(meshes))]
+                         for fi in kept]  # each frame's heights and its own activations
         finished = run.bake_started([m.plan for m in meshes])
         summary.textures = _bake(meshes, times, frame_heights, backend, opts.quiet,
                                  uv_strains.frames(kept, len(meshes)), finished)
@@ -645,11 +651,9 @@ def _strain_outputs(summary: ProcessSummary, meshes: list[MeshJob], heights, kep
     """What the strain pass gives beside the frames: the heights in the summary, the
     activations (and masks), the view variants; returns the view files."""
     _note_heights(summary, meshes, heights, kept)
-    summary.activations = activations_step(meshes, heights, kept, layer, times, static,
-                                           masks)
+    summary.activations = activations_step(meshes, heights, kept, masks)
     summary.masks = mask_entries(meshes) if masks else []
-    return views_step(meshes, layer, times, static, summary.activations) \
-        if layer is not None else []
+    return views_step(meshes, layer, static) if layer is not None else []
 
 
 def _write_chunk_record(tex_root: Path, key: str, chunk_record: list,

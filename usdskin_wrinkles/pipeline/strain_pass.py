@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from usdskin_wrinkles.core.macro.fitted import CurveInfo, FittedCurve
+from usdskin_wrinkles.core.mechanics.activation import across_strains, activation, curve_drive
 from usdskin_wrinkles.core.mechanics.bulge import CurveProbe, bulge_height
 from usdskin_wrinkles.usd.deform import to_parent_space
 from usdskin_wrinkles.usd.params import MeshParams
@@ -32,7 +33,7 @@ from usdskin_wrinkles.usd.params import MeshParams
 log = logging.getLogger("usdskin_wrinkles.pipeline.strain_pass")
 
 __all__ = ["MeshMechanics", "MeshFrame", "FrameRecord", "CurveHeights", "UVStrains",
-           "strain_pass", "to_parent_space"]
+           "strain_pass", "frame_activation", "to_parent_space"]
 
 
 @dataclass
@@ -186,7 +187,7 @@ def _mesh_frame(m: MeshMechanics, pts: np.ndarray, t: float | None, fields: bool
             strains.append(np.zeros(len(c.uv), np.float32))
             continue
         lam = probe.wrinkle_stretch(pts)  # 1 − wrinkling strain across the curve
-        strains.append((lam - 1.0).astype(np.float32))
+        strains.append(across_strains(lam))  # the activation's drive reads these
         heights.append(bulge_height(lam, c.band_size, c.gain, c.threshold,
                                     c.bulge_height, c.softening).astype(np.float32))
     if not fields:
@@ -203,6 +204,19 @@ def _mesh_frame(m: MeshMechanics, pts: np.ndarray, t: float | None, fields: bool
         strain_direction=res_.direction[m.big_tri],
         compression=np.clip(np.asarray(comp, np.float64)[md.weld], 0.0, None),
         guides=m.guide_points(pts, t) if m.curves else None, uv_strain=uvs)
+
+
+def frame_activation(mf: MeshFrame, full_drive: np.ndarray, expressive: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """``(activation, raw)`` ``(C,)`` of one mesh at one frame
+    (:mod:`usdskin_wrinkles.core.mechanics.activation`): each expressive curve's drive
+    (:func:`~usdskin_wrinkles.core.mechanics.activation.curve_drive` of the frame's
+    ``curve_strains``) over its ``fullDrive`` (``full_drive (C,)``); 1 for a static
+    curve (always on). A function of this frame's deformation only."""
+    drive = np.array([curve_drive(s) for s in mf.curve_strains], np.float64)
+    act, raw = activation(drive, full_drive)
+    ex = np.asarray(expressive, bool)
+    return np.where(ex, act, 1.0), np.where(ex, raw, 1.0)
 
 
 def strain_pass(meshes: Sequence[MeshMechanics], ptimes: Sequence, kept: range,
@@ -263,6 +277,12 @@ class CurveHeights:
         self._cs = [[np.zeros((self.n + 1, len(c.uv))) if sm else None
                      for c, sm in zip(cs, sms, strict=True)]
                     for cs, sms in zip(curves, self.smoothed, strict=True)]
+        #: per mesh, ``(C,)`` reference drives and which curves are expressive
+        self._full = [np.array([float(c.full_drive) for c in cs], np.float64) for cs in curves]
+        self._expressive = [np.array([c.kind == "expressive" for c in cs], bool)
+                            for cs in curves]
+        #: per mesh, ``(n, C)`` unclamped activation of every visited frame
+        self._raw = [np.zeros((self.n, len(cs))) for cs in curves]
 
     def add(self, rec: FrameRecord) -> None:
         """Store a frame's raw heights (frames in order)."""
@@ -270,6 +290,7 @@ class CurveHeights:
         if fi != self.seen:
             raise ValueError(f"frame {fi} added after {self.seen} frames")
         for mi, mf in enumerate(rec.meshes):
+            self._raw[mi][fi] = frame_activation(mf, self._full[mi], self._expressive[mi])[1]
             for ci, h in enumerate(mf.curve_heights):
                 self.raw[mi][ci][fi] = h
                 cs = self._cs[mi][ci]
@@ -294,6 +315,21 @@ class CurveHeights:
     def frame(self, mi: int, fi: int) -> list[np.ndarray]:
         """Final heights of every curve of mesh ``mi`` at frame ``fi``."""
         return [self.final(mi, ci, fi) for ci in range(len(self.raw[mi]))]
+
+    def activation(self, mi: int, fi: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(activation, raw)`` ``(C,)`` of mesh ``mi`` at frame ``fi``: that frame's
+        own (:func:`frame_activation`; neither smoothing nor any other frame enters)."""
+        if fi >= self.seen:
+            raise ValueError(f"frame {fi} not seen yet ({self.seen} frames seen)")
+        raw = self._raw[mi][fi].copy()
+        return np.clip(raw, 0.0, 1.0), raw
+
+    def frame_curves(self, mi: int, fi: int):
+        """What the bake of frame ``fi`` needs of mesh ``mi``: its final heights with
+        its activation (:class:`.compose.FrameCurves`)."""
+        from usdskin_wrinkles.pipeline.compose import FrameCurves
+
+        return FrameCurves(self.frame(mi, fi), self.activation(mi, fi)[0])
 
     def over(self, mi: int, ci: int, frames: range) -> np.ndarray:
         """Final heights ``(len(frames), M_c)`` float32 of one curve over ``frames``."""

@@ -79,6 +79,7 @@ def read_curves(curves: Sequence[CurveParams], md, rest: np.ndarray, rasters: di
             name=name, kind=kind, uv=uv, band_size=band, depth=float(cp.depth),
             bulge_height=bh, gain=float(cp.gain), threshold=float(cp.threshold),
             shape=str(cp.bulge_shape), softening=float(cp.softening),
+            full_drive=float(cp.full_drive),
             static_heights=np.full(len(uv), bh if kind == "static" else 0.0))
         out.append(FittedCurve(info=info, faces=np.asarray(face), samples3=samples3,
                                bary=bary))

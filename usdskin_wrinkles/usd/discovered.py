@@ -9,8 +9,9 @@ polylines into texture-space curves: every line is split where it crosses a UV s
 resampled to a few control points by arc length and authored as
 ``SkinWrinkleCurveAPI:<name>`` with ``uvPoints``,
 ``bandSize`` (half the spacing: a band is half a wavelength wide), ``type =
-expressive``, ``depth`` (0: no static furrow, unless the user sets one) and the
-reference drive ``fullDrive`` (a custom float until the schema has it); every other
+expressive`` and ``depth`` (0: no static furrow, unless the user sets one); the
+reference drive ``fullDrive`` is measured on the authored curve afterwards
+(``pipeline.discover.reference_drives``, the processor's own statistic); every other
 parameter keeps its (unit-resolved) default. :func:`select_meshes` and
 :func:`open_layer_stage` keep pxr out of the pipeline.
 """
@@ -124,15 +125,13 @@ def control_points(points: np.ndarray, uv: np.ndarray, spacing: float,
 
 @dataclass
 class AuthoredCurve:
-    """One authored curve: instance name, ``(K, 2)`` uvPoints, band size, its line,
-    and its reference drive (mean full-weight drive over its samples)."""
+    """One authored curve: instance name, ``(K, 2)`` uvPoints, band size, its line."""
 
     name: str
     uv_points: np.ndarray
     band: float
     line: int
     rest_points: np.ndarray  # (N, 3) the run's rest samples
-    full_drive: float = 0.0
 
 
 def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered",
@@ -141,8 +140,7 @@ def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered"
     """Author every line of ``lines`` (``WrinkleLine``, faces indexing ``md.tris``) on
     ``prim`` (edit target: the output layer) as ``SkinWrinkleCurveAPI:<prefix><k>``
     (``<prefix><k>_<j>`` for the pieces of a line cut by UV seams), with ``depth =
-    static_depth`` (scene units; 0: no static furrow) and the custom float
-    ``skinWrinkles:curve:<name>:fullDrive`` (the piece's mean full-weight drive).
+    static_depth`` (scene units; 0: no static furrow).
     ``author_band`` False leaves ``bandSize`` unauthored (its default, half the
     skin's buckling wavelength, is then the line spacing's half)."""
     from usdskin_wrinkles.core.texspace import face_tiles, uv_islands
@@ -170,9 +168,6 @@ def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered"
                 api.CreateBandSizeAttr(float(line.band))
             api.CreateTypeAttr("expressive")
             api.CreateDepthAttr(float(static_depth))
-            full = float(np.mean(line.full_drive[r]))
-            prim.CreateAttribute(f"skinWrinkles:curve:{name}:fullDrive",
-                                 Sdf.ValueTypeNames.Float, custom=True).Set(full)
             out.append(AuthoredCurve(name=name, uv_points=cps, band=float(line.band), line=li,
-                                     rest_points=line.points[r], full_drive=full))
+                                     rest_points=line.points[r]))
     return out

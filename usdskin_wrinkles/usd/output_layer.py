@@ -27,10 +27,9 @@ before either is renamed, so a failed write leaves no orphan data layer.
 
 Every time sample goes through one writer, :meth:`OutputLayer._put`, under typed
 keys (:class:`SampleKind`, :class:`SampleKey`): :meth:`OutputLayer.prepare_samples`
-creates the specs of a mesh's frame samples, :meth:`OutputLayer.write_frame` writes
-what the strain pass measures at one frame and :meth:`OutputLayer.write_run_samples`
-what is known only once every frame was seen (the curve activations normalised by
-the run's peak, the activation view's colours). Samples are written with Sdf calls
+creates the specs of a mesh's frame samples and :meth:`OutputLayer.write_frame` writes
+what the strain pass measures at one frame, the curve activations and the activation
+view's colours included (each a function of that frame alone). Samples are written with Sdf calls
 inside ``Sdf.ChangeBlock`` after the specs exist (numpy → Vt via ``FromNumpy``).
 """
 
@@ -138,13 +137,14 @@ class SampleKind(enum.Enum):
     NORMAL_MAP = "skinWrinkles:normalMap"
     CURVE_HEIGHTS = "curve heights"              #: per curve (part: its name)
     CURVE_STRAINS = "curve strains"
-    CURVE_ACTIVATION = "curve activation"        #: run sample (write_run_samples)
+    CURVE_ACTIVATION = "curve activation"        #: [0, 1], per curve
+    CURVE_ACTIVATION_RAW = "curve activation raw"  #: unclamped, per curve
     STRAIN = "strain primvar"
     STRAIN_DIRECTION = "strain direction primvar"
     COMPRESSION = "compression primvar"
     COMPRESSION_COLOR = "compression colour primvar"  #: the compression view's ramp
     GUIDES = "guide points"
-    ACTIVATION_VIEW = "activation view scale"    #: run sample (write_run_samples)
+    ACTIVATION_VIEW = "activation view scale"    #: the first three activations
 
 
 @dataclass(frozen=True)
@@ -179,6 +179,8 @@ _SAMPLE_SPECS = {
                                           "FloatArray"),
     SampleKind.CURVE_ACTIVATION: _SampleSpec("mesh_path",
                                              "skinWrinkles:curve:{part}:activation", "Float"),
+    SampleKind.CURVE_ACTIVATION_RAW: _SampleSpec(
+        "mesh_path", "skinWrinkles:curve:{part}:activationRaw", "Float"),
     SampleKind.STRAIN: _SampleSpec("mesh_path", "primvars:skinWrinkles:strain",
                                    "Float2Array", "uniform"),
     SampleKind.STRAIN_DIRECTION: _SampleSpec("mesh_path",
@@ -216,6 +218,9 @@ class FrameValues:
         strain_direction: ``(P, 3)`` first principal direction (uniform primvar).
         compression: ``(V,)`` per-point compression (vertex primvar).
         guides: ``(N, 3)`` guide-curve points.
+        activation: ``(C,)`` the frame's curve activations in [0, 1]
+            (``skinWrinkles:curve:<name>:activation``; the activation view's scale).
+        activation_raw: ``(C,)`` the unclamped ratios (``...:activationRaw``).
     """
 
     height_file: str
@@ -226,6 +231,8 @@ class FrameValues:
     strain_direction: np.ndarray | None = None
     compression: np.ndarray | None = None
     guides: np.ndarray | None = None
+    activation: np.ndarray | None = None
+    activation_raw: np.ndarray | None = None
 
 
 @dataclass
@@ -645,7 +652,11 @@ class OutputLayer:
             keys += [SampleKey(extra, i) for i in range(len(paths))]
         for c in mo.curve_names:
             keys += [SampleKey(SampleKind.CURVE_HEIGHTS, c),
-                     SampleKey(SampleKind.CURVE_STRAINS, c)]
+                     SampleKey(SampleKind.CURVE_STRAINS, c),
+                     SampleKey(SampleKind.CURVE_ACTIVATION, c),
+                     SampleKey(SampleKind.CURVE_ACTIVATION_RAW, c)]
+        if mo.view_tex and mo.curve_names:
+            keys.append(SampleKey(SampleKind.ACTIVATION_VIEW))
         if with_guides and mo.guides_path:
             keys.append(SampleKey(SampleKind.GUIDES))
         if with_primvars:
@@ -704,37 +715,19 @@ class OutputLayer:
                 compression_color(v.compression))
         if v.guides is not None:
             samples[SampleKey(K.GUIDES)] = vec3(v.guides)
+        if v.activation is not None:
+            from pxr import Gf
+
+            act = np.asarray(v.activation, np.float64).reshape(len(mo.curve_names))
+            raw = np.asarray(v.activation_raw if v.activation_raw is not None
+                             else v.activation, np.float64).reshape(act.shape)
+            for ci, name in enumerate(mo.curve_names):
+                samples[SampleKey(K.CURVE_ACTIVATION, name)] = float(act[ci])
+                samples[SampleKey(K.CURVE_ACTIVATION_RAW, name)] = float(raw[ci])
+            n = min(3, len(act))  # the activation view: R, G, B of the first three
+            samples[SampleKey(K.ACTIVATION_VIEW)] = Gf.Vec4f(
+                *[float(act[i]) if i < n else 0.0 for i in range(3)], 1.0)
         self._put(mo, [(time, samples)])
-
-    def write_run_samples(self, mo: MeshOutput, times: list, kind: SampleKind,
-                          values: np.ndarray) -> None:
-        """Write the samples known only once every frame was seen, over ``times``.
-
-        - :attr:`SampleKind.CURVE_ACTIVATION`: ``values`` ``(T, C)`` over ``times`` and
-          ``mo.curve_names``: ``skinWrinkles:curve:<name>:activation`` (float, [0, 1];
-          ``pipeline.masks``: the normalised bulge height an engine drives masks with);
-        - :attr:`SampleKind.ACTIVATION_VIEW`: the same ``(T, C)``; the activation view's
-          band texture ``inputs:scale`` (``mo.view_tex``) gets the first three
-          curves' activations as R, G, B (``usd.view_variants``).
-        """
-        from pxr import Gf
-
-        act = np.asarray(values, np.float64).reshape(len(times), len(mo.curve_names))
-        if kind is SampleKind.CURVE_ACTIVATION:
-            keys = [SampleKey(kind, name) for name in mo.curve_names]
-            frames = [(t, {k: float(act[ti, ci]) for ci, k in enumerate(keys)})
-                      for ti, t in enumerate(times)]
-        elif kind is SampleKind.ACTIVATION_VIEW:
-            keys = [SampleKey(kind)]
-            n = min(3, act.shape[1])
-            frames = [(t, {keys[0]: Gf.Vec4f(*[float(act[ti, i]) if i < n else 0.0
-                                               for i in range(3)], 1.0)})
-                      for ti, t in enumerate(times)]
-        else:
-            raise ValueError(f"{kind} is written per frame (write_frame), not per run")
-        for key in keys:
-            self._register(mo, key)
-        self._put(mo, frames)
 
     # -- save ----------------------------------------------------------------------------
     def save(self) -> list[Path]:

@@ -183,6 +183,9 @@ _STIFFNESS = ("dermis against subcutaneous fat: tens of kPa against a few kPa "
               "(order of magnitude); sets lambda with skinThickness and the onset strain")
 _NO_REST_FURROW = "0 on an expressive curve: no trace of the line at rest"
 _CREASE = "crease on an expressive curve: one buckled wavelength, the valley deepest"
+_FULL_DRIVE = ("a full expression: wrinkling strain 0.2 across the line (the ICT FaceKit "
+               "targets' discovered lines average 0.13-0.29 at full weight; "
+               "docs/processor.md, 'Activation')")
 
 #: ``{(schema, base): PhysicalDefault}``: every length whose unauthored value is
 #: resolved from a physical size. The schema's own fallbacks are these values at
@@ -287,6 +290,8 @@ def resolve_defaults(schema_name: str, values: dict[str, Any], authored: frozens
         if "threshold" not in authored and "threshold" in values:
             values["threshold"] = onset_strain(ratio)
             sources["threshold"] = _ONSET
+        if "fullDrive" not in authored and "fullDrive" in values:
+            sources["fullDrive"] = _FULL_DRIVE  # the schema fallback, a physical default
         if expressive and "bulgeShape" not in authored and "bulgeShape" in values:
             values["bulgeShape"] = "crease"
             sources["bulgeShape"] = _CREASE
@@ -504,6 +509,9 @@ class CurveParams(_InstanceParams):
     sources: dict[str, str] = field(default_factory=dict)
     #: resolved file of ``wrinkleMap`` ("" when unset)
     wrinkle_map: str = ""
+    #: ``fullDrive``: the reference drive of activation 1 (strain, > 0;
+    #: ``core.mechanics.activation``)
+    full_drive: float = 0.2
 
     _schema: ClassVar[type] = SkinWrinkleCurveAPI
 
@@ -600,7 +608,8 @@ def read_curve_params(prim: Usd.Prim) -> tuple[CurveParams, ...]:
             deviation=v["deviation"], seed=v["seed"], authored=authored,
             softening=v["softening"], sources=sources,
             wrinkle_map=_asset_file(prim, f"skinWrinkles:curve:{name}:wrinkleMap",
-                                    v.get("wrinkleMap"))))
+                                    v.get("wrinkleMap")),
+            full_drive=float(v["fullDrive"])))
     return tuple(out)
 
 

@@ -14,8 +14,9 @@ that an artist switches in usdview's variant menu (or ``render --view``):
   nothing), so the ramp is evaluated per vertex, like the primvar itself;
 - ``activation``: a static RGB image of the bands of the first three curves (R, G,
   B: the mask band weight, ``pipeline.masks``) whose ``UsdUVTexture`` ``scale`` is
-  time-sampled with the curves' activations (by the output layer's one writer,
-  ``OutputLayer.write_run_samples``), so each band lights up with its curve.
+  time-sampled with the curves' activations (by the output layer's one writer, with
+  every frame's other samples: ``OutputLayer.write_frame``; its path is known before
+  the frames, :func:`view_texture_path`), so each band lights up with its curve.
 
 The views are bound with the ``preview`` material purpose inside the variant (a
 variant opinion is weaker than the mesh's own ``material:binding``, but the preview
@@ -28,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["VIEW_SET", "VIEWS", "RAMP_MAX", "COLOR_PRIMVAR", "author_view_variants",
-           "compression_color"]
+           "compression_color", "view_texture_path"]
 
 VIEW_SET = "skinWrinklesView"
 VIEWS = ("shaded", "compression", "activation")
@@ -45,6 +46,20 @@ def compression_color(compression: np.ndarray) -> np.ndarray:
     out[:, 0] = u
     out[:, 2] = 1.0 - u
     return out
+
+
+def _scope(mesh_prim):
+    from usdskin_wrinkles.usd.scopes import anchor_path
+
+    return anchor_path(mesh_prim).AppendChild("SkinWrinklesViews")  # under a root mesh too
+
+
+def view_texture_path(mesh_prim) -> str:
+    """The path of the activation view's band texture shader of ``mesh_prim`` (the prim
+    of its time-sampled ``inputs:scale``), known before the view is authored so that
+    the frames write its samples with their others."""
+    return str(_scope(mesh_prim).AppendChild(f"{mesh_prim.GetName()}_activation")
+               .AppendChild("bands"))
 
 
 def _texture(stage, path, file: str, st_source, st_output: str, wrap_s: str):
@@ -86,8 +101,8 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
             band-region image (None: no bands in the ``activation`` view).
         curve_names: the mesh's curves (the first three colour the bands).
         animated: the band texture's ``inputs:scale`` follows the curves' activations
-            (time samples the output layer writes,
-            ``OutputLayer.write_run_samples``); otherwise it is 1 for each of the
+            (time samples the output layer writes per frame,
+            ``OutputLayer.write_frame``); otherwise it is 1 for each of the
             first three curves.
 
     Returns:
@@ -99,9 +114,7 @@ def author_view_variants(layer_stage, mesh_prim, uv_primvar: str,
     tn = Sdf.ValueTypeNames
     stage = layer_stage
     prim = stage.GetPrimAtPath(mesh_prim.GetPath())
-    from usdskin_wrinkles.usd.scopes import anchor_path
-
-    scope = anchor_path(prim).AppendChild("SkinWrinklesViews")  # under a root mesh too
+    scope = _scope(prim)
     if not stage.GetPrimAtPath(scope):
         stage.DefinePrim(scope, "Scope")
     name = prim.GetName()

@@ -37,6 +37,8 @@ class CurveInfo:
             paper Fig. 9).
         static_heights: ``(M,)`` per-sample height of a static curve (0 when expressive).
         softening: onset width of the bulge response (strain).
+        full_drive: reference drive of activation 1 (``fullDrive``,
+            ``core.mechanics.activation``).
     """
 
     name: str
@@ -50,6 +52,7 @@ class CurveInfo:
     shape: str
     static_heights: np.ndarray  # (M,)
     softening: float = 0.0  # onset width of the bulge response (strain)
+    full_drive: float = 0.2  # reference drive of activation 1 (strain)
 
 
 @dataclass
