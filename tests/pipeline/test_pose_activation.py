@@ -274,6 +274,9 @@ def test_a_wrinkle_map_without_reference_uses_the_documented_default(tmp_path):
     raw = _activation(tmp_path / "out.usda", "upper", raw=True)
     for t, w in ((0.0, 0.0), (1.0, 0.25), (2.0, 0.5)):
         assert raw[t] == pytest.approx(C * w / DEFAULT_FULL_DRIVE, abs=5e-3)
+    # the schema's fallback is that documented default
+    fallback = SkinWrinkleCurveAPI.FindPropertyInfo("fullDrive").fallback
+    assert fallback == pytest.approx(DEFAULT_FULL_DRIVE, rel=1e-6)
     reports = inspect_stage(Usd.Stage.Open(str(src)))
     curve = next(c for c in reports[0].curves if c.name == "upper")
     prop = next(p for p in curve.properties if p.base == "fullDrive")

@@ -203,7 +203,8 @@ def test_every_numeric_property_has_limits():
                 name = template.replace("__INSTANCE_NAME__", INSTANCE[schema] or "")
                 assert name in limited, name
     # + micro:stretchBlur, micro:compressionSharpen (#16), curve softening (issue 13)
-    assert len(limited) == 30  # + skinThickness, stiffnessRatio (issue 21)
+    # + skinThickness, stiffnessRatio (issue 21), curve fullDrive (issue 22)
+    assert len(limited) == 31
     assert {c.name for c in OUTSIDE} == limited - {"skinWrinkles:micro:orientation"}
 
 
@@ -424,7 +425,7 @@ def test_generated_schema_carries_the_limits_of_schema_usda():
                 "SkinWrinkleCurveAPI": "skinWrinkles:curve:__INSTANCE_NAME__:",
                 "SkinMuscleAPI": "skinWrinkles:muscle:__INSTANCE_NAME__:"}
     expected = {(schema, prefixes[schema] + name): v for (schema, name), v in src.items()}
-    assert len(src) == 30
+    assert len(src) == 31  # fullDrive (issue 22)
     assert gen == expected
 
 

@@ -11,8 +11,10 @@ onset) with the curve's gain and cap.
 :func:`strain_pass` writes nothing: it yields one :class:`FrameRecord` per visited
 frame. :class:`CurveHeights` keeps the (small) per-curve heights of every frame and
 gives a frame's final heights (optionally a centred moving average over frames) as
-soon as the frames it depends on have been seen, so that the processor can write
-each frame once and drop its per-face arrays.
+soon as the frames it depends on have been seen, and each frame's curve activations
+(:func:`frame_activation`: that frame's drive over ``fullDrive``, nothing from other
+frames), which travel with its heights to the bake (:meth:`CurveHeights.frame_curves`),
+so that the processor can write each frame once and drop its per-face arrays.
 """
 
 from __future__ import annotations

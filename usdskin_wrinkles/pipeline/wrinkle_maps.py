@@ -7,7 +7,8 @@ every texel of the curve's band,
     h = Σ_c a_c · w_c · m_c / max(1, Σ_c w_c)
 
 over the curves with maps that cover the texel, where ``a_c`` is the curve's
-activation at the frame (``pipeline.masks``: 0 at rest, 1 at its largest bulge),
+activation at the frame (``pipeline.masks``: the frame's own drive over the curve's
+``fullDrive``, 0 at rest, 1 at the reference pose),
 ``m_c`` the map sampled bilinearly at the texel centre, and ``w_c`` the flat-topped
 band weight (1 for ``|v| ≤ 0.75``, a half cosine to 0 at the band's edge ``|v| = 1``,
 ``v`` the across coordinate of eq. 4). Inside one band the height is exactly

@@ -6,7 +6,10 @@ written as soon as the chunk's frames are final (the data layer in memory then d
 them, so memory stays flat in the shot length). A chunk's layer also holds the first
 frame of the next chunk, so that values between two frames interpolate across a chunk
 boundary exactly as in one layer; its texture asset paths are relative to the clip
-folder (asset paths resolve against the layer that holds them). On save:
+folder (asset paths resolve against the layer that holds them). Every time sample of a
+frame, the curve activations and the activation view's colours included, is written
+with its frame (each depends on that frame alone, issue 22), so a chunk's layer is
+complete when it is flushed: no sample arrives after the frames. On save:
 
 - ``<stem>.clips/topology.usdc``: every spec of the clips without time samples
   (``UsdUtils.StitchClipsTopology``);
@@ -127,46 +130,6 @@ class ClipWriter:
                     if t < keep_from:
                         data.EraseTimeSample(p, t)
 
-    def _distribute_late_samples(self) -> None:
-        """Samples written to the data layer only once every frame was seen (the
-        activations normalised by the shot's peak, the activation view's colours) go
-        to the chunk layers already written, each with the frames of its span; the data
-        layer keeps those of the chunk still open (from the last boundary frame on)."""
-        from pxr import Sdf
-
-        if not self.spans:
-            return
-        data = self.layer.data
-        keep_from = self.spans[-1][1]
-        late: list = []
-
-        def visit(path) -> None:
-            if path.IsPropertyPath() and any(
-                    t < keep_from for t in data.ListTimeSamplesForPath(path)):
-                late.append(path)
-
-        data.Traverse(Sdf.Path.absoluteRootPath, visit)
-        if not late:
-            return
-        for path, span in zip(self.files, self.spans, strict=True):
-            clip = Sdf.Layer.OpenAsAnonymous(str(path))
-            with Sdf.ChangeBlock():
-                for p in late:
-                    src = data.GetAttributeAtPath(p)
-                    if src is None:
-                        continue
-                    spec = self.layer.attr_spec(clip, str(p.GetPrimPath()), p.name,
-                                                src.typeName, src.variability, src.custom)
-                    for t in data.ListTimeSamplesForPath(p):
-                        if span[0] <= t <= span[1]:
-                            clip.SetTimeSample(spec.path, t, data.QueryTimeSample(p, t))
-            atomic_export(clip, path)  # (late samples are values, not asset paths)
-        with Sdf.ChangeBlock():
-            for p in late:
-                for t in data.ListTimeSamplesForPath(p):
-                    if t < keep_from:
-                        data.EraseTimeSample(p, t)
-
     def _reanchor(self, clip) -> None:
         """Asset paths (texture files) are relative to the layer holding them: rewrite the
         samples written relative to OUTPUT's folder relative to the clip folder."""
@@ -192,7 +155,6 @@ class ClipWriter:
 
         if self._next != len(self.times):  # pragma: no cover - the processor writes all
             raise RuntimeError("clip output saved before every frame was written")
-        self._distribute_late_samples()
         if not self.files or self.spans[-1][1] != self.times[-1]:
             start = len(self.files) * self.chunk
             self._flush(self.times[start], self.times[-1], keep_from=None)

@@ -184,8 +184,8 @@ _STIFFNESS = ("dermis against subcutaneous fat: tens of kPa against a few kPa "
 _NO_REST_FURROW = "0 on an expressive curve: no trace of the line at rest"
 _CREASE = "crease on an expressive curve: one buckled wavelength, the valley deepest"
 _FULL_DRIVE = ("a full expression: wrinkling strain 0.2 across the line (the ICT FaceKit "
-               "targets' discovered lines average 0.13-0.29 at full weight; "
-               "docs/processor.md, 'Activation')")
+               "targets' discovered lines: median 0.17-0.20, all 0.12-0.29 at full "
+               "weight; docs/processor.md, 'How the reference is chosen')")
 
 #: ``{(schema, base): PhysicalDefault}``: every length whose unauthored value is
 #: resolved from a physical size. The schema's own fallbacks are these values at
@@ -511,7 +511,7 @@ class CurveParams(_InstanceParams):
     wrinkle_map: str = ""
     #: ``fullDrive``: the reference drive of activation 1 (strain, > 0;
     #: ``core.mechanics.activation``)
-    full_drive: float = 0.2
+    full_drive: float = 0.2  # the schema fallback (core.mechanics.activation.DEFAULT_FULL_DRIVE)
 
     _schema: ClassVar[type] = SkinWrinkleCurveAPI
 

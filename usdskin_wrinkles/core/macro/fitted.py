@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usdskin_wrinkles.core.macro.curves import add_deviation
+from usdskin_wrinkles.core.mechanics.activation import DEFAULT_FULL_DRIVE
 
 __all__ = ["CurveInfo", "FittedCurve", "deviate_on_surface"]
 
@@ -52,7 +53,7 @@ class CurveInfo:
     shape: str
     static_heights: np.ndarray  # (M,)
     softening: float = 0.0  # onset width of the bulge response (strain)
-    full_drive: float = 0.2  # reference drive of activation 1 (strain)
+    full_drive: float = DEFAULT_FULL_DRIVE  # reference drive of activation 1 (strain)
 
 
 @dataclass

@@ -29,9 +29,9 @@ __all__ = ["DEFAULT_FULL_DRIVE", "curve_drive", "across_strains", "activation"]
 
 #: reference drive of a curve without ``fullDrive`` (a hand-drawn line): a wrinkling
 #: strain of 0.2 across the line, a full expression on the ICT FaceKit targets (their
-#: discovered lines average 0.13-0.29 at full weight, docs/processor.md), well past the
-#: buckling onset (0.11 at the default stiffness ratio): a crease 0.55 mm high, 29°
-#: steep at the default band (docs/look.md)
+#: discovered lines: median 0.17-0.20, all 0.12-0.29 at full weight, docs/processor.md),
+#: well past the buckling onset (0.11 at the default stiffness ratio): a crease
+#: 0.55 mm high, 29° steep at the default band (docs/look.md)
 DEFAULT_FULL_DRIVE = 0.2
 
 
