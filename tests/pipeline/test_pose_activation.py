@@ -284,3 +284,25 @@ def test_a_wrinkle_map_without_reference_uses_the_documented_default(tmp_path):
     assert prop.status.startswith("default: ") and "ICT" in prop.status
     text = format_reports(reports)
     assert "fullDrive" in text and "default: a full expression" in text
+
+
+def test_worker_processes_bake_the_frames_activations(one_run, tmp_path):
+    """``--jobs 2``: the frames' activations travel to the worker processes with their
+    heights (pickled ``compose.FrameCurves``): the same masks and map blends, byte for
+    byte."""
+    root, src, ref = one_run
+    process_stage(src, tmp_path / "out.usda", resolution=RES, masks=True, jobs=2,
+                  validate=False)
+    got = _files(tmp_path / "out_textures")
+    assert got == ref and any(k.startswith("mask.") for k in got)
+
+
+def test_frame_curves_pickle_with_their_activation():
+    import pickle
+
+    from usdskin_wrinkles.pipeline.compose import FrameCurves
+
+    fc = FrameCurves([np.arange(3, dtype=np.float32)], [0.25])
+    back = pickle.loads(pickle.dumps(fc))
+    assert isinstance(back, FrameCurves) and np.array_equal(back[0], fc[0])
+    assert back.activation.tolist() == [0.25]

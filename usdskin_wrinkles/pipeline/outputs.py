@@ -3,8 +3,8 @@
 - :class:`OutputOptions`: texture encoding (``core.texformat``), ``--displacement``,
   ``--material``, ``--masks`` (made and checked by
   :meth:`.options.ProcessOptions.output_options`);
-- :func:`activations_step`: per-curve activations of the kept frames (each frame's
-  own, ``pipeline.masks``) for the summary;
+- :func:`activations_step`: per-curve activations (``pipeline.masks``), authored as
+  time samples with each frame (each frame's own); here, for the summary;
 - :func:`mask_entries`: what ``--json`` tells an engine about the mask textures;
 - :func:`views_step`: the ``skinWrinklesView`` variant set (``usd.view_variants``)
   and its static band image.
