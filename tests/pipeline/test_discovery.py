@@ -146,6 +146,13 @@ def test_discover_cli_authors_a_curve_that_process_bakes(tmp_path):
     s = process_stage(out, tmp_path / "tube_wrinkles.usda", resolution=128)
     h = s.curve_heights[("/Tube", "discovered0")]
     assert h[0].max() == 0.0 and h[2].max() > h[1].max() > 0.0
+    # issue 22: fullDrive is the processor's statistic at the frame of the largest
+    # drive (the full bend), so that frame has activation 1 (2 %: fitted at 128² here)
+    baked = Usd.Stage.Open(str(tmp_path / "tube_wrinkles.usda"))
+    raw = baked.GetPrimAtPath("/Tube").GetAttribute(
+        "skinWrinkles:curve:discovered0:activationRaw")
+    assert raw.Get(0.0) == 0.0 and max(raw.Get(t) for t in (1.0, 2.0)) == \
+        pytest.approx(1.0, abs=0.02)
 
 
 def test_discover_json(tmp_path, capsys):
