@@ -47,8 +47,9 @@ _ARRAYS = (*_FIELDS, "uv_strain")
 
 
 #: bumped whenever the bytes a given input bakes to change (records and manifests of an
-#: earlier revision are then not reused): 2 = wrinkle maps on dynamic micro tiles
-BAKE_REVISION = 2
+#: earlier revision are then not reused): 2 = wrinkle maps on dynamic micro tiles;
+#: 3 = absolute activations (masks and wrinkle-map blends per frame, issue 22)
+BAKE_REVISION = 3
 
 
 def _canonical(obj):
