@@ -22,14 +22,12 @@ from usdskin_wrinkles.pipeline.compose import (
     MeshPlan,
     compose_dynamic,
     compose_height,
-    compose_tile,
-    frame_activation_of,
     mask_kind,
     window_normals,
 )
 from usdskin_wrinkles.pipeline.masks import tile_masks
 
-__all__ = ["compose_height", "compose_tile", "bake_frame", "write_texture"]
+__all__ = ["bake_frame", "write_texture"]
 
 
 def write_texture(path: Path, img: np.ndarray, kind: str, fmt, png_range: float) -> None:
@@ -71,6 +69,8 @@ def bake_frame(plan: MeshPlan, t: float | None, heights: list[np.ndarray],
     """
     ext = plan.texfmt
     frame = t if t is not None else 0.0
+    from usdskin_wrinkles.pipeline.compose import frame_activation_of
+
     # the frame's own activations (masks, maps): nothing from any other frame
     act = frame_activation_of(heights, len(plan.curves))
     for tp in plan.tiles:

@@ -35,7 +35,7 @@ from usdskin_wrinkles.usd.params import MeshParams
 log = logging.getLogger("usdskin_wrinkles.pipeline.strain_pass")
 
 __all__ = ["MeshMechanics", "MeshFrame", "FrameRecord", "CurveHeights", "UVStrains",
-           "strain_pass", "frame_activation", "to_parent_space"]
+           "strain_pass"]
 
 
 @dataclass
