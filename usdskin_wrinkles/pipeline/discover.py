@@ -20,8 +20,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from usdskin_wrinkles.core.errors import WrinkleError
 
 log = logging.getLogger("usdskin_wrinkles.pipeline.discover")
@@ -104,12 +102,11 @@ def reference_drives(oprim, deformer, md, rest, curves: Sequence[tuple[str, list
     ``across_strains`` in each of its group's poses: the largest is the reference, so
     ``process`` at that pose gives activation 1. ``curves``: ``[(name, poses (V, 3))]``.
     A curve whose drive is 0 after the fit keeps the default (logged)."""
-    from pxr import Sdf
-
     from usdskin_wrinkles.core.mechanics.activation import across_strains, curve_drive
     from usdskin_wrinkles.pipeline.plan import mesh_surface
     from usdskin_wrinkles.pipeline.strain_pass import MeshMechanics
     from usdskin_wrinkles.usd.curves import read_curves
+    from usdskin_wrinkles.usd.discovered import author_full_drive
     from usdskin_wrinkles.usd.params import read_mesh_params
 
     if not curves:
@@ -132,9 +129,7 @@ def reference_drives(oprim, deformer, md, rest, curves: Sequence[tuple[str, list
                         "at its default", oprim.GetPath(), cp.name)
             out[cp.name] = float(cp.full_drive)
             continue
-        oprim.CreateAttribute(f"skinWrinkles:curve:{cp.name}:fullDrive",
-                              Sdf.ValueTypeNames.Float, custom=False).Set(drive)
-        out[cp.name] = float(np.float32(drive))
+        out[cp.name] = author_full_drive(oprim, cp.name, drive)
     return out
 
 

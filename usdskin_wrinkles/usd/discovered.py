@@ -28,7 +28,8 @@ from usdskin_wrinkles.core.errors import WrinkleError
 from usdskin_wrinkles.usd.schema import SkinWrinkleCurveAPI
 
 __all__ = ["blend_shape_targets", "split_by_island", "control_points", "AuthoredCurve",
-           "author_lines", "select_meshes", "open_layer_stage", "skin_poisson_ratio"]
+           "author_lines", "author_full_drive", "select_meshes", "open_layer_stage",
+           "skin_poisson_ratio"]
 
 
 def select_meshes(stage: Usd.Stage, prims: Sequence[str] | None, input_name: str
@@ -171,3 +172,15 @@ def author_lines(prim: Usd.Prim, md, lines: Sequence, prefix: str = "discovered"
             out.append(AuthoredCurve(name=name, uv_points=cps, band=float(line.band), line=li,
                                      rest_points=line.points[r]))
     return out
+
+
+def author_full_drive(prim: Usd.Prim, name: str, drive: float) -> float:
+    """Author ``skinWrinkles:curve:<name>:fullDrive`` (float, > 0) on ``prim`` (edit
+    target: the output layer); returns the value as authored (float32)."""
+    value = float(np.float32(drive))
+    if not value > 0:
+        raise WrinkleError(f"reference drive {value} is not > 0", prim=str(prim.GetPath()),
+                           attr=f"skinWrinkles:curve:{name}:fullDrive")
+    api = SkinWrinkleCurveAPI(prim, name)
+    api.CreateFullDriveAttr(value)
+    return value
