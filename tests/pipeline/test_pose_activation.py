@@ -306,3 +306,30 @@ def test_frame_curves_pickle_with_their_activation():
     back = pickle.loads(pickle.dumps(fc))
     assert isinstance(back, FrameCurves) and np.array_equal(back[0], fc[0])
     assert back.activation.tolist() == [0.25]
+
+
+def test_a_resumed_run_gives_the_one_run_masks_and_maps(one_run, tmp_path, monkeypatch):
+    """A run that fails at frame 3 (after frames 0-2 are baked), resumed with
+    ``--reuse-textures``: frames 3-5 baked by the resume, 0-2 kept, every mask and map
+    blend the bytes of one clean run and the activations the same."""
+    from usdskin_wrinkles.pipeline import bake, workers
+
+    root, src, ref = one_run
+    real = bake.bake_frame
+
+    def failing(plan, t, *a, **k):
+        if t == 3.0:
+            raise WrinkleError("injected failure", prim=plan.path, frame=t)
+        return real(plan, t, *a, **k)
+
+    with monkeypatch.context() as m:
+        m.setattr(workers, "bake_frame", failing)
+        with pytest.raises(WrinkleError, match="injected failure"):
+            process_stage(src, tmp_path / "out.usda", resolution=RES, masks=True, jobs=1,
+                          validate=False)
+    process_stage(src, tmp_path / "out.usda", resolution=RES, masks=True, jobs=1,
+                  reuse_textures=True, validate=False)
+    assert _files(tmp_path / "out_textures") == ref
+    for name in ("line", "upper"):
+        assert _activation(tmp_path / "out.usda", name) == \
+            _activation(root / "one" / "out.usda", name)
