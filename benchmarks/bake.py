@@ -33,7 +33,8 @@ def main(sizes: list[int]) -> None:
     from pxr import Usd
 
     from usdskin_wrinkles.core.texformat import TextureFormat
-    from usdskin_wrinkles.pipeline.bake import bake_frame, compose_tile, write_texture
+    from usdskin_wrinkles.pipeline.bake import bake_frame, write_texture
+    from usdskin_wrinkles.pipeline.compose import compose_tile
     from usdskin_wrinkles.pipeline.plan import build_plan
     from usdskin_wrinkles.usd.deform import Deformer
     from usdskin_wrinkles.usd.mesh_data import read_mesh

@@ -23,7 +23,7 @@ import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main as cli_main
 from usdskin_wrinkles.core import shading as textures  # height -> normal
 from usdskin_wrinkles.core.errors import WrinkleError
-from usdskin_wrinkles.pipeline import bake, workers
+from usdskin_wrinkles.pipeline import bake, compose, workers
 from usdskin_wrinkles.pipeline import plan as plan_mod
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.validation import validate_stage
@@ -784,7 +784,7 @@ def test_windowed_normals_equal_a_full_recompute(tmp_path):
     tp = plan.tiles[0]
     assert tp.window is not None
     heights = [np.linspace(0.0, 0.1, len(c.uv)) for c in plan.curves]
-    height, normal = bake.compose_tile(tp, heights)
+    height, normal = compose.compose_tile(tp, heights)
     full = textures.height_to_normal(height, tp.texel_size).reshape(-1, 3)[tp.pad_src]
     assert np.allclose(normal, full.reshape(normal.shape), atol=1e-6)
     # and bake_frame writes exactly that (restoring its in-place patch afterwards)
