@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usdskin_wrinkles.core.macro.curves import add_deviation
+from usdskin_wrinkles.core.mechanics.activation import DEFAULT_FULL_DRIVE
 
 __all__ = ["CurveInfo", "FittedCurve", "deviate_on_surface"]
 
@@ -37,6 +38,8 @@ class CurveInfo:
             paper Fig. 9).
         static_heights: ``(M,)`` per-sample height of a static curve (0 when expressive).
         softening: onset width of the bulge response (strain).
+        full_drive: reference drive of activation 1 (``fullDrive``,
+            ``core.mechanics.activation``).
     """
 
     name: str
@@ -50,6 +53,7 @@ class CurveInfo:
     shape: str
     static_heights: np.ndarray  # (M,)
     softening: float = 0.0  # onset width of the bulge response (strain)
+    full_drive: float = DEFAULT_FULL_DRIVE  # reference drive of activation 1 (strain)
 
 
 @dataclass
