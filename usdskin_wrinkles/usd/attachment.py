@@ -33,6 +33,17 @@ ATTACHMENT = f"primvars:{PRIMVAR}"
 LOOSE = 1e-3
 
 
+def _point_count(prim: Usd.Prim) -> int:
+    """The mesh's number of points: of its default value, else of its earliest time
+    sample (an animated mesh may author only samples)."""
+    attr = UsdGeom.Mesh(prim).GetPointsAttr()
+    points = attr.Get()
+    if points is None:
+        samples = attr.GetTimeSamples()
+        points = attr.Get(samples[0]) if samples else None
+    return 0 if points is None else len(points)
+
+
 def border_vertices(counts, indices, n_points: int):
     """``(n_points,)`` bool: the vertices of the border edges (used by exactly one face).
 
@@ -60,8 +71,7 @@ def author_attachment(prim: Usd.Prim, spec: str) -> str:
     line ``apply`` prints. Raises :class:`WrinkleError` (one line) on a bad spec."""
     where = str(prim.GetPath())
     mesh = UsdGeom.Mesh(prim)
-    points = mesh.GetPointsAttr().Get()
-    n_points = len(points) if points is not None else 0
+    n_points = _point_count(prim)
     pv_api = UsdGeom.PrimvarsAPI(prim)
     text = str(spec).strip()
     if text == "border":
@@ -113,8 +123,7 @@ def attachment_problems(prim: Usd.Prim) -> list[tuple[str, str, str]]:
     interp = pv.GetInterpolation()
     values = pv.ComputeFlattened()
     values = list(values) if values is not None else []
-    points = UsdGeom.Mesh(prim).GetPointsAttr().Get()
-    n_points = len(points) if points is not None else 0
+    n_points = _point_count(prim)
     if interp == UsdGeom.Tokens.constant:
         if not values:
             return [("error", "AttachmentCount", "has no value")]
