@@ -4,7 +4,7 @@ with ``--jobs 1`` and ``--jobs 2`` (issue #5).
 CesiumMan comes from the real assets (``$SKIN_WRINKLES_TEST_ASSETS``, default
 ``../shared/assets``). A wrapper layer sublayers the untouched ``CesiumMan.usdz``
 and applies ``SkinWrinklesAPI`` with an expressive curve behind the left knee (as in
-``tests/test_real_assets.py``).
+``tests/examples/test_real_assets.py``).
 
 Prints the speed-up ratio of ``--jobs 2`` over ``--jobs 1`` (texture pass and whole
 run, best of REPEATS alternating runs, because the machine may be shared).

@@ -189,7 +189,7 @@ _FULL_DRIVE = ("a full expression: wrinkling strain 0.2 across the line (the ICT
 
 #: ``{(schema, base): PhysicalDefault}``: every length whose unauthored value is
 #: resolved from a physical size. The schema's own fallbacks are these values at
-#: ``metersPerUnit = 0.01`` (``tests/test_defaults.py`` checks that they agree).
+#: ``metersPerUnit = 0.01`` (``tests/pipeline/test_defaults.py`` checks that they agree).
 #: ``bulgeHeight`` of an *expressive* curve is special: ``gain × bandSize`` (see
 #: :func:`resolve_defaults`).
 PHYSICAL_DEFAULTS: dict[tuple[str, str], PhysicalDefault] = {
