@@ -144,23 +144,33 @@ def _run_reporting(cmd: list[str], venv: Path, say: Callable[[str], None],
 
     ticker = threading.Thread(target=beat, daemon=True)
     ticker.start()
+    def on_line(line: str) -> None:
+        mark[0] = time.monotonic()
+        text = line.strip()
+        if text.startswith(_PIP_NEWS):
+            say(f"  {text}")
+
+    try:
+        _read_lines(proc, lines, on_line)
+    finally:
+        done.set()
+        ticker.join()
+    return proc.returncode, "".join(lines)
+
+
+def _read_lines(proc, lines: list[str], on_line) -> None:
+    """Collect ``proc``'s stdout into ``lines`` (calling ``on_line`` after each) until it
+    exits; on any exception (Ctrl-C included) kill it, reap it and re-raise."""
     try:
         assert proc.stdout is not None
         for line in proc.stdout:
             lines.append(line)
-            mark[0] = time.monotonic()
-            text = line.strip()
-            if text.startswith(_PIP_NEWS):
-                say(f"  {text}")
+            on_line(line)
         proc.wait()
     except BaseException:
         proc.kill()
         proc.wait()
         raise
-    finally:
-        done.set()
-        ticker.join()
-    return proc.returncode, "".join(lines)
 
 
 def materialx_libraries() -> str | None:
@@ -466,17 +476,12 @@ def _run_worker(python: Path, job_path: Path, tmp: Path, timeout: float, total: 
 
         timer = threading.Timer(timeout, _kill)
         timer.start()
+        def on_line(line: str) -> None:
+            if progress is not None and line.startswith("rendered "):
+                progress(sum(ln.startswith("rendered ") for ln in lines), total)
+
         try:
-            assert proc.stdout is not None
-            for line in proc.stdout:
-                lines.append(line)
-                if progress is not None and line.startswith("rendered "):
-                    progress(sum(ln.startswith("rendered ") for ln in lines), total)
-            proc.wait()
-        except BaseException:
-            proc.kill()
-            proc.wait()
-            raise
+            _read_lines(proc, lines, on_line)
         finally:
             timer.cancel()
         timed_out = fired.is_set()

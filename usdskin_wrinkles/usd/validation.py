@@ -828,22 +828,17 @@ def reference_issues(stage: Usd.Stage) -> list[Issue]:
                              f"the defaultPrim drops it",
                              f"{REFERENCE_CHECKER}.PrimOutsideDefaultPrim"))
             continue
-        for rel in prim.GetRelationships():
-            for target in rel.GetTargets():
-                if outside(target):
-                    out.append(Issue(str(path), rel.GetName(), "warning",
-                                     f"{rel.GetName()}: target {target} is outside the "
-                                     f"defaultPrim {root}: a reference through the "
-                                     f"defaultPrim drops it",
-                                     f"{REFERENCE_CHECKER}.TargetOutsideDefaultPrim"))
-        for attr in prim.GetAttributes():
-            for src in attr.GetConnections():
-                if outside(src):
-                    out.append(Issue(str(path), attr.GetName(), "warning",
-                                     f"{attr.GetName()}: connection {src} is outside the "
-                                     f"defaultPrim {root}: a reference through the "
-                                     f"defaultPrim drops it",
-                                     f"{REFERENCE_CHECKER}.TargetOutsideDefaultPrim"))
+        # relationship targets and attribute connections: the same check
+        links = [(rel.GetName(), "target", t) for rel in prim.GetRelationships()
+                 for t in rel.GetTargets()]
+        links += [(attr.GetName(), "connection", c) for attr in prim.GetAttributes()
+                  for c in attr.GetConnections()]
+        for name, kind, target in links:
+            if outside(target):
+                out.append(Issue(str(path), name, "warning",
+                                 f"{name}: {kind} {target} is outside the defaultPrim "
+                                 f"{root}: a reference through the defaultPrim drops it",
+                                 f"{REFERENCE_CHECKER}.TargetOutsideDefaultPrim"))
         if prim.IsA(UsdShade.Material):
             base = UsdShade.Material(prim).GetBaseMaterialPath()
             if not base.isEmpty and outside(base):
