@@ -76,14 +76,14 @@ def test_cleanup_never_removes_files_it_did_not_write(tmp_path):
 
 
 def test_cleanup_never_removes_another_outputs_textures(tmp_path):
-    """Two OUTPUTs sharing one --textures folder: each run removes only what its own
-    OUTPUT's earlier runs claimed."""
+    """Two OUTPUTs sharing one --textures folder (other frames: no file is claimed by
+    both, issue 24): each run removes only what its own OUTPUT's earlier runs claimed."""
     src = patch(tmp_path / "in.usda", frames=2)
     shared = tmp_path / "tex"
     a, b = tmp_path / "a.usda", tmp_path / "b.usda"
-    process_stage(src, a, textures_dir=shared)
-    process_stage(src, b, textures_dir=shared, resolution=32)
-    process_stage(src, b, textures_dir=shared, resolution=24)
+    process_stage(src, a, textures_dir=shared, frames="0:0")
+    process_stage(src, b, textures_dir=shared, resolution=32, frames="1:1")
+    process_stage(src, b, textures_dir=shared, resolution=24, frames="1:1")
     assert_output_complete(a)
     assert_output_complete(b)
 

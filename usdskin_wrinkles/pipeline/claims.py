@@ -14,6 +14,7 @@ this OUTPUT's earlier runs claimed and the new layer no longer names (item 2).
 from __future__ import annotations
 
 import hashlib
+import os
 import json
 from collections.abc import Iterable
 from pathlib import Path
@@ -22,6 +23,7 @@ from usdskin_wrinkles.core.atomic import atomic_path
 from usdskin_wrinkles.core.errors import WrinkleError
 
 __all__ = ["claimed_names", "claim", "drop_unused_claim", "refuse_foreign_files",
+           "claimants", "refuse_other_owner", "refuse_unowned", "release_to",
            "remove_stale", "CLAIM_GLOB"]
 
 CLAIM_GLOB = ".usdskin-wrinkles.*.claim"
@@ -132,3 +134,88 @@ def refuse_foreign_files(paths: Iterable[Path], force: bool) -> None:
             raise WrinkleError("texture file exists and was not written by usdskin-wrinkles: "
                                "remove it, choose another --textures folder, or pass "
                                "--force to overwrite it", attr=str(p))
+
+
+# ---------------------------------------------------------------- one owner per path
+# (issue 24: ownership is proved by a claim naming the path, never by a comment)
+
+
+def claimants(path: Path) -> set[str | None]:
+    """The OUTPUTs (None: a farm chunk) whose claims in ``path``'s folder name it."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        return set()
+    out: set[str | None] = set()
+    for f in path.parent.glob(CLAIM_GLOB):
+        owner, names = _read_claim(f)
+        if path.name in names:
+            out.add(owner)
+    return out
+
+
+def _same_output(a: str | None, b: str | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return os.path.normcase(os.path.abspath(a)) == os.path.normcase(os.path.abspath(b))
+
+
+def refuse_other_owner(paths: Iterable[Path], output: str | None, force: bool,
+                       what: str = "texture file") -> None:
+    """No two OUTPUTs claim one path: a path among ``paths`` that another OUTPUT's claim
+    names is refused (one line naming that OUTPUT) unless ``force`` (farm chunks, which
+    claim with no OUTPUT, share their files with the merge)."""
+    if force:
+        return
+    cache: dict[Path, list[tuple[str | None, set[str]]]] = {}
+    for p in paths:
+        p = Path(p)
+        claims = cache.get(p.parent)
+        if claims is None:
+            claims = cache[p.parent] = ([_read_claim(f) for f in p.parent.glob(CLAIM_GLOB)]
+                                        if p.parent.is_dir() else [])
+        for owner, names in claims:
+            if owner is not None and p.name in names and not _same_output(owner, output):
+                raise WrinkleError(f"{what} belongs to another OUTPUT ({owner}): choose "
+                                   "another OUTPUT or --textures folder, or pass --force "
+                                   "to take it over", attr=str(p))
+
+
+def refuse_unowned(paths: Iterable[Path], output: str, force: bool) -> None:
+    """Nothing beside OUTPUT is replaced unless this OUTPUT claims it: an existing file
+    or folder among ``paths`` that no claim of ``output`` names is refused (one line:
+    the other OUTPUT's, or not written by this tool) unless ``force``."""
+    paths = [Path(p) for p in paths]
+    refuse_other_owner(paths, output, force, what="path")
+    if force:
+        return
+    for p in paths:
+        if not (p.exists() or p.is_symlink()):
+            continue
+        if not any(_same_output(o, output) for o in claimants(p) if o is not None):
+            kind = "folder" if p.is_dir() else "file"
+            raise WrinkleError(f"a {kind} exists here that no claim of this OUTPUT names "
+                               "(not written by usdskin-wrinkles for it): remove it, "
+                               "choose another OUTPUT, or pass --force to replace it",
+                               attr=str(p))
+
+
+def release_to(paths: Iterable[Path], output: str | None) -> None:
+    """``--force``: the names of ``paths`` leave every other OUTPUT's claims (the file
+    now belongs to ``output`` alone)."""
+    by_folder: dict[Path, set[str]] = {}
+    for p in paths:
+        by_folder.setdefault(Path(p).parent, set()).add(Path(p).name)
+    for folder, names in by_folder.items():
+        if not folder.is_dir():
+            continue
+        for c in folder.glob(CLAIM_GLOB):
+            owner, claimed = _read_claim(c)
+            if owner is None or _same_output(owner, output) or not claimed & names:
+                continue
+            left = sorted(claimed - names)
+            if not left:
+                c.unlink(missing_ok=True)
+                continue
+            with atomic_path(c) as tmp:
+                Path(tmp).write_text(json.dumps({"output": owner, "names": left}) + "\n",
+                                     encoding="utf-8")

@@ -206,8 +206,29 @@ def _preflight_stage(stage, paths: _Paths, write_layer: bool, force: bool):
                       "the data layer": data_path, "the texture folder": paths.textures},
         stage=stage)
     if with_layer:
-        pre.check_existing_outputs([paths.output, data_path], force)
+        from usdskin_wrinkles.pipeline.claims import refuse_unowned
+
+        # issue 24: nothing beside OUTPUT is replaced unless this OUTPUT's claim names it
+        refuse_unowned(beside_output(paths.output), str(paths.output), force)
     return files
+
+
+def beside_output(output: Path) -> list[Path]:
+    """Every file and folder a run may create beside OUTPUT (claimed by it, issue 24):
+    OUTPUT, its data layer, its guides layer, its clip folders (``<stem>.clips/``,
+    ``<stem>.clips.partial/``) and its view folder (``<stem>_views/``)."""
+    from usdskin_wrinkles.usd.clips import clips_dir
+    from usdskin_wrinkles.usd.layer_stack import data_layer_path
+
+    out = [output]
+    data = data_layer_path(output)
+    if data is not None and data != output:
+        out.append(data)
+    clips = clips_dir(output)
+    out += [output.with_name(output.stem + ".guides.usdc"), clips,
+            clips.with_name(clips.name + ".partial"),
+            output.with_name(output.stem + "_views")]
+    return out
 
 
 def _previous_texture_dirs(paths: _Paths, write_layer: bool) -> set[Path]:
@@ -236,6 +257,12 @@ def _check_textures(meshes: list, times: list, in_files, force: bool,
     every = [p for files in per_mesh for p in files]
     pre.check_resources(len(times), every)
     refuse_input_overlap(None, {"a texture file": every}, files=in_files)
+    if run.output is not None:  # issue 24: no two OUTPUTs claim one texture file
+        from usdskin_wrinkles.pipeline.claims import refuse_other_owner, release_to
+
+        refuse_other_owner(every, str(run.output), force)
+        if force:
+            release_to(every, str(run.output))
     refuse_foreign_files(every, force)
     for m, files in zip(meshes, per_mesh, strict=True):
         run.claim(Path(m.tex_dir), [p.name for p in files])
@@ -554,6 +581,9 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
     with_layer = paths.output is not None and opts.write_layer
     # the inputs are valid: now the folders are made and probed and OUTPUT locked
     with RunGuard(paths.textures, paths.output if with_layer else None) as run:
+        if with_layer:  # claimed before anything is written beside OUTPUT
+            run.claim_beside(beside_output(paths.output))
+            run.watch(beside_output(paths.output)[-1])  # the views: new files go on failure
         summary = ProcessSummary(output=paths.output if opts.write_layer else None)
         lap = _Laps(summary.timings)
         # read: every mesh, in this run's texture-folder slot

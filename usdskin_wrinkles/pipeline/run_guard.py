@@ -134,6 +134,8 @@ class RunGuard:
         self.resume = None  # records.ResumeRecorder
         self.clip_writer = None
         self._temporaries: list = []
+        #: folders whose new files a failure removes (:meth:`watch`)
+        self._watched: list[tuple[Path, set[Path], bool]] = []
         self.baking = False
         self.committed = False
 
@@ -172,6 +174,23 @@ class RunGuard:
         if created:
             self.claims.append(path)
         return path
+
+    def claim_beside(self, paths: Sequence[Path]) -> Path:
+        """Claim ``paths`` (beside OUTPUT, one folder: the layers, clip and view
+        folders) as this OUTPUT's before any is written (issue 24: ownership is proved
+        by this claim, never by a layer's comment); dropped on a failure while none of
+        them exists."""
+        paths = [Path(p) for p in paths]
+        return self.claim(paths[0].parent, [p.name for p in paths])
+
+    def watch(self, folder: Path) -> None:
+        """Files this run may create under ``folder`` (e.g. ``<stem>_views/``): on a
+        failure or an interrupt every file that was not there on entry is removed, and
+        the folders the run created with them (issue 24: no new files)."""
+        folder = Path(folder)
+        existed = folder.is_dir()
+        before = {p for p in folder.rglob("*") if not p.is_dir()} if existed else set()
+        self._watched.append((folder, before, existed))
 
     def resume_records(self, key: str, strain: bool = False):
         """This run's :class:`.records.ResumeRecorder` under ``key`` (``strain``: it also
@@ -226,7 +245,7 @@ class RunGuard:
                 self.rollback(*(t.close for t in self._temporaries))
             if exc_type is not None:
                 self.rollback(self._rollback_records, self._rollback_clips,
-                              self._rollback_claims)
+                              self._rollback_watched, self._rollback_claims)
         finally:
             if self.lock is not None:
                 self.lock.release()
@@ -242,7 +261,8 @@ class RunGuard:
         second Ctrl-C included); their failures are logged, never raised, so the run's
         own error is the one that propagates."""
         for step in steps or (self._rollback_records, self._rollback_clips,
-                              self._rollback_claims, self._rollback_dirs):
+                              self._rollback_watched, self._rollback_claims,
+                              self._rollback_dirs):
             try:
                 step()
             except BaseException as exc:  # noqa: BLE001 - every step runs
@@ -262,6 +282,20 @@ class RunGuard:
     def _rollback_clips(self) -> None:
         if self.clip_writer is not None:  # the staged chunks (the saved clips stay)
             self.clip_writer.abandon()
+
+    def _rollback_watched(self) -> None:
+        if self.committed:
+            return
+        for folder, before, existed in self._watched:
+            if not folder.is_dir():
+                continue
+            dirs = []
+            for p in sorted(folder.rglob("*"), key=lambda q: len(q.parts), reverse=True):
+                if p.is_dir() and not p.is_symlink():
+                    dirs.append(p)
+                elif p not in before:
+                    p.unlink(missing_ok=True)
+            remove_empty_dirs(dirs if existed else [*dirs, folder])
 
     def _rollback_claims(self) -> None:
         from usdskin_wrinkles.pipeline.claims import drop_unused_claim
