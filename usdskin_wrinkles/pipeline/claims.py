@@ -14,8 +14,8 @@ this OUTPUT's earlier runs claimed and the new layer no longer names (item 2).
 from __future__ import annotations
 
 import hashlib
-import os
 import json
+import os
 from collections.abc import Iterable
 from pathlib import Path
 
