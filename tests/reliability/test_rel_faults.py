@@ -61,9 +61,9 @@ _LIMITED = r"""
 import resource, sys
 from usdskin_wrinkles.usd import output_layer
 real = output_layer.OutputLayer.save
-def save(self):
+def save(self, *args, **kwargs):
     resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[1]), resource.RLIM_INFINITY))
-    return real(self)
+    return real(self, *args, **kwargs)
 output_layer.OutputLayer.save = save
 from usdskin_wrinkles.cli import main
 sys.exit(main(sys.argv[2:]))

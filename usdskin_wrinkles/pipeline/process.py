@@ -264,6 +264,7 @@ def _check_textures(meshes: list, times: list, in_files, force: bool,
         if force:
             release_to(every, str(run.output))
     refuse_foreign_files(every, force)
+    run.existing |= {p for p in every if p.exists()}
     for m, files in zip(meshes, per_mesh, strict=True):
         run.claim(Path(m.tex_dir), [p.name for p in files])
 
@@ -491,12 +492,29 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, backend,
 
 def _save_layer(layer, paths: _Paths, validate: bool, summary: ProcessSummary,
                 clip_writer=None) -> None:
-    """Save the layer(s) atomically (value clips with a ``clip_writer``), then
-    UsdValidation of the output."""
-    summary.layers = layer.save() if clip_writer is None else clip_writer.save()
+    """Save the layer(s) atomically (value clips with a ``clip_writer``). Verdict first
+    (issue 24): UsdValidation of the staged layers runs before anything is renamed into
+    place; an error the output adds refuses the commit (one line, ``WrinkleError``),
+    errors the input already has are warnings over a committed output."""
+    if clip_writer is None:
+        def verdict(pairs) -> None:
+            from usdskin_wrinkles.usd.output_validation import validate_staged
+
+            new, old = validate_staged(pairs, paths.input)
+            summary.input_validation_errors = old
+            for line in old:
+                log.warning("validation (already in the input): %s", line)
+            if new:
+                more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
+                raise WrinkleError(f"the output would not validate, nothing was "
+                                   f"written: {new[0]}{more}", attr=str(paths.output))
+
+        summary.layers = layer.save(verdict if validate else None)
+    else:
+        summary.layers = clip_writer.save()
     log.info("wrote %s (%d frames, %d textures)", paths.output, len(summary.frames),
              len(summary.textures))
-    if validate:
+    if validate and clip_writer is not None:  # clips: validated once written
         from usdskin_wrinkles.usd.output_validation import validate_output
 
         summary.validation_errors, summary.input_validation_errors = validate_output(
@@ -559,7 +577,7 @@ def process_stage(input, output=None, options: ProcessOptions | None = None,  # 
     if paths.output is not None and opts.write_layer:
         from usdskin_wrinkles.usd.clips import check_clips_output
 
-        check_clips_output(paths.output, opts.clips)
+        check_clips_output(paths.output, opts.clips, paths.textures)
     from usdskin_wrinkles.pipeline.backends import open_backend
 
     # the one seam choosing where the passes run (a Dask client connects before any work)
@@ -634,6 +652,7 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
 
         # write and validate: the layer commits, then the old run's textures are stale
         if layer is not None:
+            run.discard_on_failure(summary.textures)  # a refused verdict leaves no new file
             _save_layer(layer, paths, opts.validate, summary, clip_writer)
             run.commit(set(previous) | both_slots(m.tex_dir for m in meshes),
                        set(summary.textures))

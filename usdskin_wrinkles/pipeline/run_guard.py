@@ -136,6 +136,9 @@ class RunGuard:
         self._temporaries: list = []
         #: folders whose new files a failure removes (:meth:`watch`)
         self._watched: list[tuple[Path, set[Path], bool]] = []
+        #: files that existed before the run wrote (never removed by a rollback)
+        self.existing: set[Path] = set()
+        self._discard: list[Path] = []
         self.baking = False
         self.committed = False
 
@@ -191,6 +194,13 @@ class RunGuard:
         existed = folder.is_dir()
         before = {p for p in folder.rglob("*") if not p.is_dir()} if existed else set()
         self._watched.append((folder, before, existed))
+
+    def discard_on_failure(self, files: Sequence[Path]) -> None:
+        """The bake is done and the commit comes next: a failure from here on (a refused
+        verdict, a failed save) removes the ``files`` this run created (not those in
+        :attr:`existing`) and keeps no resume record: the run leaves no new file."""
+        self.baking = False
+        self._discard = [Path(f) for f in files if Path(f) not in self.existing]
 
     def resume_records(self, key: str, strain: bool = False):
         """This run's :class:`.records.ResumeRecorder` under ``key`` (``strain``: it also
@@ -286,6 +296,8 @@ class RunGuard:
     def _rollback_watched(self) -> None:
         if self.committed:
             return
+        for f in self._discard:
+            f.unlink(missing_ok=True)
         for folder, before, existed in self._watched:
             if not folder.is_dir():
                 continue

@@ -46,10 +46,21 @@ def clips_dir(output: Path) -> Path:
     return output.with_name(output.stem + ".clips")
 
 
-def check_clips_output(output: Path, clips: int | None) -> None:
+def check_clips_output(output: Path, clips: int | None, textures: Path | None = None
+                       ) -> None:
     """One-line refusals before any work: a chunk size <= 0, ``--clips`` with an OUTPUT
-    that is not ``.usda``, and mixing clip and single-layer outputs on one OUTPUT."""
+    that is not ``.usda``, mixing clip and single-layer outputs on one OUTPUT, and a
+    texture folder inside the clip folders (replaced as a whole on every commit)."""
     output = Path(output)
+    if textures is not None:
+        tex = Path(os.path.abspath(textures))
+        for folder in (clips_dir(output), clips_dir(output).with_name(
+                clips_dir(output).name + ".partial")):
+            folder = Path(os.path.abspath(folder))
+            if tex == folder or folder in tex.parents:
+                raise WrinkleError(f"--textures lies inside the clip folder {folder.name}/, "
+                                   "which every commit replaces: choose another folder",
+                                   attr=str(tex))
     if clips is not None:
         if isinstance(clips, bool) or not isinstance(clips, int) or clips <= 0:
             raise WrinkleError(f"--clips must be a number of frames >= 1, got {clips!r}",

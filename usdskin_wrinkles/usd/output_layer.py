@@ -737,8 +737,10 @@ class OutputLayer:
         self._put(mo, frames)
 
     # -- save ----------------------------------------------------------------------------
-    def save(self) -> list[Path]:
-        """Write the layer(s) atomically; data layer first, root last. Returns paths."""
+    def save(self, verdict=None) -> list[Path]:
+        """Write the layer(s) atomically; data layer first, root last. Returns paths.
+        ``verdict(pairs)`` (``(layer, destination)``, root last) runs before anything
+        is written: it raises to refuse the commit (issue 24)."""
         from pxr import Sdf
 
         pairs = []
@@ -753,6 +755,8 @@ class OutputLayer:
         final.TransferContent(self.root)
         final.subLayerPaths = subs
         pairs.append((final, self.output_path))
+        if verdict is not None:
+            verdict(pairs)
         # both exported before either is renamed: a failure (disk full, file-size
         # limit, interrupt) leaves no orphan data layer and the old output intact
         export_together(pairs)
