@@ -77,22 +77,75 @@ def _canonical(obj):
     return repr(obj)
 
 
+#: ``{key: [[file, size, mtime ns], ...]}``: the files each key computed in this process
+#: covers (:func:`run_key`), written into its records and compared with a record of
+#: another key to say which file changed (issue 24)
+_DEPS: dict[str, list[list]] = {}
+
+
+def _fingerprint(path: str) -> list:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return [path, None, None]
+    return [path, st.st_size, st.st_mtime_ns]
+
+
+def asset_fingerprints(stage, mesh_paths: Sequence[str]) -> list[list]:
+    """``[[real path, size, mtime ns]]`` of every asset file the bake of ``mesh_paths``
+    reads besides the layer stack: the resolved asset-valued attributes of the meshes
+    (the curves' ``wrinkleMap`` images included; defaults and time samples), sorted."""
+    from pxr import Sdf
+
+    files: set[str] = set()
+    for mp in mesh_paths:
+        prim = stage.GetPrimAtPath(str(mp))
+        if not prim:
+            continue
+        for attr in prim.GetAttributes():
+            tn = attr.GetTypeName()
+            if tn not in (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray):
+                continue
+            times = [None, *attr.GetTimeSamples()]
+            for t in times:
+                v = attr.Get() if t is None else attr.Get(t)
+                vals = [v] if isinstance(v, Sdf.AssetPath) else list(v or [])
+                files |= {os.path.realpath(a.resolvedPath) for a in vals
+                          if isinstance(a, Sdf.AssetPath) and a.resolvedPath}
+    return [_fingerprint(f) for f in sorted(files)]
+
+
 def run_key(stage, meshes: Sequence[tuple], options) -> str:
     """Hash of what a frame's strain results and textures depend on (besides the frame):
-    the input's layers (path, size, mtime), every mesh's ``(path, resolution, checked
-    parameters)``, the options that change the bytes (``options``: a
-    :class:`.options.ProcessOptions`, hashed canonically by its ``key_items``: every
-    field declared with ``bytes``), the package version and :data:`BAKE_REVISION`."""
+    every file the bake reads (the input's resolved layer stack and every asset file the
+    meshes name, wrinkle maps included: path, size, mtime; issue 24), every mesh's
+    ``(path, resolution, checked parameters)``, the options that change the bytes
+    (``options``: a :class:`.options.ProcessOptions`, hashed canonically by its
+    ``key_items``: every field declared with ``bytes``), the package version and
+    :data:`BAKE_REVISION`."""
     from usdskin_wrinkles import __version__
     from usdskin_wrinkles.usd.stages import layer_fingerprints
 
     h = hashlib.sha256()
     parts: list = [__version__, BAKE_REVISION, options.key_items()]
-    parts += [list(fp) for fp in layer_fingerprints(stage)]
+    deps = [list(fp) for fp in layer_fingerprints(stage)]
+    deps += asset_fingerprints(stage, [str(m[0]) for m in meshes])
+    parts += deps
     for path, res, params in meshes:
         parts.append((str(path), int(res), _canonical(params)))
     h.update(json.dumps(parts, default=str).encode("utf-8"))
-    return h.hexdigest()[:24]
+    key = h.hexdigest()[:24]
+    _DEPS[key] = deps
+    return key
+
+
+def changed_files(recorded: Sequence, current: Sequence) -> list[str]:
+    """The files of ``recorded`` (a record's ``deps``) whose size or mtime differ from
+    ``current``'s (or that are gone)."""
+    now = {d[0]: (d[1], d[2]) for d in current}
+    return [d[0] for d in recorded if d[0] in now and now[d[0]] != (d[1], d[2])] + \
+        [d[0] for d in recorded if d[0] not in now and d[1] is not None
+         and not os.path.exists(d[0])]
 
 
 def file_digest(path: Path) -> tuple[int, str]:
@@ -144,7 +197,7 @@ def write_record(tex_root: Path, key: str, records: Sequence, plans: Sequence,
             files = [p for plan in plans for p in plan.texture_files(t)]
             manifest[_label(t)] = {os.path.relpath(p, tex_root): file_digest(p)
                                    for p in files}
-    head = {"key": key, "frames": frames, "textures": manifest}
+    head = {"key": key, "frames": frames, "textures": manifest, "deps": _DEPS.get(key, [])}
     arrays["header"] = np.frombuffer(json.dumps(head).encode("utf-8"), np.uint8)
     kept = [r.time for r in records if r.kept] or [None]
     name = name or (f".usdskin-wrinkles.frames.{key[:12]}."
@@ -315,8 +368,16 @@ def load_records(tex_root: Path, key: str) -> Recorded:
         try:
             with np.load(path, allow_pickle=False) as z:
                 head = json.loads(bytes(z["header"]).decode("utf-8"))
+                if not isinstance(head, dict):
+                    raise ValueError("no record header")
                 if head.get("key") != key:
-                    log.info("%s: recorded for other inputs; not reused", path.name)
+                    changed = changed_files(head.get("deps") or [], _DEPS.get(key, []))
+                    if changed:  # the same inputs, but a file they read has changed
+                        log.warning("%s: %s changed since this record was written; its "
+                                    "frames are baked again", path.name,
+                                    ", ".join(changed))
+                    else:
+                        log.info("%s: recorded for other inputs; not reused", path.name)
                     continue
                 for fi, fr in enumerate(head["frames"]):
                     mfs = []

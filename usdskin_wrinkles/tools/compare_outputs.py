@@ -50,7 +50,8 @@ class Comparison:
 def _files(root: Path, ignore: list[str]) -> set[str]:
     out = set()
     for p in root.rglob("*"):
-        if p.is_file():
+        # the tool's own bookkeeping (claims, farm and resume records) is not output
+        if p.is_file() and not p.name.startswith(".usdskin-wrinkles."):
             rel = p.relative_to(root).as_posix()
             if not any(fnmatch.fnmatch(rel, g) for g in ignore):
                 out.add(rel)
