@@ -161,6 +161,12 @@ def read_curves_file(path: str) -> list:
         text = file.read_text(encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"--curves-file {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:  # a binary file, or one cut in a character
+        raise UsageError(f"--curves-file {path}: not UTF-8 text (byte {exc.start}): "
+                         "expected JSON or CSV") from None
+    if "\x00" in text:
+        raise UsageError(f"--curves-file {path}: binary data (a NUL byte at character "
+                         f"{text.index(chr(0))}): expected JSON or CSV")
     specs = []
     if file.suffix.lower() == ".csv":
         rows = list(csv.reader(text.splitlines()))

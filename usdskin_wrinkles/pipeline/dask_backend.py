@@ -137,6 +137,8 @@ def connect(spec: str) -> Iterator[object]:
                 dashboard_address=None, silence_logs=logging.WARNING)
             client = distributed.Client(cluster)
         else:
+            address = _scheduler_file_address(value) if kind == "file" else value
+            _handshake(address, _connect_timeout())  # bounded: a silent peer gives up
             where = ({"scheduler_file": value} if kind == "file" else {"address": value})
             try:
                 client = distributed.Client(**where, timeout=_connect_timeout())
@@ -152,6 +154,55 @@ def connect(spec: str) -> Iterator[object]:
         if cluster is not None:
             cluster.close()
         env.close()
+
+
+def _scheduler_file_address(path: str) -> str:
+    """The scheduler address a scheduler file names; one line for a file that is not
+    one (binary, truncated, not JSON, no ``address``)."""
+    import json
+
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(1 << 20)
+        body = json.loads(raw.decode("utf-8"))
+    except OSError as exc:
+        raise WrinkleError(f"cannot read the scheduler file ({exc.strerror or exc})",
+                           attr=path) from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        why = exc.msg if isinstance(exc, json.JSONDecodeError) else "not UTF-8 text"
+        raise WrinkleError(f"the scheduler file is not JSON ({why}): is it a Dask "
+                           "scheduler file, and complete?", attr=path) from None
+    addr = body.get("address") if isinstance(body, dict) else None
+    if not isinstance(addr, str) or "://" not in addr:
+        raise WrinkleError('the scheduler file names no scheduler "address"', attr=path)
+    return addr
+
+
+def _handshake(address: str, timeout: float) -> None:
+    """Ask the scheduler at ``address`` who it is, giving up after ``timeout`` seconds
+    in all (a peer that accepts the connection but never answers would otherwise hang
+    the client's handshake): one line, raised before any work."""
+    import asyncio
+
+    from distributed.core import rpc
+
+    async def ask() -> None:
+        r = rpc(address, timeout=timeout)
+        try:
+            await r.identity()
+        finally:
+            await r.close_rpc()
+
+    try:
+        asyncio.run(asyncio.wait_for(ask(), timeout))
+    except TimeoutError:
+        raise WrinkleError(f"Dask scheduler {address} did not answer in {timeout:g} s "
+                           "(SKIN_WRINKLES_DASK_TIMEOUT sets the limit)",
+                           attr="--scheduler") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise WrinkleError(f"Dask scheduler {address} is unreachable ({why[:120]})",
+                           attr="--scheduler") from None
 
 
 # --------------------------------------------------------------------------- workers

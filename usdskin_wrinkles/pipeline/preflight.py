@@ -42,6 +42,10 @@ COORD_MAX = 1e15
 #: above float32's smallest normal number (1.2e-38)
 EXTENT_MIN = 1e-12
 _NAME_MAX = 255  # bytes in one file name (ext4, APFS, NTFS)
+#: longest OUTPUT file name: the longest name derived from it is the staged guides layer
+#: of the verdict, ``.<stem>.guides.verdict-<12 hex>.usdc`` (stem + 33 bytes), then the
+#: lock's stale name ``.<name>.lock.stale.<pid>`` (name + 19 bytes for a 7-digit pid)
+OUTPUT_NAME_MAX = _NAME_MAX - 40
 
 
 def _is_int(v) -> bool:
@@ -81,6 +85,12 @@ def check_output_path(output) -> Path:
                            "(.usda, .usdc or .usd)", attr=os.fspath(output))
     if p.suffix not in (".usda", ".usdc", ".usd"):
         raise WrinkleError("OUTPUT must end in .usda, .usdc or .usd", attr=os.fspath(output))
+    n = len(p.name.encode("utf-8", "surrogateescape"))
+    if n > OUTPUT_NAME_MAX:
+        raise WrinkleError(f"OUTPUT's file name is {n} bytes; at most {OUTPUT_NAME_MAX} "
+                           "leave room for the files named after it (lock, data and guides "
+                           f"layers, temporaries; a file name may have {_NAME_MAX})",
+                           attr=f"{str(p)[:80]}...")
     return p
 
 
@@ -202,3 +212,58 @@ def check_existing_outputs(paths: Sequence[Path | None], force: bool) -> None:
             raise WrinkleError("exists and was not written by usdskin-wrinkles: remove it, "
                                "choose another OUTPUT, or pass --force to overwrite it",
                                attr=str(p))
+
+
+#: bytes per texel each process holding a mesh's static plan keeps (the base height
+#: float32 4, the raster's triangle index int32 4 and barycentric weights 3 float32 12,
+#: the per-texel world size 2 float32 8)
+PLAN_BYTES_PER_TEXEL = 28
+#: bytes per texel of one frame being baked (height float32 4, normal 3 float32 12, the
+#: encoded image written: up to 3 float32 12)
+FRAME_BYTES_PER_TEXEL = 28
+
+
+def mem_available() -> int | None:
+    """``MemAvailable`` of ``/proc/meminfo`` in bytes (None where unknown)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def uv_tiles(uv) -> int:
+    """Number of UDIM tiles the triangles of ``uv`` (``(F, 3, 2)``) fall in (>= 1)."""
+    if uv is None or len(uv) == 0:
+        return 1
+    c = np.nan_to_num(np.asarray(uv, np.float64).mean(axis=1), nan=0.0, posinf=0.0,
+                      neginf=0.0)
+    tiles = np.unique(np.floor(np.clip(c, -1e6, 1e6)).astype(np.int64), axis=0)
+    return max(1, len(tiles))
+
+
+def check_memory(meshes: Sequence, jobs: int) -> None:
+    """Refuse, before the plan and the bake, a resolution whose images cannot fit in the
+    memory available: per mesh ``tiles × res²`` texels, each held by the parent's and
+    every worker's plan (:data:`PLAN_BYTES_PER_TEXEL`) plus one frame per worker
+    (:data:`FRAME_BYTES_PER_TEXEL`); a lower bound (temporaries add to it). One line
+    with the GiB needed and available."""
+    avail = mem_available()
+    if avail is None:
+        return
+    workers = max(1, int(jobs))
+    procs = workers + (1 if workers > 1 else 0)
+    need = 0
+    for m in meshes:
+        texels = uv_tiles(getattr(m.md, "uv", None)) * int(m.res) ** 2
+        need += texels * (PLAN_BYTES_PER_TEXEL * procs + FRAME_BYTES_PER_TEXEL * workers)
+    if need > avail:
+        gib = 1024 ** 3
+        big = max(meshes, key=lambda m: int(m.res))
+        raise WrinkleError(f"resolution {int(big.res)} needs at least {need / gib:.1f} GiB "
+                           f"of memory ({workers} worker(s)), {avail / gib:.1f} GiB are "
+                           "available: lower --resolution (or --jobs)",
+                           prim=big.md.path, attr="skinWrinkles:resolution")

@@ -279,11 +279,26 @@ def _select_and_check(stage, prims, input_name: str) -> tuple[list, list[MeshPar
 
     mesh_prims = select_meshes(stage, prims)
     if not mesh_prims:
+        inside = _instanced_meshes(stage)
+        if inside:  # the real problem, not "no mesh"
+            raise WrinkleError(f"every mesh with SkinWrinklesAPI lies inside an instanceable "
+                               f"prim ({len(inside)}, e.g. {inside[0]}): an output layer "
+                               "cannot author opinions inside instances; make the prim "
+                               "uninstanceable (instanceable = false) to bake it",
+                               attr=str(input_name))
         raise WrinkleError("no mesh with SkinWrinklesAPI on the stage (or use --prim)",
                            attr=str(input_name))
     check_meshes(stage, mesh_prims)
     validate_inputs(mesh_prims)
     return mesh_prims, [read_mesh_params(p) for p in mesh_prims]
+
+
+def _instanced_meshes(stage) -> list[str]:
+    """Paths of the meshes with SkinWrinklesAPI inside instances (instance proxies)."""
+    from pxr import Usd, UsdGeom
+
+    return [str(p.GetPath()) for p in stage.Traverse(Usd.TraverseInstanceProxies())
+            if p.IsInstanceProxy() and p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
 
 
 def _check_uv_overlap(prim, md, face_subset: str):
@@ -607,6 +622,9 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
         # read: every mesh, in this run's texture-folder slot
         meshes, key_all, previous = _read_step(stage, mesh_prims, mesh_params, paths,
                                                opts, run)
+        from usdskin_wrinkles.pipeline.preflight import check_memory
+
+        check_memory(meshes, (opts.jobs or 1) if opts.scheduler is None else 1)  # before the plan
         backend.check([paths.input], sorted({m.tex_dir for m in meshes}))  # before the plan
         # plan: the static plan and the mechanics of every mesh; the frames; the claims
         _plan(meshes, out_opts.texfmt, set(), opts.smooth_radius)

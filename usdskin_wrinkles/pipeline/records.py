@@ -25,6 +25,7 @@ import hashlib
 import json
 import logging
 import os
+import zipfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
@@ -332,7 +333,8 @@ def manifest_folders(tex_root: Path, key: str) -> set[Path]:
                 continue
             for entry in head.get("textures", {}).values():
                 out |= {Path(os.path.abspath(Path(tex_root) / rel)).parent for rel in entry}
-        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
+                zipfile.BadZipFile):
             continue
     return out
 
@@ -395,7 +397,7 @@ def load_records(tex_root: Path, key: str) -> Recorded:
                         if fr["fields"]:
                             out.with_fields.add(t)
                 out.textures.update(head["textures"])
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
             log.warning("%s: unreadable record (%s); not reused", path.name, exc)
             continue
         out.files.append(path)

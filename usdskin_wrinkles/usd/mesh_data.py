@@ -111,6 +111,10 @@ def read_mesh(prim, uv_primvar: str | None = None, projection: str | None = None
         points = np.zeros((0, 3))
     if len(counts) == 0 or len(points) == 0:
         raise WrinkleError("mesh has no faces or no points", prim=path, attr="points")
+    if len(counts) and counts.min() < 3:  # before the sum: the real problem first
+        bad = int(np.flatnonzero(counts < 3)[0])
+        raise WrinkleError(f"faceVertexCounts[{bad}] is {int(counts[bad])}: every face "
+                           "needs at least 3 vertices", prim=path, attr="faceVertexCounts")
     if counts.sum() != len(indices):
         raise WrinkleError(
             f"faceVertexCounts sum to {counts.sum()} but there are {len(indices)} indices",
