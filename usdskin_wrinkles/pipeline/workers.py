@@ -36,9 +36,80 @@ def _worker_term(signum, frame):  # noqa: ARG001
     raise SystemExit(128 + signum)
 
 
-def _worker_init(plans: list, threads: int, ready=None) -> None:
+#: seconds between a worker's checks that the run that started it is still alive
+ORPHAN_POLL_S = 0.5
+
+
+def _parent_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _silence_and_stop() -> None:
+    """The run that started this worker is gone (killed outright): stderr and stdout go
+    to /dev/null (an orphan prints nothing, issue 24) and the worker stops as on
+    SIGTERM (the texture being written removes its temporary file)."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+    except OSError:
+        pass
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+class _WhileParentLives:
+    """A worker's ``sys.stderr``/``sys.stdout``: writes pass through while the run that
+    started the worker lives, and are dropped once it is gone (multiprocessing's own
+    "Process ForkServerPoolWorker" traceback of a broken result pipe included)."""
+
+    def __init__(self, stream, pid: int) -> None:
+        self._stream, self._pid = stream, pid
+
+    def write(self, text: str) -> int:
+        if _parent_alive(self._pid):
+            return self._stream.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        if _parent_alive(self._pid):
+            self._stream.flush()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _watch_parent(pid: int) -> None:
+    """A daemon thread: stop this worker once the run ``pid`` no longer exists (with
+    the forkserver context the worker's own parent is the server, so the run is
+    watched by pid; ``PR_SET_PDEATHSIG`` would fire on the server's death only)."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while _parent_alive(pid):
+            time.sleep(ORPHAN_POLL_S)
+        _silence_and_stop()
+
+    threading.Thread(target=watch, name="usdskin-wrinkles-orphan-watch",
+                     daemon=True).start()
+
+
+def _worker_init(plans: list, threads: int, ready=None, parent: int | None = None
+                 ) -> None:
     global _WORKER_PLANS
     _WORKER_PLANS = plans
+    if parent is not None:
+        import sys
+
+        sys.stderr = _WhileParentLives(sys.stderr, parent)
+        sys.stdout = _WhileParentLives(sys.stdout, parent)
+        _watch_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Pool.terminate() sends SIGTERM: raise, so that the texture being written removes
     # its temporary file (atomic_path) before the worker exits (issue 11, item 2)
@@ -113,7 +184,7 @@ def bake_frames(plans: Sequence, times: Sequence, heights: Sequence[Sequence[Seq
             # interrupt waits: a parent that exits meanwhile leaves a half-started
             # worker printing a FileNotFoundError traceback from multiprocessing
             pool = ctx.Pool(n_workers, initializer=_worker_init,
-                            initargs=(shipped, per_worker, ready))
+                            initargs=(shipped, per_worker, ready, os.getpid()))
             for _ in range(n_workers):
                 ready.get()
         for fi in pool.imap_unordered(_worker_bake, work, chunksize=chunk):
