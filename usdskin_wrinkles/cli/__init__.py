@@ -16,6 +16,7 @@ always go to stderr. Piped stderr gets level-prefixed log lines
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import os
@@ -171,7 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             old[sig] = signal.signal(sig, _interrupt)
     try:
-        return _main(argv)
+        with _library_output(argv):
+            return _main(argv)
     except Interrupted as exc:  # outside the subcommand (parsing, logging set-up)
         print("usdskin-wrinkles: interrupted", file=sys.stderr)
         raw = list(sys.argv[1:] if argv is None else argv)
@@ -191,6 +193,99 @@ def main(argv: Sequence[str] | None = None) -> int:
                 signal.signal(sig, signal.SIG_IGN)
             else:  # called in process (tests, scripts): give the handlers back
                 signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
+#: commands whose native (C++) stderr is captured: ``render`` relays its worker's own
+#: lines, so its stderr is left as it is
+_NATIVE_QUIET = frozenset(SUBCOMMANDS) - {"render"}
+
+
+@contextlib.contextmanager
+def _library_output(argv: Sequence[str] | None):
+    """Quiet stderr (issue 24): nothing but our own lines.
+
+    - Python warnings (numpy's overflow ``RuntimeWarning`` before our own check names
+      the real problem, ...) become one log line each: DEBUG for ``RuntimeWarning``
+      (our message already says it), WARNING for the others;
+    - what native code writes to file descriptor 2 (USD's Tf diagnostics: "Warning: in
+      _ReportErrors ... Could not open asset", path warnings) goes to a temporary file
+      and comes back as DEBUG lines (``-v`` shows them). Only where ``sys.stderr`` is
+      the process's own fd 2 (not under a capturing test harness), and not for
+      ``render``.
+    """
+    import warnings
+
+    raw = list(sys.argv[1:] if argv is None else argv)
+    old_show = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+        text = (str(message).strip().splitlines() or [category.__name__])[0]
+        level = logging.DEBUG if issubclass(category, RuntimeWarning) else logging.WARNING
+        log.log(level, "%s: %s", category.__name__, text)
+
+    warnings.showwarning = show
+    native = None
+    if _command_of(raw) in _NATIVE_QUIET:
+        native = _NativeStderr.start()
+    try:
+        yield
+    finally:
+        warnings.showwarning = old_show
+        if native is not None:
+            native.stop()
+
+
+class _NativeStderr:
+    """fd 2 pointed at a temporary file while ``sys.stderr`` writes to a duplicate of the
+    real stderr (see :func:`_library_output`)."""
+
+    def __init__(self, saved: int, tmp, old) -> None:
+        self.saved, self.tmp, self.old = saved, tmp, old
+
+    @classmethod
+    def start(cls) -> _NativeStderr | None:
+        import tempfile
+
+        old = sys.stderr
+        try:
+            if old is not sys.__stderr__ or old.fileno() != 2:
+                return None
+            old.flush()
+            saved = os.dup(2)
+            tmp = tempfile.TemporaryFile()
+            os.dup2(tmp.fileno(), 2)
+        except (OSError, ValueError, AttributeError):
+            return None
+        sys.stderr = open(saved, "w", buffering=1, encoding=old.encoding or "utf-8",  # noqa: SIM115
+                          errors="backslashreplace", closefd=False)
+        return cls(saved, tmp, old)
+
+    def stop(self) -> None:
+        ours = sys.stderr
+        try:
+            ours.flush()
+            os.dup2(self.saved, 2)
+        except (OSError, ValueError):
+            pass
+        sys.stderr = self.old
+        for h in logging.getLogger("usdskin_wrinkles").handlers:
+            if getattr(h, "stream", None) is ours:
+                h.setStream(self.old)
+        try:
+            self.tmp.seek(0)
+            text = self.tmp.read(1 << 20).decode("utf-8", "backslashreplace")
+        except OSError:
+            text = ""
+        finally:
+            self.tmp.close()
+        for line in text.splitlines():
+            if line.strip():
+                log.debug("native: %s", line.strip())
+        try:
+            ours.close()
+            os.close(self.saved)
+        except OSError:
+            pass
 
 
 def _main(argv: Sequence[str] | None) -> int:
