@@ -88,3 +88,35 @@ def test_textures_inside_the_clip_folder_are_refused_before_work(tmp_path, capsy
         assert rc == 1 and len(err) == 1 and "inside the clip folder" in err[0], err
         assert digest_tree(tmp_path) == before
         assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda"]
+
+
+def _failing_verdict(monkeypatch):
+    from usdskin_wrinkles.usd import output_validation as ov
+
+    real = ov._validation_errors
+    monkeypatch.setattr(ov, "_validation_errors", lambda st: [
+        *real(st), *(["error: /World/Patch: broken"]
+                     if "verdict-" in st.GetRootLayer().identifier else [])])
+
+
+def test_a_failed_verdict_of_a_clips_output_commits_nothing(tmp_path, capsys, monkeypatch):
+    src = patch(tmp_path / "in.usda", frames=4)
+    _failing_verdict(monkeypatch)
+    before = digest_tree(tmp_path)
+    rc, err = _run(capsys, "process", "-q", src, "-o", tmp_path / "out.usda", "--clips", "2")
+    assert rc == 1 and len(err) == 1 and "broken" in err[0], err
+    assert digest_tree(tmp_path) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda"]
+
+
+def test_a_failed_verdict_of_a_clips_rerun_keeps_the_old_clips(tmp_path, capsys,
+                                                               monkeypatch):
+    src = patch(tmp_path / "in.usda", frames=4)
+    assert _run(capsys, "process", "-q", src, "-o", tmp_path / "out.usda",
+                "--clips", "2")[0] == 0
+    before = digest_tree(tmp_path)
+    _failing_verdict(monkeypatch)
+    rc, err = _run(capsys, "process", "-q", src, "-o", tmp_path / "out.usda", "--clips",
+                   "2", "--resolution", "24")
+    assert rc == 1 and len(err) == 1, err
+    assert digest_tree(tmp_path) == before

@@ -240,7 +240,13 @@ def _previous_texture_dirs(paths: _Paths, write_layer: bool) -> set[Path]:
 
     if not write_layer or paths.output is None or not paths.output.is_file():
         return set()
-    return texture_dirs((paths.output, data_layer_path(paths.output)), paths.output.parent)
+    from usdskin_wrinkles.usd.clips import clips_dir
+
+    found = texture_dirs((paths.output, data_layer_path(paths.output)), paths.output.parent)
+    clips = clips_dir(paths.output)  # a --clips output's samples live in its clips
+    if clips.is_dir():
+        found |= texture_dirs(sorted(clips.glob("clip.*.usd*")), clips)
+    return found
 
 
 def _check_textures(meshes: list, times: list, in_files, force: bool,
@@ -511,33 +517,22 @@ def _save_layer(layer, paths: _Paths, validate: bool, summary: ProcessSummary,
     (issue 24): UsdValidation of the staged layers runs before anything is renamed into
     place; an error the output adds refuses the commit (one line, ``WrinkleError``),
     errors the input already has are warnings over a committed output."""
-    if clip_writer is None:
-        def verdict(pairs) -> None:
-            from usdskin_wrinkles.usd.output_validation import validate_staged
+    def verdict(pairs) -> None:
+        from usdskin_wrinkles.usd.output_validation import validate_staged
 
-            new, old = validate_staged(pairs, paths.input)
-            summary.input_validation_errors = old
-            for line in old:
-                log.warning("validation (already in the input): %s", line)
-            if new:
-                more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
-                raise WrinkleError(f"the output would not validate, nothing was "
-                                   f"written: {new[0]}{more}", attr=str(paths.output))
+        new, old = validate_staged(pairs, paths.input)
+        summary.input_validation_errors = old
+        for line in old:
+            log.warning("validation (already in the input): %s", line)
+        if new:
+            more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
+            raise WrinkleError(f"the output would not validate, nothing was "
+                               f"written: {new[0]}{more}", attr=str(paths.output))
 
-        summary.layers = layer.save(verdict if validate else None)
-    else:
-        summary.layers = clip_writer.save()
+    check = verdict if validate else None
+    summary.layers = layer.save(check) if clip_writer is None else clip_writer.save(check)
     log.info("wrote %s (%d frames, %d textures)", paths.output, len(summary.frames),
              len(summary.textures))
-    if validate and clip_writer is not None:  # clips: validated once written
-        from usdskin_wrinkles.usd.output_validation import validate_output
-
-        summary.validation_errors, summary.input_validation_errors = validate_output(
-            paths.output, paths.input)
-        for line in summary.input_validation_errors:
-            log.warning("validation (already in the input): %s", line)
-        for line in summary.validation_errors:
-            log.error("validation: %s", line)
 
 
 def process_stage(input, output=None, options: ProcessOptions | None = None,  # noqa: A002

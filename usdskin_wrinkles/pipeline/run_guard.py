@@ -136,6 +136,7 @@ class RunGuard:
         self._temporaries: list = []
         #: folders whose new files a failure removes (:meth:`watch`)
         self._watched: list[tuple[Path, set[Path], bool]] = []
+        self._watched_bytes: dict[Path, bytes] = {}
         #: files that existed before the run wrote (never removed by a rollback)
         self.existing: set[Path] = set()
         self._discard: list[Path] = []
@@ -189,11 +190,15 @@ class RunGuard:
     def watch(self, folder: Path) -> None:
         """Files this run may create under ``folder`` (e.g. ``<stem>_views/``): on a
         failure or an interrupt every file that was not there on entry is removed, and
-        the folders the run created with them (issue 24: no new files)."""
+        the folders the run created with them (issue 24: no new files); a file that was
+        there and was rewritten gets its old bytes back."""
         folder = Path(folder)
         existed = folder.is_dir()
         before = {p for p in folder.rglob("*") if not p.is_dir()} if existed else set()
         self._watched.append((folder, before, existed))
+        # the bytes of what is there (small images): a failure puts back what it rewrote
+        self._watched_bytes.update({p: p.read_bytes() for p in before
+                                    if p.is_file() and not p.is_symlink()})
 
     def discard_on_failure(self, files: Sequence[Path]) -> None:
         """The bake is done and the commit comes next: a failure from here on (a refused
@@ -307,6 +312,11 @@ class RunGuard:
                     dirs.append(p)
                 elif p not in before:
                     p.unlink(missing_ok=True)
+                elif p in self._watched_bytes and p.read_bytes() != self._watched_bytes[p]:
+                    from usdskin_wrinkles.core.atomic import atomic_path
+
+                    with atomic_path(p) as tmp:
+                        Path(tmp).write_bytes(self._watched_bytes[p])
             remove_empty_dirs(dirs if existed else [*dirs, folder])
 
     def _rollback_claims(self) -> None:

@@ -197,26 +197,46 @@ class ClipWriter:
             if isinstance(v, Sdf.AssetPath) and v.path.startswith("."):
                 spec.default = Sdf.AssetPath(relpath(out_dir / v.path, self.final))
 
-    def save(self) -> list[Path]:
-        """Write the last clip, swap the clips in, then the data and root layers."""
-        from pxr import Gf, Sdf, Usd, UsdUtils, Vt
-
+    def save(self, verdict=None) -> list[Path]:
+        """Write the last clip, swap the clips in, then the data and root layers.
+        ``verdict(pairs)`` (``(layer, destination)`` of the data and root layers) runs
+        before the layers are written; when it raises (or anything else fails before
+        the layers are in place) the new clip folder goes and the old one comes back
+        (issue 24: verdict first, then commit)."""
         if self._next != len(self.times):  # pragma: no cover - the processor writes all
             raise RuntimeError("clip output saved before every frame was written")
         self._distribute_late_samples()
         if not self.files or self.spans[-1][1] != self.times[-1]:
             start = len(self.files) * self.chunk
             self._flush(self.times[start], self.times[-1], keep_from=None)
-        layer = self.layer
-        # swap the chunk folder in (the old one removed only now)
+        # swap the chunk folder in (the old one kept aside until the layers are written)
         old = self.final.with_name(self.final.name + ".old")
         if old.exists():
             shutil.rmtree(old)
-        if self.final.exists():
+        had = self.final.exists()
+        if had:
             os.replace(self.final, old)
         os.replace(self.staging, self.final)
+        try:
+            written = self._write_layers(verdict)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                shutil.rmtree(self.final)
+            if had:
+                with contextlib.suppress(OSError):
+                    os.replace(old, self.final)
+            raise
         with contextlib.suppress(OSError):
             shutil.rmtree(old)
+        return written
+
+    def _write_layers(self, verdict) -> list[Path]:
+        """The topology, manifests, data and root layers over the swapped-in clips."""
+        from pxr import Gf, Sdf, Usd, UsdUtils, Vt
+
+        from usdskin_wrinkles.usd.output_layer import export_together
+
+        layer = self.layer
         files = [self.final / p.name for p in self.files]
         # StitchClipsTopology saves the layer itself: a new file under a temporary name,
         # renamed into place (the chunk folder is new, nobody reads it yet)
@@ -262,14 +282,15 @@ class ClipWriter:
                 "times": ctimes,
                 "manifestAssetPath": Sdf.AssetPath(relpath(man_path, layer.out_dir))}})
         written = [*files, topo_path, *manifests]
-        atomic_export(data, layer.data_path)
-        written.append(layer.data_path)
         final = Sdf.Layer.CreateAnonymous(".usda")
         final.TransferContent(layer.root)
         final.subLayerPaths = ["./" + layer.data_path.name,
                                relpath(layer.input_path, layer.out_dir)]
-        atomic_export(final, layer.output_path)
-        written.append(layer.output_path)
+        pairs = [(data, layer.data_path), (final, layer.output_path)]
+        if verdict is not None:
+            verdict(pairs)
+        export_together(pairs)  # both or neither
+        written += [layer.data_path, layer.output_path]
         return written
 
     def abandon(self) -> None:
