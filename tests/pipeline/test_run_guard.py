@@ -272,3 +272,51 @@ def test_the_spilled_strain_tensors_are_exact_and_removed_on_every_exit(tmp_path
             raise _Stop
     assert not spill.exists()
     assert store.frames(range(1, 6), 2) is None  # closed: nothing left to read
+
+
+# ---- issue 24: claims beside OUTPUT, watched folders, new files discarded ------------
+
+
+def test_claim_beside_names_the_paths_for_this_output_and_goes_when_unused(tmp_path):
+    from usdskin_wrinkles.pipeline.claims import claimants, refuse_unowned
+    from usdskin_wrinkles.pipeline.run_guard import RunGuard as Guard
+
+    out = tmp_path / "a.usda"
+    beside = [out, tmp_path / "a.data.usdc", tmp_path / "a_views"]
+    with pytest.raises(RuntimeError), Guard(tmp_path / "tex", out) as run:
+        run.claim_beside(beside)
+        assert all(claimants(p) == {str(out)} for p in beside)
+        with pytest.raises(WrinkleError, match="another OUTPUT"):
+            refuse_unowned(beside, str(tmp_path / "a.usdc"), False)
+        raise RuntimeError("failed before writing")
+    assert not list(tmp_path.glob(CLAIM_GLOB))  # nothing written: no claim left
+
+
+def test_watch_removes_new_files_and_restores_rewritten_ones(tmp_path):
+    from usdskin_wrinkles.pipeline.run_guard import RunGuard as Guard
+
+    views = tmp_path / "a_views"
+    (views / "Patch").mkdir(parents=True)
+    (views / "Patch" / "bands.png").write_bytes(b"old")
+    with pytest.raises(KeyboardInterrupt), Guard(tmp_path / "tex", tmp_path / "a.usda") as run:
+        run.watch(views)
+        (views / "Patch" / "bands.png").write_bytes(b"new")
+        (views / "Other").mkdir()
+        (views / "Other" / "bands.png").write_bytes(b"new")
+        raise KeyboardInterrupt
+    assert (views / "Patch" / "bands.png").read_bytes() == b"old"
+    assert not (views / "Other").exists()
+
+
+def test_discard_on_failure_removes_only_files_the_run_created(tmp_path):
+    from usdskin_wrinkles.pipeline.run_guard import RunGuard as Guard
+
+    tex = tmp_path / "tex"
+    with pytest.raises(WrinkleError), Guard(tex, tmp_path / "a.usda") as run:
+        old, new = tex / "old.exr", tex / "new.exr"
+        old.write_bytes(b"kept")
+        run.existing.add(old)
+        new.write_bytes(b"made")
+        run.discard_on_failure([old, new])
+        raise WrinkleError("the verdict")
+    assert (tex / "old.exr").read_bytes() == b"kept" and not (tex / "new.exr").exists()

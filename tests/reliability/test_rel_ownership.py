@@ -108,3 +108,10 @@ def test_refused_run_leaves_no_view_file(tmp_path, capsys):
         proc._bake = real
     assert digest_tree(tmp_path) == before
     assert not (tmp_path / "a_views").exists()
+
+
+def test_simulate_over_a_process_outputs_data_layer_is_refused(tmp_path, capsys):
+    src = patch(tmp_path / "in.usda", frames=2)
+    assert _run(capsys, "-q", "process", src, "-o", tmp_path / "a.usda")[0] == 0
+    _refused_keeping(tmp_path, capsys, "simulate", src, "-o", tmp_path / "a.data.usdc",
+                     needle=str(tmp_path / "a.usda"))

@@ -41,11 +41,11 @@ def test_interrupted_rerun_leaves_the_old_output_byte_identical(tmp_path, monkey
     with pytest.raises(KeyboardInterrupt):
         process_stage(src, out, resolution=32)  # different textures
     after = digest_tree(tmp_path)
-    # every file of the old output (layers, textures, claims) is unchanged ...
-    assert {k: after.get(k) for k in before} == before
+    # every file of the old output (layers, textures, claims) is unchanged, and an
+    # interruption at the commit leaves no new file (issue 24: the textures the run
+    # baked into the other folder, out_textures/Patch.1/, went with it)
+    assert after == before
     assert_output_complete(out)
-    # ... and the interrupted run's textures went to the other folder
-    assert any(k.startswith("out_textures/Patch.1/") for k in after)
     monkeypatch.setattr(process, "_save_layer", real)
 
 

@@ -207,6 +207,12 @@ def check_existing_outputs(paths: Sequence[Path | None], force: bool) -> None:
     does not start with :data:`OUR_COMMENT`) is refused unless ``force``."""
     if force:
         return
+    from usdskin_wrinkles.pipeline.claims import refuse_other_owner
+
+    # issue 24: a layer another OUTPUT's claim names is that OUTPUT's, whatever the comment
+    named = [Path(p) for p in paths if p is not None]
+    if named:
+        refuse_other_owner(named, str(named[0]), force, what="path")
     for p in paths:
         if p is not None and p.exists() and not _written_by_us(p):
             raise WrinkleError("exists and was not written by usdskin-wrinkles: remove it, "
