@@ -245,3 +245,63 @@ def test_a_changed_referenced_asset_is_baked_again(capsys, change):
         assert textures(tex) == textures(root / "clean")
     finally:
         shutil.rmtree(root, ignore_errors=True)
+
+
+@_FEW
+@given(content=st.one_of(
+    st.binary(max_size=64),
+    st.fixed_dictionaries({"pid": st.sampled_from(["self-parent", "dead", "alive-other",
+                                                   "string"]),
+                           "host": st.sampled_from(["here", "elsewhere"])})),
+       old=st.booleans())
+def test_a_lock_is_refused_exactly_when_its_holder_may_be_alive(content, old):
+    """Promise 2 (the lock): whatever an existing lock file holds, a new run takes it
+    only when it is provably stale (its pid is gone on this host, or it is unreadable
+    and over a minute old); otherwise it is refused in one line naming the holder and
+    the lock file is byte-identical."""
+    import socket
+    import subprocess
+    import sys
+
+    from usdskin_wrinkles.core.errors import WrinkleError
+    from usdskin_wrinkles.pipeline.lock import OutputLock, lock_path
+
+    root = Path(tempfile.mkdtemp(prefix="lock."))
+    try:
+        out = root / "out.usda"
+        lp = lock_path(out)
+        if isinstance(content, bytes):
+            raw, stale = content, None
+        else:
+            dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                                  capture_output=True, text=True).stdout.strip()
+            pid = {"self-parent": os.getppid(), "dead": int(dead),
+                   "alive-other": os.getppid(), "string": "x"}[content["pid"]]
+            host = socket.gethostname() if content["host"] == "here" else "farm-elsewhere"
+            raw = json.dumps({"pid": pid, "host": host, "start": 0}).encode()
+            stale = content["host"] == "here" and content["pid"] == "dead"
+        lp.write_bytes(raw)
+        try:
+            info = json.loads(raw.decode("utf-8"))
+            readable = isinstance(info, dict) and bool(info)
+        except ValueError:
+            readable = False
+        if not readable:
+            stale = old
+        if old:
+            os.utime(lp, (0, 0))
+        lock = OutputLock(out)
+        try:
+            lock.acquire()
+            took = True
+        except WrinkleError as exc:
+            took = False
+            assert "another run is writing this OUTPUT" in str(exc)
+            assert "\n" not in str(exc)
+            assert lp.read_bytes() == raw
+        assert took == bool(stale), (raw, old)
+        if took:
+            lock.release()
+            assert not lp.exists()
+    finally:
+        shutil.rmtree(root, ignore_errors=True)

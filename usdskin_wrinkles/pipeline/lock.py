@@ -57,7 +57,7 @@ def _read(path: Path) -> dict | None:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         return None
-    except OSError:
+    except (OSError, UnicodeDecodeError):  # unreadable, or binary (issue 24)
         return {}
     try:
         data = json.loads(text)
