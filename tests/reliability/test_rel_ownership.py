@@ -115,3 +115,24 @@ def test_simulate_over_a_process_outputs_data_layer_is_refused(tmp_path, capsys)
     assert _run(capsys, "-q", "process", src, "-o", tmp_path / "a.usda")[0] == 0
     _refused_keeping(tmp_path, capsys, "simulate", src, "-o", tmp_path / "a.data.usdc",
                      needle=str(tmp_path / "a.usda"))
+
+
+def test_an_output_written_before_layer_claims_is_proved_by_its_texture_claims(
+        tmp_path, capsys):
+    """An OUTPUT written before issue 24 (no claim beside it) is still its own: the
+    texture claims in the folders its layers name say so. A layer of that name with no
+    such claim (a user's, whatever its comment) is refused."""
+    from usdskin_wrinkles.pipeline.claims import CLAIM_GLOB
+
+    src = patch(tmp_path / "in.usda", frames=2)
+    assert _run(capsys, "-q", "process", src, "-o", tmp_path / "a.usda")[0] == 0
+    for c in tmp_path.glob(CLAIM_GLOB):  # as the code before issue 24 left it
+        c.unlink()
+    assert _run(capsys, "-q", "process", src, "-o", tmp_path / "a.usda")[0] == 0
+    # without the texture claims, nothing proves the layers ours
+    for c in tmp_path.glob(CLAIM_GLOB):
+        c.unlink()
+    for c in (tmp_path / "a_textures").rglob(CLAIM_GLOB):
+        c.unlink()
+    _refused_keeping(tmp_path, capsys, "process", src, "-o", tmp_path / "a.usda",
+                     needle="no claim of this OUTPUT")

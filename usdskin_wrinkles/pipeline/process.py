@@ -209,8 +209,29 @@ def _preflight_stage(stage, paths: _Paths, write_layer: bool, force: bool):
         from usdskin_wrinkles.pipeline.claims import refuse_unowned
 
         # issue 24: nothing beside OUTPUT is replaced unless this OUTPUT's claim names it
-        refuse_unowned(beside_output(paths.output), str(paths.output), force)
+        beside = beside_output(paths.output)
+        legacy = _claimed_by_its_textures(paths, beside)
+        refuse_unowned([p for p in beside if p not in legacy], str(paths.output), force)
     return files
+
+
+def _claimed_by_its_textures(paths: _Paths, beside: list[Path]) -> set[Path]:
+    """An OUTPUT written before issue 24 has no claim beside it; what it wrote beside
+    it (``beside``: its layers, clip and view folders) is proved its own when no claim
+    names any of it and a texture claim in a folder its layers name is this OUTPUT's
+    (a claims record, not a comment). Returns those paths (empty otherwise)."""
+    from usdskin_wrinkles.pipeline.claims import CLAIM_GLOB, _read_claim, claimants
+    from usdskin_wrinkles.usd.layer_stack import data_layer_path
+
+    out = paths.output
+    layers = [p for p in (out, data_layer_path(out)) if p is not None and p.is_file()]
+    if not layers or any(claimants(p) for p in beside):
+        return set()
+    for folder in _previous_texture_dirs(paths, True):
+        for c in Path(folder).glob(CLAIM_GLOB) if Path(folder).is_dir() else []:
+            if _read_claim(c)[0] == str(out):
+                return set(beside)
+    return set()
 
 
 def beside_output(output: Path) -> list[Path]:
