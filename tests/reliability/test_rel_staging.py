@@ -41,11 +41,11 @@ def test_interrupted_rerun_leaves_the_old_output_byte_identical(tmp_path, monkey
     with pytest.raises(KeyboardInterrupt):
         process_stage(src, out, resolution=32)  # different textures
     after = digest_tree(tmp_path)
-    # every file of the old output (layers, textures, claims) is unchanged ...
-    assert {k: after.get(k) for k in before} == before
+    # every file of the old output (layers, textures, claims) is unchanged, and an
+    # interruption at the commit leaves no new file (issue 24: the textures the run
+    # baked into the other folder, out_textures/Patch.1/, went with it)
+    assert after == before
     assert_output_complete(out)
-    # ... and the interrupted run's textures went to the other folder
-    assert any(k.startswith("out_textures/Patch.1/") for k in after)
     monkeypatch.setattr(process, "_save_layer", real)
 
 
@@ -76,14 +76,14 @@ def test_cleanup_never_removes_files_it_did_not_write(tmp_path):
 
 
 def test_cleanup_never_removes_another_outputs_textures(tmp_path):
-    """Two OUTPUTs sharing one --textures folder: each run removes only what its own
-    OUTPUT's earlier runs claimed."""
+    """Two OUTPUTs sharing one --textures folder (other frames: no file is claimed by
+    both, issue 24): each run removes only what its own OUTPUT's earlier runs claimed."""
     src = patch(tmp_path / "in.usda", frames=2)
     shared = tmp_path / "tex"
     a, b = tmp_path / "a.usda", tmp_path / "b.usda"
-    process_stage(src, a, textures_dir=shared)
-    process_stage(src, b, textures_dir=shared, resolution=32)
-    process_stage(src, b, textures_dir=shared, resolution=24)
+    process_stage(src, a, textures_dir=shared, frames="0:0")
+    process_stage(src, b, textures_dir=shared, resolution=32, frames="1:1")
+    process_stage(src, b, textures_dir=shared, resolution=24, frames="1:1")
     assert_output_complete(a)
     assert_output_complete(b)
 

@@ -206,8 +206,50 @@ def _preflight_stage(stage, paths: _Paths, write_layer: bool, force: bool):
                       "the data layer": data_path, "the texture folder": paths.textures},
         stage=stage)
     if with_layer:
-        pre.check_existing_outputs([paths.output, data_path], force)
+        from usdskin_wrinkles.pipeline.claims import refuse_unowned
+
+        # issue 24: nothing beside OUTPUT is replaced unless this OUTPUT's claim names it
+        beside = beside_output(paths.output)
+        legacy = _claimed_by_its_textures(paths, beside)
+        refuse_unowned([p for p in beside if p not in legacy], str(paths.output), force)
     return files
+
+
+def _claimed_by_its_textures(paths: _Paths, beside: list[Path]) -> set[Path]:
+    """An OUTPUT written before issue 24 has no claim beside it; what it wrote beside
+    it (``beside``: its layers, clip and view folders) is proved its own when no claim
+    names any of it and a texture claim in a folder its layers name is this OUTPUT's
+    (a claims record, not a comment). Returns those paths (empty otherwise)."""
+    from usdskin_wrinkles.pipeline.claims import CLAIM_GLOB, _read_claim, claimants
+    from usdskin_wrinkles.usd.layer_stack import data_layer_path
+
+    out = paths.output
+    layers = [p for p in (out, data_layer_path(out)) if p is not None and p.is_file()]
+    if not layers or any(claimants(p) for p in beside):
+        return set()
+    for folder in _previous_texture_dirs(paths, True):
+        for c in Path(folder).glob(CLAIM_GLOB) if Path(folder).is_dir() else []:
+            if _read_claim(c)[0] == str(out):
+                return set(beside)
+    return set()
+
+
+def beside_output(output: Path) -> list[Path]:
+    """Every file and folder a run may create beside OUTPUT (claimed by it, issue 24):
+    OUTPUT, its data layer, its guides layer, its clip folders (``<stem>.clips/``,
+    ``<stem>.clips.partial/``) and its view folder (``<stem>_views/``)."""
+    from usdskin_wrinkles.usd.clips import clips_dir
+    from usdskin_wrinkles.usd.layer_stack import data_layer_path
+
+    out = [output]
+    data = data_layer_path(output)
+    if data is not None and data != output:
+        out.append(data)
+    clips = clips_dir(output)
+    out += [output.with_name(output.stem + ".guides.usdc"), clips,
+            clips.with_name(clips.name + ".partial"),
+            output.with_name(output.stem + "_views")]
+    return out
 
 
 def _previous_texture_dirs(paths: _Paths, write_layer: bool) -> set[Path]:
@@ -219,7 +261,13 @@ def _previous_texture_dirs(paths: _Paths, write_layer: bool) -> set[Path]:
 
     if not write_layer or paths.output is None or not paths.output.is_file():
         return set()
-    return texture_dirs((paths.output, data_layer_path(paths.output)), paths.output.parent)
+    from usdskin_wrinkles.usd.clips import clips_dir
+
+    found = texture_dirs((paths.output, data_layer_path(paths.output)), paths.output.parent)
+    clips = clips_dir(paths.output)  # a --clips output's samples live in its clips
+    if clips.is_dir():
+        found |= texture_dirs(sorted(clips.glob("clip.*.usd*")), clips)
+    return found
 
 
 def _check_textures(meshes: list, times: list, in_files, force: bool,
@@ -236,7 +284,14 @@ def _check_textures(meshes: list, times: list, in_files, force: bool,
     every = [p for files in per_mesh for p in files]
     pre.check_resources(len(times), every)
     refuse_input_overlap(None, {"a texture file": every}, files=in_files)
+    if run.output is not None:  # issue 24: no two OUTPUTs claim one texture file
+        from usdskin_wrinkles.pipeline.claims import refuse_other_owner, release_to
+
+        refuse_other_owner(every, str(run.output), force)
+        if force:
+            release_to(every, str(run.output))
     refuse_foreign_files(every, force)
+    run.existing |= {p for p in every if p.exists()}
     for m, files in zip(meshes, per_mesh, strict=True):
         run.claim(Path(m.tex_dir), [p.name for p in files])
 
@@ -251,11 +306,26 @@ def _select_and_check(stage, prims, input_name: str) -> tuple[list, list[MeshPar
 
     mesh_prims = select_meshes(stage, prims)
     if not mesh_prims:
+        inside = _instanced_meshes(stage)
+        if inside:  # the real problem, not "no mesh"
+            raise WrinkleError(f"every mesh with SkinWrinklesAPI lies inside an instanceable "
+                               f"prim ({len(inside)}, e.g. {inside[0]}): an output layer "
+                               "cannot author opinions inside instances; make the prim "
+                               "uninstanceable (instanceable = false) to bake it",
+                               attr=str(input_name))
         raise WrinkleError("no mesh with SkinWrinklesAPI on the stage (or use --prim)",
                            attr=str(input_name))
     check_meshes(stage, mesh_prims)
     validate_inputs(mesh_prims)
     return mesh_prims, [read_mesh_params(p) for p in mesh_prims]
+
+
+def _instanced_meshes(stage) -> list[str]:
+    """Paths of the meshes with SkinWrinklesAPI inside instances (instance proxies)."""
+    from pxr import Usd, UsdGeom
+
+    return [str(p.GetPath()) for p in stage.Traverse(Usd.TraverseInstanceProxies())
+            if p.IsInstanceProxy() and p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
 
 
 def _check_uv_overlap(prim, md, face_subset: str):
@@ -469,20 +539,26 @@ def _bake(meshes: list[MeshJob], times: list, frame_heights: list, backend,
 
 def _save_layer(layer, paths: _Paths, validate: bool, summary: ProcessSummary,
                 clip_writer=None) -> None:
-    """Save the layer(s) atomically (value clips with a ``clip_writer``), then
-    UsdValidation of the output."""
-    summary.layers = layer.save() if clip_writer is None else clip_writer.save()
+    """Save the layer(s) atomically (value clips with a ``clip_writer``). Verdict first
+    (issue 24): UsdValidation of the staged layers runs before anything is renamed into
+    place; an error the output adds refuses the commit (one line, ``WrinkleError``),
+    errors the input already has are warnings over a committed output."""
+    def verdict(pairs) -> None:
+        from usdskin_wrinkles.usd.output_validation import validate_staged
+
+        new, old = validate_staged(pairs, paths.input)
+        summary.input_validation_errors = old
+        for line in old:
+            log.warning("validation (already in the input): %s", line)
+        if new:
+            more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
+            raise WrinkleError(f"the output would not validate, nothing was "
+                               f"written: {new[0]}{more}", attr=str(paths.output))
+
+    check = verdict if validate else None
+    summary.layers = layer.save(check) if clip_writer is None else clip_writer.save(check)
     log.info("wrote %s (%d frames, %d textures)", paths.output, len(summary.frames),
              len(summary.textures))
-    if validate:
-        from usdskin_wrinkles.usd.output_validation import validate_output
-
-        summary.validation_errors, summary.input_validation_errors = validate_output(
-            paths.output, paths.input)
-        for line in summary.input_validation_errors:
-            log.warning("validation (already in the input): %s", line)
-        for line in summary.validation_errors:
-            log.error("validation: %s", line)
 
 
 def process_stage(input, output=None, options: ProcessOptions | None = None,  # noqa: A002
@@ -537,7 +613,7 @@ def process_stage(input, output=None, options: ProcessOptions | None = None,  # 
     if paths.output is not None and opts.write_layer:
         from usdskin_wrinkles.usd.clips import check_clips_output
 
-        check_clips_output(paths.output, opts.clips)
+        check_clips_output(paths.output, opts.clips, paths.textures)
     from usdskin_wrinkles.pipeline.backends import open_backend
 
     # the one seam choosing where the passes run (a Dask client connects before any work)
@@ -559,11 +635,17 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
     with_layer = paths.output is not None and opts.write_layer
     # the inputs are valid: now the folders are made and probed and OUTPUT locked
     with RunGuard(paths.textures, paths.output if with_layer else None) as run:
+        if with_layer:  # claimed before anything is written beside OUTPUT
+            run.claim_beside(beside_output(paths.output))
+            run.watch(beside_output(paths.output)[-1])  # the views: new files go on failure
         summary = ProcessSummary(output=paths.output if opts.write_layer else None)
         lap = _Laps(summary.timings)
         # read: every mesh, in this run's texture-folder slot
         meshes, key_all, previous = _read_step(stage, mesh_prims, mesh_params, paths,
                                                opts, run)
+        from usdskin_wrinkles.pipeline.preflight import check_memory
+
+        check_memory(meshes, (opts.jobs or 1) if opts.scheduler is None else 1)  # before the plan
         backend.check([paths.input], sorted({m.tex_dir for m in meshes}))  # before the plan
         # plan: the static plan and the mechanics of every mesh; the frames; the claims
         _plan(meshes, out_opts.texfmt, set(), opts.smooth_radius)
@@ -610,6 +692,7 @@ def _process(paths: _Paths, input, opts: ProcessOptions, backend) -> ProcessSumm
 
         # write and validate: the layer commits, then the old run's textures are stale
         if layer is not None:
+            run.discard_on_failure(summary.textures)  # a refused verdict leaves no new file
             _save_layer(layer, paths, opts.validate, summary, clip_writer)
             run.commit(set(previous) | both_slots(m.tex_dir for m in meshes),
                        set(summary.textures))
