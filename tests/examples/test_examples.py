@@ -200,6 +200,8 @@ def test_demo_runs_and_every_printed_path_exists(tmp_path, capsys):
         assert _validation_errors(Usd.Stage.Open(str(p))) == [], p
     previews = [p for p in paths if p.suffix == ".png"]
     if "previews skipped" not in text:
-        assert len(previews) == 8 + 2 * ict, text  # 2 + 2 + 1 + 3 (+ 2) Storm frames
+        # 2 + 2 + 1 + 3 Storm frames (+ the ICT face at rest and at its peak, framed on
+        # its wrinkles, and the whole head)
+        assert len(previews) == 8 + 3 * ict, text
         for p in previews:
             assert _read_image(p).std() > 0.01, p
