@@ -56,7 +56,7 @@ identical arrays once, so with ``--format usdc`` its whole peak is flat (grid 15
 128², clips: 291 MiB at 12 frames, 289 MiB at 96, 0.99x).
 
 With ``--layer none`` the run is a farm chunk (``--no-layer``): its record keeps every
-frame's fields (``pipeline/records.py``, written once at the chunk's end, for the
+frame's fields (``pipeline/_records.py``, written once at the chunk's end, for the
 merge), so it grows with the chunk's frames by design; farm chunks are bounded.
 
 Run: ``python benchmarks/memory.py [--example micro_patch --grid 301] [--frames 12 48

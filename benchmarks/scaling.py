@@ -7,7 +7,7 @@ animated frames at RES² (default 200 frames at 2048²; ``--quick``: 24 frames a
 Every configuration bakes the same frames into its own folder; every output is checked
 byte-identical to the ``--jobs 1`` one (``tools.compare_outputs``).
 
-- ``jobs N``: ``process_stage(jobs=N)`` (the fork-server pool of pipeline/workers.py);
+- ``jobs N``: ``process_stage(jobs=N)`` (the fork-server pool of pipeline/_workers.py);
 - ``dask N``: ``process_stage(scheduler=ADDRESS)`` on a LocalCluster of N worker
   processes (one thread each, with the worker memory settings of docs/farm.md) started
   before the timed run (farm workers are up before a job is submitted), so the figure
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         results: dict[str, float] = {}
         for n in counts:
             results[f"jobs {n}"] = run(f"jobs{n}", jobs=n)
-        from usdskin_wrinkles.pipeline.dask_backend import worker_environment
+        from usdskin_wrinkles.pipeline._dask_backend import worker_environment
 
         for n in counts:
             # the worker settings docs/farm.md recommends (what local:N uses)

@@ -1,4 +1,4 @@
-"""Issue 15 item 1: the texture pass as Dask tasks (pipeline/dask_backend.py).
+"""Issue 15 item 1: the texture pass as Dask tasks (pipeline/_dask_backend.py).
 
 A real ``dask scheduler`` with two ``dask worker`` processes, a LocalCluster whose
 worker is SIGKILLed mid-bake, and the refusals (no Dask installed, an unreachable
@@ -34,7 +34,7 @@ RES = 32
 BIN = Path(sys.executable).parent
 
 
-#: texture claims (pipeline/claims.py) are named after OUTPUT's path: not output data
+#: texture claims (pipeline/_claims.py) are named after OUTPUT's path: not output data
 CLAIMS = "*/.usdskin-wrinkles.*.claim"
 
 
@@ -140,7 +140,7 @@ def test_strain_chunks_run_on_the_workers_with_smoothing_carried_across_chunks(
     """Temporal smoothing spans chunks (one frame per chunk here: 5 frames, 2 workers):
     the same bytes as ``--jobs 1 --smooth 3``, and the client measured no frame (its
     own strain pass is made to fail; the workers are other processes)."""
-    from usdskin_wrinkles.pipeline import dask_strain
+    from usdskin_wrinkles.pipeline import _dask_strain as dask_strain
     from usdskin_wrinkles.pipeline import strain_pass as sp
 
     src, one = shot
@@ -180,8 +180,8 @@ def test_a_failed_dask_run_resumes_without_measuring_or_baking_again(shot, tmp_p
     the files written), to the bytes of --jobs 1; once it commits, no record is left."""
     from dask_faults import FailFrame
 
-    from usdskin_wrinkles.pipeline import dask_strain
-    from usdskin_wrinkles.pipeline.records import RECORD_GLOB, load_records
+    from usdskin_wrinkles.pipeline import _dask_strain as dask_strain
+    from usdskin_wrinkles.pipeline._records import RECORD_GLOB, load_records
 
     src, one = shot
     out = _out(one, "resume")
@@ -336,7 +336,7 @@ def test_without_dask_one_line_how_to_install(shot, tmp_path, monkeypatch, capsy
 
 def test_unreachable_scheduler_one_line_before_any_work(shot, tmp_path, monkeypatch,
                                                          capsys):
-    from usdskin_wrinkles.pipeline import dask_backend
+    from usdskin_wrinkles.pipeline import _dask_backend as dask_backend
 
     src, _ = shot
     monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT", 2.0)
@@ -351,7 +351,7 @@ def test_unreachable_scheduler_one_line_before_any_work(shot, tmp_path, monkeypa
 def test_scheduler_file_missing_or_stale_is_one_line(shot, tmp_path, monkeypatch, capsys):
     import json
 
-    from usdskin_wrinkles.pipeline import dask_backend
+    from usdskin_wrinkles.pipeline import _dask_backend as dask_backend
 
     src, _ = shot
     missing = tmp_path / "nowhere" / "scheduler.json"
@@ -379,7 +379,7 @@ def test_bad_scheduler_addresses(spec, shot, tmp_path, capsys):
 
 
 def test_worker_that_cannot_write_the_texture_folder_is_named(tmp_path):
-    from usdskin_wrinkles.pipeline.dask_backend import check_workers
+    from usdskin_wrinkles.pipeline._dask_backend import check_workers
 
     missing = tmp_path / "not-shared" / "Skin"
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
@@ -445,7 +445,7 @@ def test_strain_records_are_the_same_whatever_the_chunking(mechanics):
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 
-    from usdskin_wrinkles.pipeline.dask_strain import dask_strain_pass
+    from usdskin_wrinkles.pipeline._dask_strain import dask_strain_pass
     from usdskin_wrinkles.pipeline.strain_pass import strain_pass
     from usdskin_wrinkles.usd.deform import Deformer
     from usdskin_wrinkles.usd.stages import open_stage
@@ -532,7 +532,7 @@ def test_a_worker_whose_input_differs_is_refused_in_one_line(shot):
     path, a changed sublayer) is refused with one line naming the layer."""
     import numpy as np
 
-    from usdskin_wrinkles.pipeline.dask_strain import DeformerRef, _open_input
+    from usdskin_wrinkles.pipeline._dask_strain import DeformerRef, _open_input
     from usdskin_wrinkles.usd.stages import layer_fingerprints, open_stage
 
     src, _ = shot
@@ -551,7 +551,7 @@ def test_a_worker_whose_input_differs_is_refused_in_one_line(shot):
 def test_a_task_lost_with_its_workers_is_one_line():
     """Dask gives up on a task whose workers keep dying (KilledWorker: out of memory, a
     native crash): the run ends with one line naming the task, not a traceback."""
-    from usdskin_wrinkles.pipeline.dask_backend import task_result
+    from usdskin_wrinkles.pipeline._dask_backend import task_result
 
     class Lost:
         key = "bake-frame-3-abc"

@@ -1,5 +1,5 @@
 """Issue 15 item 3: a merge over finished farm chunks reuses their recorded per-frame
-results (pipeline/records.py): no strain measured, no texture written when every
+results (pipeline/_records.py): no strain measured, no texture written when every
 manifest matches (counted, not timed); a changed texture is baked again; records of
 other inputs are not reused; the merged output equals one run."""
 
@@ -14,8 +14,8 @@ import pytest
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.pipeline import bake, strain_pass
+from usdskin_wrinkles.pipeline._records import RECORD_GLOB
 from usdskin_wrinkles.pipeline.process import process_stage
-from usdskin_wrinkles.pipeline.records import RECORD_GLOB
 from usdskin_wrinkles.tools.compare_outputs import compare_dirs
 
 RES = 32
@@ -169,7 +169,7 @@ def test_a_failed_local_run_resumes_baking_only_the_unfinished_frames(tmp_path,
     out.mkdir()
     caplog.set_level("WARNING", logger="usdskin_wrinkles")
     with monkeypatch.context() as m:
-        from usdskin_wrinkles.pipeline import workers
+        from usdskin_wrinkles.pipeline import _workers as workers
 
         m.setattr(workers, "bake_frame", _failing_at(4.0))
         with pytest.raises(WrinkleError, match="injected failure"):
@@ -194,7 +194,7 @@ def test_a_resume_ignores_records_of_other_inputs_when_choosing_its_folder(
     writes into Skin.1/ too: the chunks' records (another key) that name Skin/ do not
     send it over the committed output's files."""
     from usdskin_wrinkles.core.errors import WrinkleError
-    from usdskin_wrinkles.pipeline import workers
+    from usdskin_wrinkles.pipeline import _workers as workers
 
     src, one, out = farm
     process_stage(src, out / "out.usda", resolution=RES, smooth=3, reuse_textures=True,
@@ -243,7 +243,7 @@ def test_a_run_killed_outright_resumes_from_its_last_batch_of_finished_frames(
 import os, signal, sys
 sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
 import usdskin_wrinkles.usd
-from usdskin_wrinkles.pipeline import records, workers
+from usdskin_wrinkles.pipeline import _records as records, _workers as workers
 from usdskin_wrinkles.pipeline.process import process_stage
 records.RESUME_STAT_BATCH = 2
 real = workers.bake_frame

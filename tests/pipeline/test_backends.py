@@ -69,7 +69,7 @@ class _Spy(InProcess):
 
 
 def test_replay_bakes_exactly_the_frames_no_manifest_proves(tmp_path, monkeypatch):
-    from usdskin_wrinkles.pipeline import records
+    from usdskin_wrinkles.pipeline import _records as records
 
     times = [1.0, 2.0, 3.0, 4.0]
     # frames 1 and 3 listed and verified, 2 listed but its file changed, 4 unlisted
@@ -93,7 +93,7 @@ def test_replay_without_a_manifest_hands_everything_on(tmp_path):
 
 def _state_probe():
     """On a worker: the plugin's thread setting and its INPUT stage cache at work."""
-    from usdskin_wrinkles.pipeline.backends.dask_state import worker_state
+    from usdskin_wrinkles.pipeline.backends._dask_state import worker_state
 
     st = worker_state()
     opened: list = []
@@ -107,7 +107,7 @@ def test_dask_worker_state_lives_in_a_worker_plugin():
     distributed = pytest.importorskip("distributed")
     import os
 
-    from usdskin_wrinkles.pipeline.backends.dask_state import MAX_RUNS, PLUGIN_NAME, register
+    from usdskin_wrinkles.pipeline.backends._dask_state import MAX_RUNS, PLUGIN_NAME, register
 
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster, \

@@ -40,7 +40,7 @@ PROBE = textwrap.dedent('''
     from usdskin_wrinkles.cli import build_parser, main
     from usdskin_wrinkles.core.errors import WrinkleError
     from usdskin_wrinkles.pipeline.options import ProcessOptions, from_namespace, validate
-    from usdskin_wrinkles.pipeline.records import run_key
+    from usdskin_wrinkles.pipeline._records import run_key
 
     src = Path(sys.argv[1])
     out = {}

@@ -146,7 +146,7 @@ def test_without_a_layer_the_strain_pass_computes_primvars_for_the_farm_record(
                   write_layer=False)
     assert len(seen) == 4
     assert all(m.strain is not None and m.guides is not None for r in seen for m in r.meshes)
-    from usdskin_wrinkles.pipeline.records import RECORD_GLOB
+    from usdskin_wrinkles.pipeline._records import RECORD_GLOB
 
     assert len(list((tmp_path / "tex").glob(RECORD_GLOB))) == 1
 

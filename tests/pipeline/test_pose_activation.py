@@ -312,7 +312,8 @@ def test_a_resumed_run_gives_the_one_run_masks_and_maps(one_run, tmp_path, monke
     """A run that fails at frame 3 (after frames 0-2 are baked), resumed with
     ``--reuse-textures``: frames 3-5 baked by the resume, 0-2 kept, every mask and map
     blend the bytes of one clean run and the activations the same."""
-    from usdskin_wrinkles.pipeline import bake, workers
+    from usdskin_wrinkles.pipeline import _workers as workers
+    from usdskin_wrinkles.pipeline import bake
 
     root, src, ref = one_run
     real = bake.bake_frame

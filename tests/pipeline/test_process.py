@@ -23,7 +23,8 @@ import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.cli import main as cli_main
 from usdskin_wrinkles.core import shading as textures  # height -> normal
 from usdskin_wrinkles.core.errors import WrinkleError
-from usdskin_wrinkles.pipeline import bake, compose, workers
+from usdskin_wrinkles.pipeline import _workers as workers
+from usdskin_wrinkles.pipeline import bake, compose
 from usdskin_wrinkles.pipeline import plan as plan_mod
 from usdskin_wrinkles.pipeline.process import process_stage
 from usdskin_wrinkles.usd.validation import validate_stage

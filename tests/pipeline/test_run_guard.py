@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from usdskin_wrinkles.core.errors import WrinkleError
-from usdskin_wrinkles.pipeline.claims import CLAIM_GLOB, claimed_names
-from usdskin_wrinkles.pipeline.lock import lock_path
-from usdskin_wrinkles.pipeline.records import RECORD_GLOB, load_records
+from usdskin_wrinkles.pipeline._claims import CLAIM_GLOB, claimed_names
+from usdskin_wrinkles.pipeline._lock import lock_path
+from usdskin_wrinkles.pipeline._records import RECORD_GLOB, load_records
 from usdskin_wrinkles.pipeline.run_guard import (
     SLOT_SUFFIX,
     RunGuard,
@@ -278,7 +278,7 @@ def test_the_spilled_strain_tensors_are_exact_and_removed_on_every_exit(tmp_path
 
 
 def test_claim_beside_names_the_paths_for_this_output_and_goes_when_unused(tmp_path):
-    from usdskin_wrinkles.pipeline.claims import claimants, refuse_unowned
+    from usdskin_wrinkles.pipeline._claims import claimants, refuse_unowned
     from usdskin_wrinkles.pipeline.run_guard import RunGuard as Guard
 
     out = tmp_path / "a.usda"

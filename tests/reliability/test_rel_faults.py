@@ -30,7 +30,7 @@ from stages import digest_tree, patch
 
 
 def lock_path(out: Path) -> Path:
-    """The lock file of OUTPUT (as ``pipeline.lock.lock_path``; spelled out so that this
+    """The lock file of OUTPUT (as ``pipeline._lock.lock_path``; spelled out so that this
     file also runs against code without the lock)."""
     return out.with_name(f".{out.name}.lock")
 

@@ -264,7 +264,7 @@ def test_a_lock_is_refused_exactly_when_its_holder_may_be_alive(content, old):
     import sys
 
     from usdskin_wrinkles.core.errors import WrinkleError
-    from usdskin_wrinkles.pipeline.lock import OutputLock, lock_path
+    from usdskin_wrinkles.pipeline._lock import OutputLock, lock_path
 
     root = Path(tempfile.mkdtemp(prefix="lock."))
     try:

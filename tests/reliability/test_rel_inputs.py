@@ -192,7 +192,7 @@ def test_a_mesh_inside_an_instanceable_prim_is_named(tmp_path, capsys):
 
 
 def test_the_scheduler_file_parser_reads_a_good_file(tmp_path):
-    from usdskin_wrinkles.pipeline.dask_backend import _scheduler_file_address
+    from usdskin_wrinkles.pipeline._dask_backend import _scheduler_file_address
 
     f = tmp_path / "s.json"
     f.write_text(json.dumps({"type": "Scheduler", "address": "tcp://10.0.0.1:8786"}))

@@ -19,7 +19,7 @@ from stages import patch
 
 from usdskin_wrinkles.cli import main
 from usdskin_wrinkles.core.errors import WrinkleError
-from usdskin_wrinkles.pipeline.lock import OutputLock, lock_path, pid_alive
+from usdskin_wrinkles.pipeline._lock import OutputLock, lock_path, pid_alive
 
 
 def _dead_pid() -> int:

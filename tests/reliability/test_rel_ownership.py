@@ -38,7 +38,7 @@ def test_two_outputs_with_one_textures_folder(tmp_path, capsys):
     # --force takes the files over: b owns them, a's claims no longer name them
     assert _run(capsys, "-q", "process", src, "-o", tmp_path / "b.usda",
                 "--textures", tex, "--force")[0] == 0
-    from usdskin_wrinkles.pipeline.claims import claimants
+    from usdskin_wrinkles.pipeline._claims import claimants
 
     for f in (tex / "Patch").glob("height.*"):
         assert claimants(f) == {str(tmp_path / "b.usda")}
@@ -122,7 +122,7 @@ def test_an_output_written_before_layer_claims_is_proved_by_its_texture_claims(
     """An OUTPUT written before issue 24 (no claim beside it) is still its own: the
     texture claims in the folders its layers name say so. A layer of that name with no
     such claim (a user's, whatever its comment) is refused."""
-    from usdskin_wrinkles.pipeline.claims import CLAIM_GLOB
+    from usdskin_wrinkles.pipeline._claims import CLAIM_GLOB
 
     src = patch(tmp_path / "in.usda", frames=2)
     assert _run(capsys, "-q", "process", src, "-o", tmp_path / "a.usda")[0] == 0

@@ -84,7 +84,7 @@ def test_an_unchanged_wrinkle_map_is_reused(tmp_path, caplog):
 def test_the_key_names_the_wrinkle_map(tmp_path):
     from pxr import Usd
 
-    from usdskin_wrinkles.pipeline.records import asset_fingerprints
+    from usdskin_wrinkles.pipeline._records import asset_fingerprints
 
     write_height(tmp_path / "sculpt.exr", _map(RES, 6))
     stage = Usd.Stage.Open(str(_stage(tmp_path)))

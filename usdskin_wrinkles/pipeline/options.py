@@ -231,7 +231,7 @@ def _check_prims(prims):
 
 def _check_scheduler(v):
     if v is not None:  # one line (install hint, bad address) before any work
-        from usdskin_wrinkles.pipeline.dask_backend import parse_scheduler, require_dask
+        from usdskin_wrinkles.pipeline._dask_backend import parse_scheduler, require_dask
 
         parse_scheduler(v)
         require_dask()

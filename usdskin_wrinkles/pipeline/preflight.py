@@ -206,7 +206,7 @@ def check_existing_outputs(paths: Sequence[Path | None], force: bool) -> None:
     does not start with :data:`OUR_COMMENT`) is refused unless ``force``."""
     if force:
         return
-    from usdskin_wrinkles.pipeline.claims import refuse_other_owner
+    from usdskin_wrinkles.pipeline._claims import refuse_other_owner
 
     # issue 24: a layer another OUTPUT's claim names is that OUTPUT's, whatever the comment
     named = [Path(p) for p in paths if p is not None]

@@ -206,7 +206,7 @@ def _preflight_stage(stage, paths: _Paths, write_layer: bool, force: bool):
                       "the data layer": data_path, "the texture folder": paths.textures},
         stage=stage)
     if with_layer:
-        from usdskin_wrinkles.pipeline.claims import refuse_unowned
+        from usdskin_wrinkles.pipeline._claims import refuse_unowned
 
         # issue 24: nothing beside OUTPUT is replaced unless this OUTPUT's claim names it
         beside = beside_output(paths.output)
@@ -220,7 +220,7 @@ def _claimed_by_its_textures(paths: _Paths, beside: list[Path]) -> set[Path]:
     it (``beside``: its layers, clip and view folders) is proved its own when no claim
     names any of it and a texture claim in a folder its layers name is this OUTPUT's
     (a claims record, not a comment). Returns those paths (empty otherwise)."""
-    from usdskin_wrinkles.pipeline.claims import CLAIM_GLOB, _read_claim, claimants
+    from usdskin_wrinkles.pipeline._claims import CLAIM_GLOB, _read_claim, claimants
     from usdskin_wrinkles.usd.layer_stack import data_layer_path
 
     out = paths.output
@@ -276,7 +276,7 @@ def _check_textures(meshes: list, times: list, in_files, force: bool,
     frame counts, no texture path that is an input file or an existing file this tool
     did not write (unless ``force``); then the names are claimed as this tool's."""
     from usdskin_wrinkles.pipeline import preflight as pre
-    from usdskin_wrinkles.pipeline.claims import refuse_foreign_files
+    from usdskin_wrinkles.pipeline._claims import refuse_foreign_files
     from usdskin_wrinkles.usd.layer_stack import refuse_input_overlap
 
     pre.check_frame_labels(times, frame_label)
@@ -285,7 +285,7 @@ def _check_textures(meshes: list, times: list, in_files, force: bool,
     pre.check_resources(len(times), every)
     refuse_input_overlap(None, {"a texture file": every}, files=in_files)
     if run.output is not None:  # issue 24: no two OUTPUTs claim one texture file
-        from usdskin_wrinkles.pipeline.claims import refuse_other_owner, release_to
+        from usdskin_wrinkles.pipeline._claims import refuse_other_owner, release_to
 
         refuse_other_owner(every, str(run.output), force)
         if force:
@@ -322,10 +322,9 @@ def _select_and_check(stage, prims, input_name: str) -> tuple[list, list[MeshPar
 
 def _instanced_meshes(stage) -> list[str]:
     """Paths of the meshes with SkinWrinklesAPI inside instances (instance proxies)."""
-    from pxr import Usd, UsdGeom
+    from usdskin_wrinkles.usd.stages import instanced_meshes
 
-    return [str(p.GetPath()) for p in stage.Traverse(Usd.TraverseInstanceProxies())
-            if p.IsInstanceProxy() and p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]
+    return instanced_meshes(stage)
 
 
 def _check_uv_overlap(prim, md, face_subset: str):
@@ -716,7 +715,7 @@ def _read_step(stage, mesh_prims: list, mesh_params: list, paths: _Paths,
     """Every mesh read (:func:`_read`) in this run's texture-folder slot; returns the
     meshes, the run's record key (:func:`.records.run_key`: each mesh's resolution,
     resolved here once) and the texture folders the existing OUTPUT names."""
-    from usdskin_wrinkles.pipeline import records
+    from usdskin_wrinkles.pipeline import _records as records
 
     previous = _previous_texture_dirs(paths, opts.write_layer)
     res = [int(opts.resolution if opts.resolution is not None else mp.resolution)
@@ -742,7 +741,7 @@ def _strain_outputs(summary: ProcessSummary, meshes: list[MeshJob], heights, kep
 def _write_chunk_record(tex_root: Path, key: str, chunk_record: list,
                         meshes: list[MeshJob], times: list) -> None:
     """A farm chunk's record (:func:`.records.write_record`), for the merge."""
-    from usdskin_wrinkles.pipeline.records import write_record
+    from usdskin_wrinkles.pipeline._records import write_record
 
     rpath = write_record(tex_root, key, chunk_record, [m.plan for m in meshes], times)
     log.info("farm record: %s", rpath)
@@ -764,8 +763,8 @@ def _clip_writer(layer, times: list, clips: int | None, static: bool):
 def _replaying(backend, tex_root: Path, key: str | None):
     """``--reuse-textures``: ``backend`` wrapped in :class:`.backends.replay.Replay`
     when farm records of ``key`` exist (a warning when none proves a texture)."""
+    from usdskin_wrinkles.pipeline._records import load_records
     from usdskin_wrinkles.pipeline.backends.replay import Replay
-    from usdskin_wrinkles.pipeline.records import load_records
 
     recorded = load_records(tex_root, key) if key is not None else None
     if recorded is None or not recorded.textures:

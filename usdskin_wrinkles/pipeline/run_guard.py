@@ -120,7 +120,7 @@ class RunGuard:
     """
 
     def __init__(self, textures: Path, output: Path | None = None) -> None:
-        from usdskin_wrinkles.pipeline.lock import OutputLock
+        from usdskin_wrinkles.pipeline._lock import OutputLock
 
         self.textures = Path(textures)
         self.output = Path(output) if output is not None else None
@@ -171,7 +171,7 @@ class RunGuard:
     def claim(self, folder: Path, names: Sequence[str]) -> Path:
         """Claim the file ``names`` in ``folder`` as this OUTPUT's (:func:`.claims.claim`);
         a claim this run created is dropped on a failure when none of its files exists."""
-        from usdskin_wrinkles.pipeline.claims import claim
+        from usdskin_wrinkles.pipeline._claims import claim
 
         path, created = claim(Path(folder), list(names),
                               str(self.output) if self.output is not None else None)
@@ -210,7 +210,7 @@ class RunGuard:
     def resume_records(self, key: str, strain: bool = False):
         """This run's :class:`.records.ResumeRecorder` under ``key`` (``strain``: it also
         records the strain pass, as a Dask run does)."""
-        from usdskin_wrinkles.pipeline.records import ResumeRecorder
+        from usdskin_wrinkles.pipeline._records import ResumeRecorder
 
         self.resume = ResumeRecorder(self.textures, key, strain=strain)
         return self.resume
@@ -243,8 +243,8 @@ class RunGuard:
         """The layer is saved: nothing is undone from here on. Remove the textures this
         OUTPUT's earlier runs wrote (its claims in ``stale_folders``) that ``keep`` does
         not name, then this key's resume records (spent)."""
-        from usdskin_wrinkles.pipeline.claims import remove_stale
-        from usdskin_wrinkles.pipeline.records import discard_resume_records
+        from usdskin_wrinkles.pipeline._claims import remove_stale
+        from usdskin_wrinkles.pipeline._records import discard_resume_records
 
         self.committed = True
         if self.output is not None:
@@ -285,7 +285,7 @@ class RunGuard:
                             if not str(exc) else exc)
 
     def _rollback_records(self) -> None:
-        from usdskin_wrinkles.pipeline.records import discard_resume_records
+        from usdskin_wrinkles.pipeline._records import discard_resume_records
 
         if self.resume is None:
             return
@@ -320,7 +320,7 @@ class RunGuard:
             remove_empty_dirs(dirs if existed else [*dirs, folder])
 
     def _rollback_claims(self) -> None:
-        from usdskin_wrinkles.pipeline.claims import drop_unused_claim
+        from usdskin_wrinkles.pipeline._claims import drop_unused_claim
 
         for cpath in self.claims:  # a run that wrote no texture leaves no claim
             drop_unused_claim(cpath)

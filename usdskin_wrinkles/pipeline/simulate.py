@@ -144,7 +144,7 @@ def simulate_stage(input_path: str | os.PathLike, output_path: str | os.PathLike
     from usdskin_wrinkles.usd.stages import open_stage
 
     t0 = _time.perf_counter()
-    from usdskin_wrinkles.pipeline.lock import OutputLock
+    from usdskin_wrinkles.pipeline._lock import OutputLock
     from usdskin_wrinkles.pipeline.preflight import check_existing_outputs, check_stage
     from usdskin_wrinkles.usd.layer_stack import data_layer_path, refuse_input_overlap
 

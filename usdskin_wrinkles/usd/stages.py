@@ -13,7 +13,8 @@ from pxr import Tf, Usd
 
 from usdskin_wrinkles.core.errors import WrinkleError
 
-__all__ = ["open_stage", "usd_error_text", "usd_errors_as", "layer_fingerprints"]
+__all__ = ["open_stage", "usd_error_text", "usd_errors_as", "layer_fingerprints", "asset_files",
+           "instanced_meshes"]
 
 _TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^\n]*? : '(.*?)'"
                        r"(?=\s*(?:Error in '|$))", re.DOTALL)
@@ -70,3 +71,36 @@ def layer_fingerprints(stage: Usd.Stage) -> list[tuple]:
         elif not layer.anonymous:
             out.append((layer.identifier, None, None))
     return out
+
+
+def asset_files(stage, mesh_paths) -> set[str]:
+    """Real paths of every file the asset-valued attributes of the prims ``mesh_paths``
+    resolve to (defaults and every time sample; the curves' ``wrinkleMap`` images
+    included): what a bake reads besides the layer stack."""
+    import os
+
+    from pxr import Sdf
+
+    files: set[str] = set()
+    for mp in mesh_paths:
+        prim = stage.GetPrimAtPath(str(mp))
+        if not prim:
+            continue
+        for attr in prim.GetAttributes():
+            tn = attr.GetTypeName()
+            if tn not in (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray):
+                continue
+            for t in [None, *attr.GetTimeSamples()]:
+                v = attr.Get() if t is None else attr.Get(t)
+                vals = [v] if isinstance(v, Sdf.AssetPath) else list(v or [])
+                files |= {os.path.realpath(a.resolvedPath) for a in vals
+                          if isinstance(a, Sdf.AssetPath) and a.resolvedPath}
+    return files
+
+
+def instanced_meshes(stage) -> list[str]:
+    """Paths of the meshes with SkinWrinklesAPI inside instances (instance proxies)."""
+    from pxr import Usd, UsdGeom
+
+    return [str(p.GetPath()) for p in stage.Traverse(Usd.TraverseInstanceProxies())
+            if p.IsInstanceProxy() and p.IsA(UsdGeom.Mesh) and p.HasAPI("SkinWrinklesAPI")]

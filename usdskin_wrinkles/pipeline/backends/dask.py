@@ -1,6 +1,6 @@
 """The Dask backend (``--scheduler``): the strain pass as frame-chunk tasks
-(:mod:`usdskin_wrinkles.pipeline.dask_strain`) and the bake as frame tasks
-(:mod:`usdskin_wrinkles.pipeline.dask_backend`), on workers sharing the filesystem."""
+(:mod:`usdskin_wrinkles.pipeline._dask_strain`) and the bake as frame tasks
+(:mod:`usdskin_wrinkles.pipeline._dask_backend`), on workers sharing the filesystem."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class Dask:
     def connect(cls, spec: str, input_path: Path) -> Dask:
         """Connect to ``spec`` (``dask_backend.connect``: ``local:N``, an address or a
         scheduler file); :meth:`close` disconnects (and shuts a local cluster down)."""
-        from usdskin_wrinkles.pipeline.dask_backend import connect
+        from usdskin_wrinkles.pipeline._dask_backend import connect
 
         stack = contextlib.ExitStack()
         client = stack.enter_context(connect(spec))
@@ -40,7 +40,7 @@ class Dask:
 
     def check(self, read_paths: Sequence[Path], write_dirs: Sequence[Path]) -> None:
         """``dask_backend.check_workers``: one line naming the path and the worker."""
-        from usdskin_wrinkles.pipeline.dask_backend import check_workers
+        from usdskin_wrinkles.pipeline._dask_backend import check_workers
 
         check_workers(self.client, list(read_paths), list(write_dirs))
 
@@ -48,7 +48,7 @@ class Dask:
                     static: bool = False, step: Callable[[], None] | None = None
                     ) -> Iterator:
         """``dask_strain.dask_strain_pass`` (looked up when called)."""
-        from usdskin_wrinkles.pipeline import dask_strain
+        from usdskin_wrinkles.pipeline import _dask_strain as dask_strain
 
         run = dask_strain.dask_strain_pass(self.client, self.input)
         return run(mechs, ptimes, kept, fields=fields, static=static, step=step)
@@ -58,7 +58,7 @@ class Dask:
              step: Callable[[], None] | None = None,
              finished: Callable[[object], None] | None = None) -> None:
         """``dask_backend.bake_frames_dask``: one task per frame."""
-        from usdskin_wrinkles.pipeline.dask_backend import bake_frames_dask
+        from usdskin_wrinkles.pipeline._dask_backend import bake_frames_dask
 
         bake_frames_dask(self.client, plans, times, heights, skip_existing=skip_existing,
                          step=step, strains=strains, finished=finished)

@@ -1,5 +1,5 @@
 """The local backends: in this process, and ``--jobs N`` worker processes
-(:mod:`usdskin_wrinkles.pipeline.workers`: a fork server's pool)."""
+(:mod:`usdskin_wrinkles.pipeline._workers`: a fork server's pool)."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class InProcess:
              step: Callable[[], None] | None = None,
              finished: Callable[[object], None] | None = None) -> None:
         """:func:`..workers.bake_frames` with :attr:`jobs` workers."""
-        from usdskin_wrinkles.pipeline.workers import bake_frames
+        from usdskin_wrinkles.pipeline._workers import bake_frames
 
         bake_frames(plans, times, heights, jobs=self.jobs, skip_existing=skip_existing,
                     step=step, strains=strains, finished=finished)

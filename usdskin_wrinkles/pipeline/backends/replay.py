@@ -41,7 +41,7 @@ class Replay:
         if not self.recorded.frames:
             return self.inner.strain_pass(mechs, ptimes, kept, fields=fields,
                                           static=static, step=step)
-        from usdskin_wrinkles.pipeline.records import replay_strain_pass
+        from usdskin_wrinkles.pipeline._records import replay_strain_pass
 
         return replay_strain_pass(self.inner.strain_pass, mechs, ptimes, kept, fields,
                                   static, self.recorded, step=step)
@@ -55,7 +55,7 @@ class Replay:
         if not self.recorded.textures:
             self.inner.bake(plans, times, heights, strains, skip_existing, step, finished)
             return
-        from usdskin_wrinkles.pipeline.records import verified_frames
+        from usdskin_wrinkles.pipeline._records import verified_frames
 
         ok = verified_frames(self.tex_root, self.recorded, plans, times)
         listed = {fi for fi, t in enumerate(times)

@@ -255,7 +255,7 @@ def check_workers(client, read_paths: Sequence[Path], write_dirs: Sequence[Path]
 
 def _bake_task(t, heights_per_mesh, plans, skip: bool, strains=None) -> int:
     """One frame of every mesh (runs on a worker, whose OpenImageIO threads the
-    worker's ``backends.dask_state.WorkerState`` set once); returns the number of
+    worker's ``backends._dask_state.WorkerState`` set once); returns the number of
     meshes baked."""
     import distributed
 
@@ -308,13 +308,13 @@ def bake_frames_dask(client, plans: Sequence, times: Sequence,
     """
     import uuid
 
-    from usdskin_wrinkles.pipeline.workers import sweep_run_temporaries
+    from usdskin_wrinkles.pipeline._workers import sweep_run_temporaries
 
     distributed = _import_distributed()
     shipped = [p.for_frames() for p in plans]
     [plans_f] = client.scatter([shipped], broadcast=True, hash=False)  # a key per run
     run = uuid.uuid4().hex[:12]
-    from usdskin_wrinkles.pipeline.backends.dask_state import register, threads_per_host
+    from usdskin_wrinkles.pipeline.backends._dask_state import register, threads_per_host
 
     register(client)  # the per-worker state: OpenImageIO threads set once (per cluster)
     # a bounded window of frames in flight: a frame's strain tensors are read

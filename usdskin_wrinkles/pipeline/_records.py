@@ -97,23 +97,9 @@ def asset_fingerprints(stage, mesh_paths: Sequence[str]) -> list[list]:
     """``[[real path, size, mtime ns]]`` of every asset file the bake of ``mesh_paths``
     reads besides the layer stack: the resolved asset-valued attributes of the meshes
     (the curves' ``wrinkleMap`` images included; defaults and time samples), sorted."""
-    from pxr import Sdf
+    from usdskin_wrinkles.usd.stages import asset_files
 
-    files: set[str] = set()
-    for mp in mesh_paths:
-        prim = stage.GetPrimAtPath(str(mp))
-        if not prim:
-            continue
-        for attr in prim.GetAttributes():
-            tn = attr.GetTypeName()
-            if tn not in (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray):
-                continue
-            times = [None, *attr.GetTimeSamples()]
-            for t in times:
-                v = attr.Get() if t is None else attr.Get(t)
-                vals = [v] if isinstance(v, Sdf.AssetPath) else list(v or [])
-                files |= {os.path.realpath(a.resolvedPath) for a in vals
-                          if isinstance(a, Sdf.AssetPath) and a.resolvedPath}
+    files = asset_files(stage, mesh_paths)
     return [_fingerprint(f) for f in sorted(files)]
 
 

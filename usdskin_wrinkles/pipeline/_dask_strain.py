@@ -120,11 +120,11 @@ def _open_input(ref: DeformerRef):
 def _resolved(run: str, mechs: Sequence) -> list:
     """This thread's mechanics with live deformers (INPUT opened once per run and
     worker; the scattered mechanics deep-copied for a second thread), held by the
-    worker's ``backends.dask_state.WorkerState``."""
+    worker's ``backends._dask_state.WorkerState``."""
     import copy
 
     from usdskin_wrinkles.core.errors import WrinkleError
-    from usdskin_wrinkles.pipeline.backends.dask_state import worker_state
+    from usdskin_wrinkles.pipeline.backends._dask_state import worker_state
     from usdskin_wrinkles.usd.deform import Deformer
 
     state = worker_state()
@@ -181,7 +181,7 @@ def dask_strain_pass(client, input_path: str, chunk: int | None = None
 
 def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fields: bool,
          static: bool, step, chunk: int | None = None) -> Iterator:
-    from usdskin_wrinkles.pipeline.dask_backend import task_result
+    from usdskin_wrinkles.pipeline._dask_backend import task_result
     from usdskin_wrinkles.pipeline.strain_pass import strain_pass
 
     ptimes = list(ptimes)
@@ -189,7 +189,7 @@ def _run(client, input_path: str, meshes: Sequence, ptimes: Sequence, kept, fiel
         yield from strain_pass(meshes, ptimes, kept, fields=fields, static=static,
                                step=step)
         return
-    from usdskin_wrinkles.pipeline.backends.dask_state import register
+    from usdskin_wrinkles.pipeline.backends._dask_state import register
 
     register(client)  # the per-worker state (once per cluster)
     n_workers = max(1, len(client.scheduler_info()["workers"]))
