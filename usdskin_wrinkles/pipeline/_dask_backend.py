@@ -183,8 +183,21 @@ def _handshake(address: str, timeout: float) -> None:
     in all (a peer that accepts the connection but never answers would otherwise hang
     the client's handshake): one line, raised before any work."""
     import asyncio
+    import socket
+    from urllib.parse import urlsplit
 
     from distributed.core import rpc
+
+    parts = urlsplit(address)
+    if parts.scheme == "tcp" and parts.hostname and parts.port:
+        # a refused or unroutable address is unreachable at once (Dask's own connect
+        # retries until its timeout, which would read as a silent peer)
+        try:
+            socket.create_connection((parts.hostname, parts.port), timeout=timeout).close()
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__
+            raise WrinkleError(f"Dask scheduler {address} is unreachable ({why})",
+                               attr="--scheduler") from None
 
     async def ask() -> None:
         r = rpc(address, timeout=timeout)
