@@ -72,3 +72,24 @@ def define_grid_mesh(stage, prim_path: str, n: int, size: float, scale: float = 
     mesh.CreateFaceVertexIndicesAttr(
         Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
     return mesh, pts, xx, yy
+
+
+def bind_squash_blend_shape(stage, mesh, skel, squash: float):
+    """Skin ``mesh`` (a Usd.Prim with default ``points``) rigidly to the one joint of
+    ``skel`` (:func:`one_joint_blend_shape_rig`) and give it the blend shape ``squash``:
+    y scaled about y = 2 by ``1 + squash`` at full weight (every point indexed)."""
+    from pxr import UsdGeom, UsdSkel, Vt
+
+    pts = np.asarray(UsdGeom.Mesh(mesh).GetPointsAttr().Get(), np.float64)
+    binding = UsdSkel.BindingAPI.Apply(mesh)
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild("squash"))
+    off = np.zeros_like(pts)
+    off[:, 1] = squash * (pts[:, 1] - 2.0)
+    shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off.astype(np.float32)))
+    shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(np.arange(len(pts), dtype=np.int32)))
+    binding.CreateBlendShapesAttr(["squash"])
+    binding.CreateBlendShapeTargetsRel().SetTargets([shape.GetPath()])
+    return shape

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fixtures_meshes import one_joint_blend_shape_rig
+from fixtures_meshes import bind_squash_blend_shape, one_joint_blend_shape_rig
 from fixtures_stages import patch_stage
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Usd, Vt
 
 import usdskin_wrinkles.usd  # noqa: F401
 from usdskin_wrinkles.core.errors import WrinkleError
@@ -75,17 +75,7 @@ def sheet(path: Path, weights: dict[float, float], wrinkle_map: bool = True,
     stage.GetPrimAtPath("/World").SetTypeName("SkelRoot")
     skel, _ = one_joint_blend_shape_rig(stage, "/World/Skel", ["squash"], weights)
     mesh = stage.GetPrimAtPath("/World/Patch")
-    pts = np.asarray(UsdGeom.Mesh(mesh).GetPointsAttr().Get(), np.float64)
-    binding = UsdSkel.BindingAPI.Apply(mesh)
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-    shape = UsdSkel.BlendShape.Define(stage, "/World/Patch/squash")
-    off = np.zeros_like(pts)
-    off[:, 1] = -C * (pts[:, 1] - 2.0)
-    shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off.astype(np.float32)))
-    binding.CreateBlendShapesAttr(["squash"])
-    binding.CreateBlendShapeTargetsRel().SetTargets([shape.GetPath()])
+    bind_squash_blend_shape(stage, mesh, skel, -C)
     stage.GetRootLayer().Save()
     return src
 

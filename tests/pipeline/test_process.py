@@ -14,7 +14,7 @@ from pathlib import Path
 import forehead
 import numpy as np
 import pytest
-from fixtures_meshes import one_joint_blend_shape_rig
+from fixtures_meshes import bind_squash_blend_shape, one_joint_blend_shape_rig
 from fixtures_stages import PATCH_RES, patch_stage
 from fixtures_stages import read_pixels as read
 from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
@@ -693,7 +693,6 @@ def test_blend_shape_animation_drives_wrinkles(tmp_path):
     d = l0·sqrt((1 − c0)² − (1 − c0 − e_s)²), e_s = e − w/2 for e = c − c0 ≥ w, where
     c = 0.3·weight is the drive (uniaxial compression across the curve, nothing along
     it: the full compression, docs/look.md)."""
-    from pxr import UsdSkel
 
     path = patch_stage(tmp_path / "bs.usda", kind="expressive", band=0.4)
     stage = Usd.Stage.Open(str(path))
@@ -705,18 +704,7 @@ def test_blend_shape_animation_drives_wrinkles(tmp_path):
     skel, _anim = one_joint_blend_shape_rig(stage, "/World/Skel", ["squash"],
                                             {0: 0.0, 1: 0.5, 2: 1.0})
     mesh = stage.GetPrimAtPath("/World/Patch")
-    pts = np.asarray(UsdGeom.Mesh(mesh).GetPointsAttr().Get(), np.float64)
-    binding = UsdSkel.BindingAPI.Apply(mesh)
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-    shape = UsdSkel.BlendShape.Define(stage, "/World/Patch/squash")
-    off = np.zeros_like(pts)
-    off[:, 1] = (0.7 - 1.0) * (pts[:, 1] - 2.0)
-    shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off.astype(np.float32)))
-    shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(np.arange(len(pts), dtype=np.int32)))
-    binding.CreateBlendShapesAttr(["squash"])
-    binding.CreateBlendShapeTargetsRel().SetTargets([shape.GetPath()])
+    bind_squash_blend_shape(stage, mesh, skel, 0.7 - 1.0)
     mesh.GetAttribute("skinWrinkles:curve:line:bulgeHeight").Set(1.0)  # no cap
     stage.GetRootLayer().Save()
     s = process_stage(path, tmp_path / "out.usda", resolution=RES)
