@@ -88,6 +88,22 @@ def sphere_stage(path: Path, segments: int = 24, rings: int = 12) -> Path:
     return path
 
 
+def _flat_patch_topology(mesh, quads: np.ndarray, rest: np.ndarray) -> None:
+    """Quads, extent and planar ``st`` (x / W, y / W of the ``(V, 3)`` rest points) of a
+    flat W x H patch, and its SkinWrinklesAPI at 512² with no micro relief."""
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateExtentAttr([(0, 0, 0), (W, H, 0)])
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
+        Vt.Vec2fArray.FromNumpy((rest[:, :2] / W).astype(np.float32)))
+    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
+    api.CreateResolutionAttr(512)
+    api.CreateMicroLevelsAttr(1)
+    api.CreateMicroRidgeHeightAttr(0.0)
+
+
 def crease_patch(path: Path, with_curve: bool = True) -> Path:
     """A flat skin patch (W x H cm, facing +Z) with one static crease of depth DEPTH
     and no bulge along y = Y0, x in [X0, X1]; flat elsewhere (no micro relief)."""
@@ -100,17 +116,7 @@ def crease_patch(path: Path, with_curve: bool = True) -> Path:
     quads = np.stack([v0, v0 + 1, v0 + nx + 1, v0 + nx], 1)
     mesh = UsdGeom.Mesh.Define(stage, "/World/Patch")
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreateExtentAttr([(0, 0, 0), (W, H, 0)])
-    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
-        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
-        Vt.Vec2fArray.FromNumpy((pts[:, :2] / W).astype(np.float32)))
-    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
-    api.CreateResolutionAttr(512)
-    api.CreateMicroLevelsAttr(1)
-    api.CreateMicroRidgeHeightAttr(0.0)
+    _flat_patch_topology(mesh, quads, pts)
     if with_curve:
         c = SkinWrinkleCurveAPI.Apply(mesh.GetPrim(), "crease")
         c.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(
@@ -309,17 +315,7 @@ def compressed_sheet(path: Path) -> Path:
     squeezed[:, 1] = _squeezed_y(rest[:, 1], C)
     for t, p in ((0.0, rest), (1.0, squeezed)):
         pts.Set(Vt.Vec3fArray.FromNumpy(p.astype(np.float32)), t)
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4] * len(quads)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.reshape(-1).astype(np.int32)))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreateExtentAttr([(0, 0, 0), (W, H, 0)])
-    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
-        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
-        Vt.Vec2fArray.FromNumpy((rest[:, :2] / W).astype(np.float32)))
-    api = SkinWrinklesAPI.Apply(mesh.GetPrim())
-    api.CreateResolutionAttr(512)
-    api.CreateMicroLevelsAttr(1)
-    api.CreateMicroRidgeHeightAttr(0.0)
+    _flat_patch_topology(mesh, quads, rest)
     c = SkinWrinkleCurveAPI.Apply(mesh.GetPrim(), "fold")
     c.CreateUvPointsAttr(Vt.Vec2fArray.FromNumpy(
         (np.array([[X0, Y0], [(X0 + X1) / 2, Y0], [X1, Y0]]) / W).astype(np.float32)))
